@@ -1,0 +1,1 @@
+"""ROS-free cores: physics, delay line, integrator, signals, parameters."""

@@ -1,0 +1,1 @@
+"""The package's own nodes: plant, recorder, player."""

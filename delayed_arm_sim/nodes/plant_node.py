@@ -1,0 +1,176 @@
+"""Node ``plant``: the delayed two-link arm on simulated time.
+
+Publishes ``/clock`` and ``/joint_states`` stamped t_k = k · T_s and integrates
+with the effort held from ``/effort_command``.  In lockstep (the default) it
+advances from t_k to t_{k+1} only on the command stamped t_k; free-running, it
+steps on a wall-clock timer and holds the latest command.  The physics is
+``delayed_arm_sim.core.simulator``; this file only moves messages.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
+from delayed_arm_sim.ros.gate import SubscriberGate
+from delayed_arm_sim.ros.interfaces import (
+    CLOCK,
+    EFFORT_COMMAND,
+    JOINT_NAMES,
+    JOINT_STATES,
+    loop_qos,
+    set_stamp,
+    stamp_to_ns,
+)
+from delayed_arm_sim.ros.main import run_node
+from delayed_arm_sim.ros.parameters import declare_and_check
+
+_ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0), (): (0, 1)}
+
+
+class PlantNode(Node):
+    NODE_NAME = "plant"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        self.config = c = declare_and_check(self, self.NODE_NAME)
+        self.sim = PlantSimulator(c)
+        qos = loop_qos()
+        self._clock_pub = self.create_publisher(Clock, CLOCK, qos)
+        self._state_pub = self.create_publisher(JointState, JOINT_STATES, qos)
+        self.create_subscription(JointState, EFFORT_COMMAND, self._on_command, qos)
+        self._gate = SubscriberGate([(self._state_pub, 1 + c.expected_recorders),
+                                     (self._clock_pub, c.expected_recorders)])
+        self._clock_every = c.clock_period_ns // c.control_period_ns
+        self.total_steps = round(c.duration * 1e9 / c.control_period_ns) if c.duration else None
+        self.dropped = Counter()            # reason -> count of commands dropped
+        self.done = False
+        self.exit_code = None
+        self._u = (0.0, 0.0)                # latest command (free-running)
+        self._awaiting = False
+        self._sent_at = 0.0
+        self._warned_at = 0.0
+        self._clock_msg = Clock()
+        self._state_msg = JointState()
+        self._state_msg.name = list(JOINT_NAMES)
+        self._start_timer = self.create_timer(0.005, self._try_start)
+        self._waiting_since = time.monotonic()
+        self.get_logger().info(
+            f"plant ready: T_s = {c.control_period_ns / 1e9} s, "
+            f"{'lockstep' if c.lockstep else 'free-running'}, "
+            f"duration {c.duration or 'unbounded'} s")
+
+    # -- start, stop ------------------------------------------------------------
+
+    def _try_start(self):
+        if not self._gate.check():
+            if time.monotonic() - self._waiting_since > 5.0:
+                self._waiting_since = time.monotonic()
+                self.get_logger().info(f"waiting for subscribers: {self._gate.missing()}")
+            return
+        self._start_timer.cancel()
+        self.destroy_timer(self._start_timer)
+        if self.config.lockstep:
+            self._watchdog = self.create_timer(
+                min(0.5, self.config.command_timeout / 2), self._check_timeout)
+            self._publish_sample()
+        else:
+            self._publish_sample()
+            self._step_timer = self.create_timer(self.config.control_period_ns / 1e9,
+                                                 self._free_step)
+
+    def _finish(self, code: int, error: str | None = None):
+        if error:
+            self.get_logger().error(error)
+        self.done = True
+        self.exit_code = code
+        self._awaiting = False
+
+    # -- one step ---------------------------------------------------------------
+
+    def _publish_sample(self):
+        sim = self.sim
+        t_ns = sim.t_ns
+        if sim.k % self._clock_every == 0:
+            set_stamp(self._clock_msg.clock, t_ns)
+            self._clock_pub.publish(self._clock_msg)
+        msg = self._state_msg
+        set_stamp(msg.header.stamp, t_ns)
+        q1, q2, v1, v2 = sim.state
+        msg.position = [q1, q2]
+        msg.velocity = [v1, v2]
+        msg.effort = list(sim.effort)
+        self._sent_at = time.monotonic()
+        self._awaiting = True
+        self._state_pub.publish(msg)
+
+    def _advance(self, u1: float, u2: float):
+        try:
+            self.sim.step(u1, u2)
+        except DivergenceError as exc:
+            self._finish(1, str(exc))
+            return
+        if self.total_steps is not None and self.sim.k >= self.total_steps:
+            self._finish(0)
+            self.get_logger().info(f"finished: {self.sim.k} steps, t = {self.sim.t:.4f} s")
+            return
+        self._publish_sample()
+
+    def _free_step(self):
+        if not self.done:
+            self._advance(*self._u)
+
+    # -- commands ---------------------------------------------------------------
+
+    def _drop(self, reason: str):
+        self.dropped[reason] += 1
+        self.get_logger().warn(
+            f"dropped /effort_command ({reason}); {self.dropped[reason]} so far",
+            throttle_duration_sec=1.0)
+
+    def _on_command(self, msg: JointState):
+        effort = msg.effort
+        if len(effort) != 2:
+            return self._drop(f"{len(effort)} efforts, expected 2")
+        order = _ORDERS.get(tuple(msg.name))
+        if order is None:
+            return self._drop(f"unknown joint names {list(msg.name)}")
+        u1, u2 = effort[order[0]], effort[order[1]]
+        if not (math.isfinite(u1) and math.isfinite(u2)):
+            return self._drop("non-finite effort")
+        if not self.config.lockstep:
+            self._u = (u1, u2)
+            return
+        stamp = stamp_to_ns(msg.header.stamp)
+        if not self._awaiting or stamp != self.sim.t_ns:
+            return self._drop(f"stamp {stamp} ns, awaiting {self.sim.t_ns} ns")
+        self._awaiting = False
+        self._advance(u1, u2)
+
+    def _check_timeout(self):
+        if not self._awaiting:
+            return
+        now = time.monotonic()
+        waited = now - self._sent_at
+        if waited >= self.config.command_timeout_limit:
+            self._finish(1, f"no /effort_command for t = {self.sim.t:.4f} s within "
+                            f"command_timeout_limit {self.config.command_timeout_limit} s; "
+                            f"stopping")
+        elif waited >= self.config.command_timeout and now - self._warned_at >= 1.0:
+            self._warned_at = now
+            self.get_logger().warn(f"waiting {waited:.1f} s for /effort_command stamped "
+                                   f"t = {self.sim.t:.4f} s")
+
+
+def main(args=None):
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

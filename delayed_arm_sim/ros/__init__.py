@@ -1,0 +1,1 @@
+"""What every node shares: topics, QoS, stamps, parameter plumbing (rclpy)."""

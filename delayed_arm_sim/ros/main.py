@@ -1,0 +1,45 @@
+"""The body of every node's ``main``: init, spin until done, shut down.
+
+A bad parameter ends the process with one line on stderr and exit status 2,
+never a traceback; Ctrl-C and SIGTERM end it cleanly.  A node says it is
+finished by setting ``done`` and ``exit_code``.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+
+from delayed_arm_sim.core.params import ParameterError
+from delayed_arm_sim.ros.executor import make_executor, spin_until
+
+
+def _sigterm_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def run_node(node_class, args=None) -> int:
+    rclpy.init(args=args)
+    signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    node = None
+    code = 0
+    try:
+        node = node_class()
+        executor = make_executor([node])
+        spin_until(executor, lambda: node.done)
+        code = node.exit_code or 0
+        executor.shutdown()
+    except ParameterError as exc:
+        print(f"{getattr(node_class, 'NODE_NAME', node_class.__name__)}: bad parameter: {exc}",
+              file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code

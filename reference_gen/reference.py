@@ -1,0 +1,26 @@
+"""y_r(t) with ẏ_r and ÿ_r exact, assumption 1 and MODEL.md "Reference".
+
+y_r,i(t) = offset_i + amplitude_i sin(frequency_i t + phase_i); the paper's is
+y_r = [1.5 sin t, 1.5 cos t].  The sinusoid itself is the one the plant uses
+for p(t) and ϑ(t) (``delayed_arm_sim.core.signals``).
+"""
+
+from __future__ import annotations
+
+from delayed_arm_sim.core.signals import Sinusoid
+from delayed_arm_sim.core.timebase import NS_PER_S
+
+
+class ReferenceTrajectory:
+    """Samples of (y_r, ẏ_r, ÿ_r) on the control grid t_k = k · T_s."""
+
+    def __init__(self, config):
+        self.signal = Sinusoid.from_config(config.signal)
+        self.period_ns = config.control_period_ns
+
+    def sample(self, t: float):
+        """(y_r, ẏ_r, ÿ_r) at t, each a pair [joint 1, joint 2]."""
+        return self.signal.with_derivatives(t)
+
+    def at_step(self, k: int):
+        return self.signal.with_derivatives(k * self.period_ns / NS_PER_S)

@@ -1,0 +1,102 @@
+"""Node ``reference``: y_r, ẏ_r, ÿ_r on ``/reference``, ahead of simulated time.
+
+Each ``trajectory_msgs/JointTrajectory`` carries ``preview_points`` samples of
+the control grid, T_s apart: points[0] at header.stamp and the rest as a
+preview (INTERFACES.md).  The node keeps the published samples at least
+``lookahead`` of simulated time ahead of ``/clock``, so in lockstep the
+controller finds the sample for every tick already there and the reference
+is off the loop's critical path.
+"""
+
+from __future__ import annotations
+
+import time
+
+from builtin_interfaces.msg import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from delayed_arm_sim.ros.gate import SubscriberGate
+from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE, loop_qos, \
+    set_stamp, stamp_to_ns
+from delayed_arm_sim.ros.main import run_node
+from delayed_arm_sim.ros.parameters import declare_and_check
+from reference_gen.reference import ReferenceTrajectory
+
+
+class ReferenceNode(Node):
+    NODE_NAME = "reference"
+
+    def __init__(self, **kwargs):
+        super().__init__(self.NODE_NAME, **kwargs)
+        self.config = c = declare_and_check(self, self.NODE_NAME)
+        self.trajectory = ReferenceTrajectory(c)
+        qos = loop_qos()
+        self._pub = self.create_publisher(JointTrajectory, REFERENCE, qos)
+        self.create_subscription(Clock, CLOCK, self._on_clock, qos)
+        self._gate = SubscriberGate([(self._pub, 1 + c.expected_recorders)])
+        self.next_step = 0               # first grid step not yet published
+        self.clock_ns = 0
+        self.started = False
+        self.done = False
+        self.exit_code = None
+        self._offsets = [self._duration(j * c.control_period_ns)
+                         for j in range(c.preview_points)]
+        self._start_timer = self.create_timer(0.005, self._try_start)
+        self._waiting_since = time.monotonic()
+
+    @staticmethod
+    def _duration(t_ns: int) -> Duration:
+        d = Duration()
+        d.sec, d.nanosec = divmod(t_ns, 1_000_000_000)
+        return d
+
+    def _try_start(self):
+        if not self._gate.check():
+            if time.monotonic() - self._waiting_since > 5.0:
+                self._waiting_since = time.monotonic()
+                self.get_logger().info(f"waiting for subscribers: {self._gate.missing()}")
+            return
+        self._start_timer.cancel()
+        self.destroy_timer(self._start_timer)
+        self.started = True
+        self._publish_ahead()
+
+    def _on_clock(self, msg: Clock):
+        self.clock_ns = stamp_to_ns(msg.clock)
+        if self.started:
+            self._publish_ahead()
+
+    def _publish_ahead(self):
+        """Publish chunks until the samples reach lookahead past /clock."""
+        c = self.config
+        horizon = self.clock_ns + c.lookahead_ns
+        while self.next_step * c.control_period_ns < horizon:
+            self._pub.publish(self.chunk(self.next_step))
+            self.next_step += c.preview_points
+
+    def chunk(self, first_step: int) -> JointTrajectory:
+        """A message with the samples of steps first_step .. first_step + preview_points − 1."""
+        msg = JointTrajectory()
+        msg.joint_names = list(JOINT_NAMES)
+        set_stamp(msg.header.stamp, first_step * self.config.control_period_ns)
+        points = []
+        for j, offset in enumerate(self._offsets):
+            y, yd, ydd = self.trajectory.at_step(first_step + j)
+            point = JointTrajectoryPoint()
+            point.positions = list(y)
+            point.velocities = list(yd)
+            point.accelerations = list(ydd)
+            point.time_from_start = offset
+            points.append(point)
+        msg.points = points
+        return msg
+
+
+def main(args=None):
+    return run_node(ReferenceNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

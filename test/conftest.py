@@ -1,0 +1,11 @@
+"""Every test process talks DDS only on this host, in a domain of its own."""
+
+import os
+
+from delayed_arm_sim.ros.isolation import claim_domain_id
+
+_CLAIM = claim_domain_id()
+os.environ["ROS_DOMAIN_ID"] = str(_CLAIM.domain_id)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_STATIC_PEERS", None)
+os.environ.setdefault("MPLBACKEND", "Agg")
