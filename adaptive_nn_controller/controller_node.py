@@ -21,6 +21,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, AdaptiveNNController
 from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.ros import wire
+from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
 from delayed_arm_sim.ros.gate import SubscriberGate
 from delayed_arm_sim.ros.interfaces import (
     DIAGNOSTICS,
@@ -29,8 +31,6 @@ from delayed_arm_sim.ros.interfaces import (
     JOINT_STATES,
     REFERENCE,
     loop_qos,
-    set_stamp,
-    stamp_to_ns,
 )
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
@@ -50,8 +50,8 @@ class ControllerNode(Node):
         qos = loop_qos()
         self._effort_pub = self.create_publisher(JointState, EFFORT_COMMAND, qos)
         self._diag_pub = self.create_publisher(JointState, DIAGNOSTICS, qos)
-        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, qos)
-        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, qos, raw=True)
+        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos, raw=True)
         self._gate = SubscriberGate([(self._effort_pub, 1 + c.expected_recorders),
                                      (self._diag_pub, c.expected_recorders)])
         self.reference = {}                 # t_ns -> (y_r, ẏ_r)
@@ -61,10 +61,9 @@ class ControllerNode(Node):
         self.steps = 0
         self.done = False
         self.exit_code = None
-        self._effort_msg = JointState()
-        self._effort_msg.name = list(JOINT_NAMES)
-        self._diag_msg = JointState()
-        self._diag_msg.name = list(DIAGNOSTIC_LABELS)
+        self._state_cdr = JointStateReader(JOINT_NAMES, effort=True)
+        self._effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
+        self._diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False)
         self._retry = self.create_timer(0.01, self._drain)
         self._stalled_since = None
 
@@ -75,38 +74,42 @@ class ControllerNode(Node):
         self.get_logger().warn(f"dropped /joint_states sample ({reason}); "
                                f"{self.dropped[reason]} so far", throttle_duration_sec=1.0)
 
-    def _on_reference(self, msg: JointTrajectory):
-        order = _ORDERS.get(tuple(msg.joint_names))
+    def _on_reference(self, data: bytes):
+        try:
+            t0, joint_names, points = wire.joint_trajectory(data)
+        except wire.MalformedMessage as exc:
+            self.get_logger().warn(f"dropped /reference: {exc}", throttle_duration_sec=1.0)
+            return
+        order = _ORDERS.get(joint_names)
         if order is None:
             self.get_logger().warn(f"dropped /reference with joint_names "
-                                   f"{list(msg.joint_names)}", throttle_duration_sec=1.0)
+                                   f"{list(joint_names)}", throttle_duration_sec=1.0)
             return
         i, j = order
-        t0 = stamp_to_ns(msg.header.stamp)
-        for point in msg.points:
-            y, yd = point.positions, point.velocities
+        for offset, y, yd in points:
             if len(y) != 2 or len(yd) != 2:
                 continue
-            d = point.time_from_start
-            self.reference[t0 + d.sec * NS_PER_S + d.nanosec] = ((y[i], y[j]), (yd[i], yd[j]))
+            self.reference[t0 + offset] = ((y[i], y[j]), (yd[i], yd[j]))
         if len(self.reference) > _MAX_REFERENCE_SAMPLES:
             for t in sorted(self.reference)[:len(self.reference) - _MAX_REFERENCE_SAMPLES]:
                 del self.reference[t]
         if self.pending:
             self._drain()
 
-    def _on_joint_state(self, msg: JointState):
-        order = _ORDERS.get(tuple(msg.name))
+    def _on_joint_state(self, data: bytes):
+        try:
+            stamp, names, pos, vel, _ = wire.joint_state(self._state_cdr, data)
+        except wire.MalformedMessage as exc:
+            return self._drop(str(exc))
+        order = _ORDERS.get(names)
         if order is None:
-            return self._drop(f"joint names {list(msg.name)}")
-        pos, vel = msg.position, msg.velocity
+            return self._drop(f"joint names {list(names)}")
         if len(pos) != 2 or len(vel) != 2:
             return self._drop(f"{len(pos)} positions and {len(vel)} velocities, expected 2")
         i, j = order
         q, qdot = (pos[i], pos[j]), (vel[i], vel[j])
         if not all(math.isfinite(v) for v in (*q, *qdot)):
             return self._drop("non-finite position or velocity")
-        stamp = stamp_to_ns(msg.header.stamp)
         newest = self.pending[-1][0] if self.pending else self.last_stamp
         if newest is not None and stamp <= newest:
             return self._drop(f"stamp {stamp} ns not after {newest} ns")
@@ -145,14 +148,8 @@ class ControllerNode(Node):
         u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot)
         self.last_stamp = stamp
         self.steps += 1
-        msg = self._effort_msg
-        set_stamp(msg.header.stamp, stamp)
-        msg.effort = list(u)
-        self._effort_pub.publish(msg)
-        diag = self._diag_msg
-        set_stamp(diag.header.stamp, stamp)
-        diag.position = list(diagnostics)
-        self._diag_pub.publish(diag)
+        self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
+        self._diag_pub.publish(self._diag_cdr.encode(stamp, diagnostics))
 
 
 def main(args=None):

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import time
 
-from builtin_interfaces.msg import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
+from delayed_arm_sim.ros import wire
+from delayed_arm_sim.ros.cdr import JointTrajectoryEncoder
 from delayed_arm_sim.ros.gate import SubscriberGate
-from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE, loop_qos, \
-    set_stamp, stamp_to_ns
+from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE, loop_qos
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 from reference_gen.reference import ReferenceTrajectory
@@ -34,23 +34,17 @@ class ReferenceNode(Node):
         self.trajectory = ReferenceTrajectory(c)
         qos = loop_qos()
         self._pub = self.create_publisher(JointTrajectory, REFERENCE, qos)
-        self.create_subscription(Clock, CLOCK, self._on_clock, qos)
+        self.create_subscription(Clock, CLOCK, self._on_clock, qos, raw=True)
         self._gate = SubscriberGate([(self._pub, 1 + c.expected_recorders)])
         self.next_step = 0               # first grid step not yet published
         self.clock_ns = 0
         self.started = False
         self.done = False
         self.exit_code = None
-        self._offsets = [self._duration(j * c.control_period_ns)
-                         for j in range(c.preview_points)]
+        self._cdr = JointTrajectoryEncoder(
+            JOINT_NAMES, [j * c.control_period_ns for j in range(c.preview_points)])
         self._start_timer = self.create_timer(0.005, self._try_start)
         self._waiting_since = time.monotonic()
-
-    @staticmethod
-    def _duration(t_ns: int) -> Duration:
-        d = Duration()
-        d.sec, d.nanosec = divmod(t_ns, 1_000_000_000)
-        return d
 
     def _try_start(self):
         if not self._gate.check():
@@ -63,8 +57,12 @@ class ReferenceNode(Node):
         self.started = True
         self._publish_ahead()
 
-    def _on_clock(self, msg: Clock):
-        self.clock_ns = stamp_to_ns(msg.clock)
+    def _on_clock(self, data: bytes):
+        try:
+            self.clock_ns = wire.clock(data)
+        except wire.MalformedMessage as exc:
+            self.get_logger().warn(f"dropped /clock: {exc}", throttle_duration_sec=1.0)
+            return
         if self.started:
             self._publish_ahead()
 
@@ -76,22 +74,11 @@ class ReferenceNode(Node):
             self._pub.publish(self.chunk(self.next_step))
             self.next_step += c.preview_points
 
-    def chunk(self, first_step: int) -> JointTrajectory:
-        """A message with the samples of steps first_step .. first_step + preview_points − 1."""
-        msg = JointTrajectory()
-        msg.joint_names = list(JOINT_NAMES)
-        set_stamp(msg.header.stamp, first_step * self.config.control_period_ns)
-        points = []
-        for j, offset in enumerate(self._offsets):
-            y, yd, ydd = self.trajectory.at_step(first_step + j)
-            point = JointTrajectoryPoint()
-            point.positions = list(y)
-            point.velocities = list(yd)
-            point.accelerations = list(ydd)
-            point.time_from_start = offset
-            points.append(point)
-        msg.points = points
-        return msg
+    def chunk(self, first_step: int) -> bytes:
+        """CDR of the message with the samples of steps first_step .. + preview_points − 1."""
+        at = self.trajectory.at_step
+        return self._cdr.encode(first_step * self.config.control_period_ns,
+                                [at(first_step + j) for j in range(self._cdr.points)])
 
 
 def main(args=None):

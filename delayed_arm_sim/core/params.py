@@ -156,7 +156,10 @@ def parameter_tree(overrides: dict | None = None) -> dict:
                 for owner in owners:
                     _merge(tree[owner], {key: value}, f"{section}.")
         else:
-            _merge(tree[name], params, f"{name}.")
+            own = {k: v for k, v in params.items() if k not in tree[SHARED]}
+            # a shared key in a node's own section overrides /** for that node
+            tree[name].update({k: v for k, v in params.items() if k in tree[SHARED]})
+            _merge(tree[name], own, f"{name}.")
     return tree
 
 
@@ -412,4 +415,8 @@ def experiment_configs(tree: dict):
             out.append(CONFIGS[node](node_parameters(tree, node)))
         except ParameterError as exc:
             raise ParameterError(f"{node}.{exc}") from None
+    periods = {c.control_period_ns for c in out}
+    if len(periods) > 1:
+        raise ParameterError("control_period: plant, reference and controller must share "
+                             "one value (set it under /**)")
     return tuple(out)

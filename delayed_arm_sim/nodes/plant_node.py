@@ -18,6 +18,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
+from delayed_arm_sim.ros import wire
+from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointStateReader
 from delayed_arm_sim.ros.gate import SubscriberGate
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
@@ -25,8 +27,6 @@ from delayed_arm_sim.ros.interfaces import (
     JOINT_NAMES,
     JOINT_STATES,
     loop_qos,
-    set_stamp,
-    stamp_to_ns,
 )
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
@@ -44,7 +44,7 @@ class PlantNode(Node):
         qos = loop_qos()
         self._clock_pub = self.create_publisher(Clock, CLOCK, qos)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, qos)
-        self.create_subscription(JointState, EFFORT_COMMAND, self._on_command, qos)
+        self.create_subscription(JointState, EFFORT_COMMAND, self._on_command, qos, raw=True)
         self._gate = SubscriberGate([(self._state_pub, 1 + c.expected_recorders),
                                      (self._clock_pub, c.expected_recorders)])
         self._clock_every = c.clock_period_ns // c.control_period_ns
@@ -52,13 +52,14 @@ class PlantNode(Node):
         self.dropped = Counter()            # reason -> count of commands dropped
         self.done = False
         self.exit_code = None
+        self.error = None
         self._u = (0.0, 0.0)                # latest command (free-running)
         self._awaiting = False
         self._sent_at = 0.0
         self._warned_at = 0.0
-        self._clock_msg = Clock()
-        self._state_msg = JointState()
-        self._state_msg.name = list(JOINT_NAMES)
+        self._clock_cdr = ClockEncoder()
+        self._state_cdr = JointStateEncoder(JOINT_NAMES)
+        self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False)
         self._start_timer = self.create_timer(0.005, self._try_start)
         self._waiting_since = time.monotonic()
         self.get_logger().info(
@@ -88,6 +89,7 @@ class PlantNode(Node):
     def _finish(self, code: int, error: str | None = None):
         if error:
             self.get_logger().error(error)
+        self.error = error
         self.done = True
         self.exit_code = code
         self._awaiting = False
@@ -98,17 +100,11 @@ class PlantNode(Node):
         sim = self.sim
         t_ns = sim.t_ns
         if sim.k % self._clock_every == 0:
-            set_stamp(self._clock_msg.clock, t_ns)
-            self._clock_pub.publish(self._clock_msg)
-        msg = self._state_msg
-        set_stamp(msg.header.stamp, t_ns)
+            self._clock_pub.publish(self._clock_cdr.encode(t_ns))
         q1, q2, v1, v2 = sim.state
-        msg.position = [q1, q2]
-        msg.velocity = [v1, v2]
-        msg.effort = list(sim.effort)
         self._sent_at = time.monotonic()
         self._awaiting = True
-        self._state_pub.publish(msg)
+        self._state_pub.publish(self._state_cdr.encode(t_ns, (q1, q2), (v1, v2), sim.effort))
 
     def _advance(self, u1: float, u2: float):
         try:
@@ -134,20 +130,22 @@ class PlantNode(Node):
             f"dropped /effort_command ({reason}); {self.dropped[reason]} so far",
             throttle_duration_sec=1.0)
 
-    def _on_command(self, msg: JointState):
-        effort = msg.effort
+    def _on_command(self, data: bytes):
+        try:
+            stamp, names, _, _, effort = wire.joint_state(self._command_cdr, data)
+        except wire.MalformedMessage as exc:
+            return self._drop(str(exc))
         if len(effort) != 2:
             return self._drop(f"{len(effort)} efforts, expected 2")
-        order = _ORDERS.get(tuple(msg.name))
+        order = _ORDERS.get(names)
         if order is None:
-            return self._drop(f"unknown joint names {list(msg.name)}")
+            return self._drop(f"unknown joint names {list(names)}")
         u1, u2 = effort[order[0]], effort[order[1]]
         if not (math.isfinite(u1) and math.isfinite(u2)):
             return self._drop("non-finite effort")
         if not self.config.lockstep:
             self._u = (u1, u2)
             return
-        stamp = stamp_to_ns(msg.header.stamp)
         if not self._awaiting or stamp != self.sim.t_ns:
             return self._drop(f"stamp {stamp} ns, awaiting {self.sim.t_ns} ns")
         self._awaiting = False

@@ -26,7 +26,7 @@ LOOP_TOPICS = {
     JOINT_STATES: "sensor_msgs/msg/JointState",
     REFERENCE: "trajectory_msgs/msg/JointTrajectory",
     EFFORT_COMMAND: "sensor_msgs/msg/JointState",
-    DIAGNOSTICS: "std_msgs/msg/Float64MultiArray",
+    DIAGNOSTICS: "sensor_msgs/msg/JointState",     # name: signal labels, position: values
 }
 
 #: Depth of every loop queue.  Lockstep keeps at most one sample in flight,

@@ -7,7 +7,6 @@ finished by setting ``done`` and ``exit_code``.
 
 from __future__ import annotations
 
-import signal
 import sys
 
 import rclpy
@@ -17,13 +16,8 @@ from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.executor import make_executor, spin_until
 
 
-def _sigterm_as_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def run_node(node_class, args=None) -> int:
     rclpy.init(args=args)
-    signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
     node = None
     code = 0
     try:

@@ -1,0 +1,107 @@
+"""``delayed-arm``: run, report, play and bench the delayed-arm experiment.
+
+    delayed-arm run [--config FILE] [--duration S] [--out DIR] [--processes | --headless]
+    delayed-arm report BAG [--out DIR]
+    delayed-arm play BAG [--rate R] [--topics T ...] [--loop]
+    delayed-arm bench [--repeat N] [--duration S]
+
+Subcommands import their modules only when chosen, so ``--help`` is quick.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
+    if not 0 < value < float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
+    return value
+
+
+def _add_run(sub):
+    p = sub.add_parser("run", help="run the lockstep experiment, record it, report it")
+    p.add_argument("--config", type=Path, metavar="FILE",
+                   help="ROS 2 parameter YAML (missing keys take the paper's values)")
+    p.add_argument("--duration", type=_positive_float, default=20.0, metavar="SECONDS",
+                   help="simulated seconds (default 20)")
+    p.add_argument("--out", type=Path, default=Path("runs/latest"), metavar="DIR",
+                   help="output directory: the bag, metrics.json, figures (default runs/latest)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--processes", action="store_true",
+                      help="each node in its own OS process, as `ros2 run` starts them")
+    mode.add_argument("--headless", action="store_true",
+                      help="the cores in one Python loop without ROS messaging")
+    p.add_argument("--force", action="store_true", help="replace a run already in DIR")
+    p.add_argument("--open-network", action="store_true",
+                   help="let DDS discovery leave this host (default: localhost only)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run)
+
+
+def _run(args) -> int:
+    from delayed_arm_sim.experiment.run import RunOptions, run
+    return run(RunOptions(config=args.config, duration=args.duration, out=args.out,
+                          processes=args.processes, headless=args.headless, force=args.force,
+                          open_network=args.open_network,
+                          progress=False if args.no_progress else None))
+
+
+def _add_report(sub):
+    from delayed_arm_sim.experiment import report
+    p = sub.add_parser("report", help="metrics.json and figures from a bag alone")
+    report.add_arguments(p)
+    p.set_defaults(func=report.main_from_args)
+
+
+def _add_play(sub):
+    from delayed_arm_sim.experiment import play
+    p = sub.add_parser("play", help="republish a bag with its timing and /clock")
+    play.add_arguments(p)
+    p.set_defaults(func=play.main_from_args)
+
+
+def _add_bench(sub):
+    p = sub.add_parser("bench", help="measure the loop's speed; prints one JSON object")
+    p.add_argument("--repeat", type=int, default=3, help="runs per figure (median reported)")
+    p.add_argument("--duration", type=_positive_float, default=2.0,
+                   help="simulated seconds per lockstep run (default 2)")
+    p.add_argument("--quick", action="store_true", help="fewer, shorter measurements")
+    p.set_defaults(func=_bench)
+
+
+def _bench(args) -> int:
+    from delayed_arm_sim.experiment.bench import main_from_args
+    return main_from_args(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="delayed-arm",
+        description="Adaptive NN tracking control of a two-link arm with time-varying "
+                    "delays, as a ROS 2 node graph.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_run(sub)
+    _add_report(sub)
+    _add_play(sub)
+    _add_bench(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("delayed-arm: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

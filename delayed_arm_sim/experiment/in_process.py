@@ -1,0 +1,73 @@
+"""The run with every node in this process, on one executor, over real DDS."""
+
+from __future__ import annotations
+
+import os
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException
+
+from adaptive_nn_controller.controller_node import ControllerNode
+from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.experiment.run import LoopOutcome, Progress, RunError
+from delayed_arm_sim.nodes.plant_node import PlantNode
+from delayed_arm_sim.nodes.recorder_node import Recorder
+from delayed_arm_sim.ros.executor import make_executor, spin_until
+from delayed_arm_sim.ros.interfaces import DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
+from reference_gen.reference_node import ReferenceNode
+
+#: Wall seconds the recorder may take to catch up once the plant has finished.
+DRAIN_TIMEOUT = 30.0
+
+
+def recorded_all(recorder, steps: int) -> bool:
+    counts = recorder.counts()
+    return all(counts.get(topic, 0) >= steps
+               for topic in (JOINT_STATES, EFFORT_COMMAND, DIAGNOSTICS))
+
+
+def run_in_process(tree, out, params_path, env, progress) -> LoopOutcome:
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+    if "ROS_STATIC_PEERS" not in env:
+        os.environ.pop("ROS_STATIC_PEERS", None)
+    context = Context()
+    rclpy.init(args=["--ros-args", "--params-file", str(params_path)], context=context,
+               domain_id=int(env["ROS_DOMAIN_ID"]))
+    nodes = []
+    bar = Progress(progress, tree["plant"]["duration"])
+    try:
+        try:
+            recorder = Recorder(output=str(out), config_text=params_path.read_text(),
+                                context=context)
+        except ValueError as exc:
+            raise RunError(str(exc)) from None
+        nodes.append(recorder)
+        nodes += [ControllerNode(context=context), ReferenceNode(context=context)]
+        plant = PlantNode(context=context)
+        nodes.append(plant)
+        executor = make_executor(nodes, context=context)
+        period_s = plant.config.control_period_ns / NS_PER_S
+
+        def finished():
+            bar.update(plant.sim.k * period_s)
+            return plant.done or recorder.done
+
+        try:
+            spin_until(executor, finished)
+            if plant.exit_code == 0:
+                spin_until(executor, lambda: recorder.done or recorded_all(recorder, plant.sim.k),
+                           timeout_sec=DRAIN_TIMEOUT)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            return LoopOutcome(plant.sim.k, 130, "interrupted; the bag holds what was recorded")
+        finally:
+            recorder.close()
+            executor.shutdown()
+        if recorder.failure:
+            return LoopOutcome(plant.sim.k, 1, recorder.failure)
+        return LoopOutcome(plant.sim.k, plant.exit_code or 0, plant.error)
+    finally:
+        bar.close()
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)

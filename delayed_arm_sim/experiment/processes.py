@@ -1,0 +1,201 @@
+"""The run with each node in its own OS process (``delayed-arm run --processes``).
+
+The children are the executables ``ros2 run delayed_arm_sim NAME`` starts,
+found through the ament index, each given the run's parameter file.  They
+start in a session of their own, so a Ctrl-C at the terminal reaches only this
+process, which then stops them in order: the loop first, the recorder last,
+so the bag is always finalised.  The recorder stops by itself once it holds
+every step (``stop_after_steps``).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from delayed_arm_sim.experiment.run import (
+    LoopOutcome,
+    Progress,
+    RunError,
+    environment_for_children,
+    planned_steps,
+)
+
+PACKAGE = "delayed_arm_sim"
+#: Wall seconds the recorder may take to catch up once the plant has finished.
+DRAIN_TIMEOUT = 30.0
+#: Wall seconds a child gets to end after SIGINT before it is killed.
+STOP_TIMEOUT = 10.0
+
+
+def find_executable(name: str, env: dict) -> str:
+    """``ros2 run``'s lookup: <prefix of the package>/lib/<package>/<name>."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+    saved = os.environ.get("AMENT_PREFIX_PATH")
+    os.environ["AMENT_PREFIX_PATH"] = env["AMENT_PREFIX_PATH"]
+    try:
+        prefix = get_package_prefix(PACKAGE)
+    except PackageNotFoundError:
+        raise RunError(f"package {PACKAGE} not found in the ament index "
+                       f"(AMENT_PREFIX_PATH={env['AMENT_PREFIX_PATH']}); "
+                       f"install it with 'make install' or colcon") from None
+    finally:
+        if saved is None:
+            os.environ.pop("AMENT_PREFIX_PATH", None)
+        else:
+            os.environ["AMENT_PREFIX_PATH"] = saved
+    path = Path(prefix) / "lib" / PACKAGE / name
+    if not os.access(path, os.X_OK):
+        raise RunError(f"{path}: not an executable (is {PACKAGE} installed completely?)")
+    return str(path)
+
+
+class Child:
+    """One node process with its log file."""
+
+    def __init__(self, name: str, argv: list, env: dict, log_dir: Path):
+        self.name = name
+        self.log_path = log_dir / f"{name}.log"
+        self._log = open(self.log_path, "wb")
+        self.proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
+                                     stdout=self._log, stderr=subprocess.STDOUT,
+                                     start_new_session=True)
+
+    def poll(self):
+        return self.proc.poll()
+
+    def stop(self, timeout: float = STOP_TIMEOUT) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+    def last_error(self) -> str:
+        """The last error line it logged (or its last line)."""
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        for line in reversed(lines):
+            if "ERROR" in line or "error" in line:
+                return line.split("]: ", 1)[-1].strip()
+        return lines[-1].strip() if lines else ""
+
+
+def run_processes(tree, out, params_path, env, progress) -> LoopOutcome:
+    env = environment_for_children(env)
+    steps = planned_steps(tree)
+    ros_args = ["--ros-args", "--params-file", str(params_path)]
+    executables = {name: find_executable(name, env)
+                   for name in ("recorder", "controller", "reference", "plant")}
+    stop_requested = []
+
+    def request_stop(signum, frame):
+        stop_requested.append(signum)
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    children: dict[str, Child] = {}
+    bar = Progress(progress, tree["plant"]["duration"])
+    clock = _ClockWatch(env) if progress else None
+    with tempfile.TemporaryDirectory(prefix="delayed_arm_logs-") as logs:
+        try:
+            recorder_args = ["-p", f"output:={out}", "-p", f"config_file:={params_path}",
+                             "-p", f"stop_after_steps:={steps}"]
+            for name in ("recorder", "controller", "reference", "plant"):
+                argv = [executables[name], *ros_args,
+                        *(recorder_args if name == "recorder" else [])]
+                children[name] = Child(name, argv, env, Path(logs))
+            return _supervise(children, stop_requested, bar, clock)
+        finally:
+            for name in ("plant", "controller", "reference"):
+                if name in children:
+                    children[name].stop()
+            if "recorder" in children:
+                children["recorder"].stop()
+            if clock is not None:
+                clock.close()
+            bar.close()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+
+def _supervise(children, stop_requested, bar, clock) -> LoopOutcome:
+    plant, recorder = children["plant"], children["recorder"]
+    drain_deadline = None
+    while True:
+        if stop_requested:
+            return LoopOutcome(0, 130, "interrupted; the bag holds what was recorded")
+        if clock is not None:
+            bar.update(clock.spin())
+        else:
+            time.sleep(0.05)
+        code = plant.poll()
+        for name, child in children.items():
+            other = child.poll()
+            if name not in ("plant", "recorder") and other is not None:
+                return LoopOutcome(0, 1, f"{name} exited with status {other}: "
+                                         f"{child.last_error()}")
+        rec = recorder.poll()
+        if code is None:
+            if rec is not None:
+                return LoopOutcome(0, 1, f"recorder exited with status {rec}: "
+                                         f"{recorder.last_error()}")
+            continue
+        if code != 0:
+            return LoopOutcome(0, 1, plant.last_error() or f"plant exited with status {code}")
+        # the plant finished: let the recorder take the last messages and stop
+        if rec is not None:
+            if rec != 0:
+                return LoopOutcome(0, 1, f"recorder exited with status {rec}: "
+                                         f"{recorder.last_error()}")
+            return LoopOutcome(0, 0, None)
+        drain_deadline = drain_deadline or time.monotonic() + DRAIN_TIMEOUT
+        if time.monotonic() > drain_deadline:
+            return LoopOutcome(0, 1, f"recorder did not receive every step within "
+                                     f"{DRAIN_TIMEOUT} s after the plant finished")
+
+
+class _ClockWatch:
+    """Follows /clock for the progress bar (a node of this process, on the run's domain)."""
+
+    def __init__(self, env):
+        import rclpy
+        from rclpy.context import Context
+        from rosgraph_msgs.msg import Clock
+
+        from delayed_arm_sim.ros import wire
+        from delayed_arm_sim.ros.executor import make_executor
+        from delayed_arm_sim.ros.interfaces import CLOCK, loop_qos
+
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]),
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("run_progress", context=self.context)
+        self.sim_s = 0.0
+
+        def on_clock(data):
+            self.sim_s = wire.clock(data) / 1e9
+
+        self.node.create_subscription(Clock, CLOCK, on_clock, loop_qos(10), raw=True)
+        self.executor = make_executor([self.node], context=self.context)
+
+    def spin(self) -> float:
+        from rclpy.task import Future
+        self.executor.spin_until_future_complete(Future(), timeout_sec=0.05)
+        return self.sim_s
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)

@@ -1,0 +1,189 @@
+"""``delayed-arm run``: the lockstep experiment, recorded, reported.
+
+Three ways to drive the same nodes and cores:
+
+- in-process (default): plant, reference, controller and recorder nodes in
+  one process on one executor, over real DDS;
+- ``--processes``: each node its own OS process, started through the same
+  executables ``ros2 run`` finds in the ament index, with its own parameters;
+- ``--headless``: the cores stepped in one Python loop with no messaging
+  (``headless.py``), writing the same bag.
+
+Each run claims a ROS domain id of its own and keeps discovery on this host
+unless ``--open-network``.  The output directory is the rosbag2 bag, with the
+parameters, metrics and figures beside it; metrics and figures are made by
+``report`` from the bag alone, so ``delayed-arm report DIR`` reproduces them.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from delayed_arm_sim.core.params import (
+    SHARED,
+    ParameterError,
+    experiment_configs,
+    load_parameter_file,
+    parameter_tree,
+)
+from delayed_arm_sim.experiment.layout import (
+    PARAMS_FILE,
+    OutputError,
+    install_file,
+    parameter_file_text,
+    prepare_output,
+)
+from delayed_arm_sim.ros.isolation import claim_domain_id, ros_environment
+
+
+@dataclass
+class RunOptions:
+    config: Path | None = None
+    duration: float = 20.0
+    out: Path = Path("runs/latest")
+    processes: bool = False
+    headless: bool = False
+    force: bool = False
+    open_network: bool = False
+    progress: bool | None = None       # None: when stderr is a terminal
+    report: bool = True
+
+
+@dataclass
+class LoopOutcome:
+    steps: int
+    exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
+    error: str | None = None
+
+
+class RunError(RuntimeError):
+    """A run that could not be carried out; its text is one line."""
+
+
+def experiment_tree(options: RunOptions) -> dict:
+    """The parameter tree of a run: the file's values over the paper's, plus the run's."""
+    tree = load_parameter_file(options.config) if options.config else parameter_tree()
+    if not options.duration > 0:
+        raise ParameterError(f"--duration: must be positive, got {options.duration}")
+    tree["plant"]["duration"] = float(options.duration)
+    tree["plant"]["lockstep"] = True
+    tree[SHARED]["expected_recorders"] = 1
+    experiment_configs(tree)           # every value checked before anything starts
+    return tree
+
+
+def run(options: RunOptions) -> int:
+    """Carry out a run; returns the exit status (0 success)."""
+    try:
+        tree = experiment_tree(options)
+        prepare_output(options.out, options.force)
+    except (ParameterError, OutputError) as exc:
+        print(f"delayed-arm run: {exc}", file=sys.stderr)
+        return 2
+    progress = sys.stderr.isatty() if options.progress is None else options.progress
+    with tempfile.TemporaryDirectory(prefix="delayed_arm_run-") as tmp:
+        params_path = Path(tmp) / PARAMS_FILE
+        params_path.write_text(parameter_file_text(tree))
+        try:
+            outcome = _drive(options, tree, params_path, progress)
+        except RunError as exc:
+            print(f"delayed-arm run: {exc}", file=sys.stderr)
+            return 1
+        if options.out.is_dir():
+            install_file(params_path, options.out / PARAMS_FILE)
+    if outcome.error:
+        print(f"delayed-arm run: {outcome.error}", file=sys.stderr)
+    if not options.report or not (options.out / "metadata.yaml").exists():
+        return outcome.exit_code or (1 if outcome.error else 0)
+    from delayed_arm_sim.experiment.report import report
+    try:
+        metrics = report(options.out)
+    except (ValueError, OSError) as exc:
+        print(f"delayed-arm run: report: {exc}", file=sys.stderr)
+        return outcome.exit_code or 1
+    print(summary_table(metrics, options.out))
+    return outcome.exit_code
+
+
+def _drive(options, tree, params_path, progress) -> LoopOutcome:
+    if options.headless:
+        from delayed_arm_sim.experiment.headless import run_headless
+        return run_headless(tree, options.out, params_path, progress)
+    with claim_domain_id() as claim:
+        env = ros_environment(claim.domain_id, options.open_network)
+        if options.processes:
+            from delayed_arm_sim.experiment.processes import run_processes
+            return run_processes(tree, options.out, params_path, env, progress)
+        from delayed_arm_sim.experiment.in_process import run_in_process
+        return run_in_process(tree, options.out, params_path, env, progress)
+
+
+def planned_steps(tree) -> int:
+    """Control periods in the run: duration / T_s."""
+    plant = experiment_configs(tree)[0]
+    return round(plant.duration * 1e9 / plant.control_period_ns)
+
+
+def summary_table(metrics: dict, out: Path) -> str:
+    rows = [
+        ("steps", metrics.get("steps"), ""),
+        ("simulated time", metrics.get("sim_duration"), "s"),
+        ("wall time", metrics.get("wall_time"), "s"),
+        ("real-time factor", metrics.get("real_time_factor"), ""),
+        ("rms tracking error (2nd half)", metrics.get("rms_tracking_error"), "rad"),
+        ("max tracking error (2nd half)", metrics.get("max_tracking_error"), "rad"),
+        ("max |u|", metrics.get("max_abs_effort"), "N m"),
+        ("max |u| after 1 s", metrics.get("max_abs_effort_after_1s"), "N m"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    lines = [f"run in {out}"]
+    for name, value, unit in rows:
+        if isinstance(value, float):
+            text = f"{value:.4g}"
+        else:
+            text = "-" if value is None else str(value)
+        lines.append(f"  {name:<{width}}  {text} {unit}".rstrip())
+    return "\n".join(lines)
+
+
+class Progress:
+    """A tqdm bar over simulated time with the real-time factor; silent when off."""
+
+    def __init__(self, enabled: bool, total_s: float):
+        self._bar = None
+        self._t0 = time.monotonic()
+        self._last = 0.0
+        if enabled:
+            from tqdm import tqdm
+            self._bar = tqdm(total=round(total_s, 6), unit="sim s", file=sys.stderr,
+                             bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s "
+                                        "[{elapsed}<{remaining}{postfix}]")
+
+    def update(self, sim_s: float):
+        if self._bar is None:
+            return
+        self._bar.update(sim_s - self._last)
+        self._last = sim_s
+        wall = time.monotonic() - self._t0
+        if wall > 0:
+            self._bar.set_postfix_str(f"RTF {sim_s / wall:.2f}", refresh=False)
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+
+
+def environment_for_children(env: dict) -> dict:
+    """The children's environment: AMENT_PREFIX_PATH covers this interpreter's
+    prefix (the venv, for a pip install) so the ament index finds the package."""
+    env = dict(env)
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if sys.prefix not in prefixes:
+        prefixes.append(sys.prefix)
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes)
+    return env
