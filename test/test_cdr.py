@@ -1,0 +1,115 @@
+"""The hand-made CDR layouts against rclpy's own (Fast CDR) serializer.
+
+Byte equality is not the test: Fast CDR leaves alignment padding as it finds
+it in memory and may append trailing padding.  The test is that each side
+reads what the other wrote: rclpy deserializes our bytes to the intended
+message, and our readers take rclpy's bytes to the intended values.
+"""
+
+import math
+
+import pytest
+from builtin_interfaces.msg import Duration
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from delayed_arm_sim.ros import cdr, wire
+
+NAMES = ("joint1", "joint2")
+LABELS = tuple(f"signal_{i}.joint{1 + i % 2}" for i in range(17))   # odd lengths: padding
+
+
+def joint_state(names, stamp=(12, 345), position=(), velocity=(), effort=()):
+    m = JointState()
+    m.header.stamp.sec, m.header.stamp.nanosec = stamp
+    m.name = list(names)
+    m.position, m.velocity, m.effort = list(position), list(velocity), list(effort)
+    return m
+
+
+@pytest.mark.parametrize("names, present", [
+    (NAMES, (True, True, True)),          # /joint_states
+    (NAMES, (False, False, True)),        # /effort_command
+    (LABELS, (True, False, False)),       # /controller/diagnostics
+    ((), (True, True, True)),
+])
+def test_joint_state_encoder_is_read_by_rclpy(names, present):
+    n = len(names)
+    values = [tuple(0.25 * i - j for i in range(n)) if has else () for j, has in
+              enumerate(present)]
+    ours = cdr.JointStateEncoder(names, *present).encode(
+        12 * 10**9 + 345, *(v if has else None for v, has in zip(values, present)))
+    assert deserialize_message(ours, JointState) == joint_state(names, (12, 345), *values)
+
+
+@pytest.mark.parametrize("names, present", [
+    (NAMES, (True, True, True)), (NAMES, (False, False, True)), (LABELS, (True, False, False))])
+def test_readers_take_rclpy_bytes(names, present):
+    n = len(names)
+    values = [tuple(1.5 * i + j + 0.125 for i in range(n)) if has else ()
+              for j, has in enumerate(present)]
+    data = serialize_message(joint_state(names, (7, 999_999_999), *values))
+    expected = (7 * 10**9 + 999_999_999, tuple(names), *values)
+    assert cdr.read_joint_state(data) == expected
+    assert cdr.JointStateReader(names, *present).read(data) == expected
+
+
+def test_fast_reader_falls_back_for_other_layouts():
+    reader = cdr.JointStateReader(NAMES)                       # expects 2+2+2 values
+    swapped = serialize_message(joint_state(("joint2", "joint1"), position=(1.0, 2.0)))
+    assert reader.read(swapped) == (12 * 10**9 + 345, ("joint2", "joint1"), (1.0, 2.0), (), ())
+    longer = serialize_message(joint_state(NAMES, position=(1.0, 2.0, 3.0),
+                                           velocity=(0.0, 0.0), effort=(0.0, 0.0)))
+    assert reader.read(longer)[2] == (1.0, 2.0, 3.0)
+
+
+def test_non_finite_values_survive():
+    data = cdr.JointStateEncoder(NAMES, False, False, True).encode(0, effort=(math.nan, -math.inf))
+    m = deserialize_message(data, JointState)
+    assert math.isnan(m.effort[0]) and m.effort[1] == -math.inf
+
+
+def test_clock_both_ways():
+    c = Clock()
+    c.clock.sec, c.clock.nanosec = 3, 7
+    assert deserialize_message(cdr.ClockEncoder().encode(3 * 10**9 + 7), Clock) == c
+    assert cdr.read_clock(serialize_message(c)) == 3 * 10**9 + 7
+
+
+def test_joint_trajectory_both_ways():
+    offsets = [j * 200_000 for j in range(5)] + [1_500_000_000]   # one offset past a second
+    samples = [((0.1 * j, -0.2), (0.3, 0.4 * j), (0.5, -0.6 * j)) for j in range(6)]
+    m = JointTrajectory()
+    m.header.stamp.sec = 1
+    m.joint_names = list(NAMES)
+    for (y, yd, ydd), offset in zip(samples, offsets):
+        p = JointTrajectoryPoint(positions=list(y), velocities=list(yd), accelerations=list(ydd))
+        p.time_from_start = Duration(sec=offset // 10**9, nanosec=offset % 10**9)
+        m.points.append(p)
+    ours = cdr.JointTrajectoryEncoder(NAMES, offsets).encode(10**9, samples)
+    assert deserialize_message(ours, JointTrajectory) == m
+    t, names, points = cdr.read_joint_trajectory(serialize_message(m))
+    assert (t, names) == (10**9, NAMES)
+    assert points == [(o, y, yd) for (y, yd, _), o in zip(samples, offsets)]
+
+
+def test_big_endian_buffer_is_read():
+    # CDR_BE by hand: offsets from the end of the 4-byte encapsulation header
+    be = lambda v: v.to_bytes(4, "big")                               # noqa: E731
+    data = (b"\x00\x00\x00\x00"
+            + be(5) + be(6)                       # 0: stamp sec, nanosec
+            + be(1) + b"\x00" + b"\x00" * 3       # 8: frame_id "" (length 1), pad to 16
+            + be(0)                               # 16: no names
+            + be(1) + bytes.fromhex("4004000000000000")   # 20: position [2.5] at 24
+            + be(0) + be(0))                      # 32, 36: no velocity, no effort
+    assert cdr.read_joint_state(data) == (5 * 10**9 + 6, (), (2.5,), (), ())
+
+
+def test_malformed_and_foreign_buffers():
+    reader = cdr.JointStateReader(NAMES)
+    with pytest.raises(wire.MalformedMessage):
+        wire.joint_state(reader, b"\x00\x01\x00\x00\x01")
+    # XCDR2 encapsulation (0x0007... not plain CDR): handed to rclpy, which rejects junk
+    assert cdr.read_joint_state(b"\x00\x07\x00\x00" + b"\x00" * 8) is None
