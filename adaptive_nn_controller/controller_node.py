@@ -113,6 +113,10 @@ class ControllerNode(Node):
         newest = self.pending[-1][0] if self.pending else self.last_stamp
         if newest is not None and stamp <= newest:
             return self._drop(f"stamp {stamp} ns not after {newest} ns")
+        if not self.pending and self._gate.is_open:
+            ref = self.reference.pop(stamp, None)
+            if ref is not None:               # the lockstep case: answer at once
+                return self._control(stamp, q, qdot, ref)
         self.pending.append((stamp, q, qdot))
         self._drain()
 

@@ -128,6 +128,8 @@ class AdaptiveNNController:
         self.k1, self.k2, self.k3 = c.k1, c.k2, c.k3
         self.eta, self.rho, self.sigma = c.eta, c.rho, c.sigma
         self.beta_gamma = (c.beta * c.gamma[0], c.beta * c.gamma[1])  # β Γ_i = β γ_i I
+        self._beta_gamma_sigma = np.array([[self.beta_gamma[0] * c.sigma[0]],
+                                           [self.beta_gamma[1] * c.sigma[1]]])
         self.tolerance = c.singularity_tolerance
         self.filter = CommandFilter(c.filter_a, c.filter_omega, c.filter_c)
         self.network = (RBFNetwork(c.nn_nodes, c.nn_center_min, c.nn_center_max, c.nn_width)
@@ -152,12 +154,16 @@ class AdaptiveNNController:
         self.r1 = (self.r1[0] + dt * r1_dot[0], self.r1[1] + dt * r1_dot[1])
         self.r2 = (self.r2[0] + dt * r2_dot[0], self.r2[1] + dt * r2_dot[1])
         if S is not None and Y:
-            self.W += self.adaptation_rate(Y, z2_tilde, S) * dt
+            rate = self.adaptation_rate(Y, z2_tilde, S)
+            rate *= dt
+            self.W += rate
 
     def adaptation_rate(self, Y, z2_tilde, S):
         """dŴ_i/dt = Y β Γ_i (z̃2i S(Z) − σ_i Ŵ_i), eq. (32)/(75); rows i = 1, 2."""
-        W, bg, sigma = self.W, self.beta_gamma, self.sigma
-        return np.stack([Y * bg[i] * (z2_tilde[i] * S - sigma[i] * W[i]) for i in (0, 1)])
+        bg = self.beta_gamma
+        rate = np.outer((Y * bg[0] * z2_tilde[0], Y * bg[1] * z2_tilde[1]), S)
+        rate -= (Y * self._beta_gamma_sigma) * self.W
+        return rate
 
     def step(self, t: float, q, qdot, y_r, y_r_dot):
         """u(t_k) and the diagnostics (DIAGNOSTIC_LABELS) for the sample at t_k."""
