@@ -1,0 +1,1 @@
+"""Running, recording, replaying, reporting and benchmarking the experiment."""

@@ -1,0 +1,162 @@
+"""The numbers of a run, from its ``Recording``: what ``metrics.json`` holds.
+
+Definitions (INTERFACES.md names the keys):
+
+- tracking error e_k = ‖q(t_k) − y_r(t_k)‖ (Euclidean over both joints, rad)
+  at the joint-state samples of the second half of the run, t_k ≥ t_end / 2
+  with t_end the last joint-state stamp; y_r(t_k) is the reference point
+  recorded for exactly t_k (a sample without one is left out and counted in
+  ``reference_missing``).  ``rms_tracking_error`` = sqrt(mean e_k²),
+  ``max_tracking_error`` = max e_k.
+- ``max_abs_effort``: max |u_i| over both joints and every /effort_command;
+  ``max_abs_effort_after_1s`` the same over commands stamped t ≥ 1 s (N·m).
+- ``steps``: the number of /effort_command messages (one per lockstep step).
+- ``sim_duration``: the simulated time the recorded commands were held,
+  last command stamp + T_s − first command stamp (s); with every command
+  recorded this is steps × T_s (20 s for the default run).  T_s is the most
+  common spacing of the joint-state stamps (``control_period``).
+- ``wall_time`` (s, from the bag's 'delayed_arm_sim/run' metadata) and
+  ``real_time_factor`` = sim_duration / wall_time; both None when the bag has
+  no wall time.
+
+A number that is not finite (a diverged run) is written as null.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.ros.interfaces import JOINT_NAMES
+
+#: Commands stamped at or after this count for ``max_abs_effort_after_1s``.
+AFTER_NS = 1 * NS_PER_S
+
+
+def tracking_error(recording) -> np.ndarray:
+    """e_k = ‖q(t_k) − y_r(t_k)‖ at every joint-state sample (NaN without a reference)."""
+    return np.sqrt(np.sum((recording.q - recording.y_r) ** 2, axis=1))
+
+
+def second_half(recording) -> np.ndarray:
+    """Mask of the joint-state samples with t_k ≥ t_end / 2 (exact, in nanoseconds)."""
+    t_ns = recording.t_ns
+    if len(t_ns) == 0:
+        return np.zeros(0, dtype=bool)
+    return 2 * t_ns >= t_ns[-1]
+
+
+def _number(value):
+    """A JSON-safe float: None for NaN/inf or no value."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _rms(x: np.ndarray):
+    return _number(np.sqrt(np.mean(x ** 2))) if len(x) else None
+
+
+def _max(x: np.ndarray):
+    return _number(np.max(x)) if len(x) else None
+
+
+def _last_finite(x: np.ndarray):
+    finite = x[np.isfinite(x)]
+    return _number(finite[-1]) if len(finite) else None
+
+
+def compute_metrics(recording) -> dict:
+    """metrics.json's content for a ``Recording`` (plain Python numbers)."""
+    rec = recording
+    m: dict = {}
+    period_ns = rec.control_period_ns
+    m["control_period"] = None if period_ns is None else period_ns / NS_PER_S
+
+    # -- steps and time
+    steps = int(len(rec.t_u_ns))
+    m["steps"] = steps
+    if steps:
+        span_ns = int(rec.t_u_ns[-1] - rec.t_u_ns[0]) + (period_ns or 0)
+        m["sim_duration"] = span_ns / NS_PER_S
+    else:
+        m["sim_duration"] = 0.0
+    m["joint_state_samples"] = int(len(rec.t_ns))
+    m["t_start"] = float(rec.t[0]) if len(rec.t) else None
+    m["t_end"] = float(rec.t[-1]) if len(rec.t) else None
+    m["unmatched_joint_states"] = int(np.count_nonzero(~np.isin(rec.t_ns, rec.t_u_ns)))
+    m["unmatched_commands"] = int(np.count_nonzero(~np.isin(rec.t_u_ns, rec.t_ns)))
+    wall = rec.wall_time
+    m["wall_time"] = _number(wall)
+    m["real_time_factor"] = (_number(m["sim_duration"] / wall)
+                             if wall is not None and wall > 0 else None)
+
+    # -- tracking, second half of the run
+    window = second_half(rec)
+    has_ref = np.all(np.isfinite(rec.y_r), axis=1)
+    used = window & has_ref
+    e = tracking_error(rec)[used]
+    m["tracking_window_start"] = float(rec.t_ns[-1]) / 2 / NS_PER_S if len(rec.t_ns) else None
+    m["tracking_samples"] = int(np.count_nonzero(used))
+    m["reference_missing"] = int(np.count_nonzero(~has_ref))
+    m["rms_tracking_error"] = _rms(e)
+    m["max_tracking_error"] = _max(e)
+    per_joint = np.abs(rec.q - rec.y_r)[used]
+    for j, joint in enumerate(JOINT_NAMES):
+        m[f"rms_tracking_error_{joint}"] = _rms(per_joint[:, j])
+        m[f"max_tracking_error_{joint}"] = _max(per_joint[:, j])
+    m["final_tracking_error"] = _last_finite(tracking_error(rec)[has_ref])
+
+    # -- effort
+    u_abs = np.abs(rec.u)
+    after = rec.t_u_ns >= AFTER_NS
+    m["max_abs_effort"] = _max(u_abs.reshape(-1))
+    m["max_abs_effort_after_1s"] = _max(u_abs[after].reshape(-1))
+    for j, joint in enumerate(JOINT_NAMES):
+        m[f"max_abs_effort_{joint}"] = _max(u_abs[:, j])
+        m[f"max_abs_effort_after_1s_{joint}"] = _max(u_abs[after, j])
+
+    # -- boundedness of the states (Figure 2)
+    m["max_abs_position"] = _max(np.abs(rec.q).reshape(-1))
+    m["max_abs_velocity"] = _max(np.abs(rec.qdot).reshape(-1))
+
+    # -- NN weights, from the diagnostics when recorded
+    for label in ("W1_norm", "W2_norm"):
+        series = rec.diagnostics.get(label)
+        if series is not None:
+            m[f"final_{label}"] = _last_finite(series)
+            m[f"max_{label}"] = _max(series[np.isfinite(series)])
+    m["diagnostics_labels"] = sorted(rec.diagnostics)
+
+    m["topic_counts"] = {topic: int(n) for topic, n in sorted(rec.topic_counts.items())}
+    m["truncated"] = bool(getattr(rec, "truncated", False))
+    if m["truncated"]:
+        m["bag_note"] = getattr(rec, "note", None)
+    return m
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return _number(value)
+    return value
+
+
+def write_metrics(path, metrics: dict) -> Path:
+    """Write metrics as JSON (sorted keys, indent 2, non-finite numbers as null)."""
+    path = Path(path)
+    text = json.dumps(_jsonable(metrics), sort_keys=True, indent=2, allow_nan=False)
+    path.write_text(text + "\n", encoding="utf-8")
+    return path

@@ -1,0 +1,100 @@
+"""``delayed-arm report BAG``: metrics.json and the figures, from a bag alone.
+
+``report(bag_dir, out_dir)`` reads the bag, writes ``metrics.json`` and the
+four PNGs of ``figures`` into out_dir (default: the bag directory) and returns
+the metrics.  ``write_report(recording, out_dir)`` does the same for a
+``Recording`` already in memory.  ``add_arguments``/``main_from_args`` are the
+subcommand for ``delayed_arm_sim.cli``: a bag that is missing, truncated, not
+a bag, or lacks a needed topic gives one line on stderr and exit status 1.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from delayed_arm_sim.bag.reader import BagError
+from delayed_arm_sim.experiment.figures import write_figures
+from delayed_arm_sim.experiment.metrics import compute_metrics, write_metrics
+from delayed_arm_sim.experiment.series import SeriesError, load_recording
+
+METRICS_FILE = "metrics.json"
+PROG = "delayed-arm report"
+
+
+class ReportError(ValueError):
+    """The report cannot be made; the text is one line."""
+
+
+def default_out_dir(bag_dir) -> Path:
+    """The bag directory itself (or the directory of a bare .mcap file)."""
+    path = Path(bag_dir)
+    return path.parent if path.is_file() else path
+
+
+def write_report(recording, out_dir) -> dict:
+    """metrics.json and the figures of a Recording into out_dir; the metrics."""
+    out = Path(out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        metrics = compute_metrics(recording)
+        write_metrics(out / METRICS_FILE, metrics)
+        write_figures(recording, out)
+    except OSError as err:
+        where = err.filename or out
+        raise ReportError(f"cannot write report into {where}: "
+                          f"{err.strerror or type(err).__name__}") from None
+    return metrics
+
+
+def report(bag_dir, out_dir=None, *, recover: bool = False) -> dict:
+    """Read a bag, write metrics.json and the figures; the metrics.
+
+    Raises ``BagError`` (unreadable bag), ``SeriesError`` (content that does
+    not fit, e.g. a missing topic) or ``ReportError`` (output not writable),
+    each with a one-line text.  With ``recover`` a truncated bag is reported
+    from the messages its complete chunks hold (metrics: ``truncated`` true).
+    """
+    recording = load_recording(bag_dir, recover=recover)
+    return write_report(recording, default_out_dir(bag_dir) if out_dir is None else out_dir)
+
+
+# ---------------------------------------------------------------- command line
+
+
+def add_arguments(parser) -> None:
+    """The arguments of ``delayed-arm report``."""
+    parser.add_argument("bag", metavar="BAG",
+                        help="bag directory (metadata.yaml + one .mcap) or .mcap file")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="where metrics.json and the figures go (default: the bag directory)")
+    parser.add_argument("--recover", action="store_true",
+                        help="report a truncated bag from what its complete chunks hold")
+
+
+def _one_line(err) -> str:
+    text = " ".join(str(err).split("\n")).strip()
+    return text or type(err).__name__
+
+
+def main_from_args(args) -> int:
+    """Run ``delayed-arm report``; exit status 0 on success, 1 with one line on stderr."""
+    try:
+        metrics = report(args.bag, args.out, recover=getattr(args, "recover", False))
+    except (BagError, SeriesError, ReportError) as err:
+        print(f"{PROG}: {_one_line(err)}", file=sys.stderr)
+        return 1
+    out = default_out_dir(args.bag) if args.out is None else Path(args.out)
+    if metrics.get("truncated"):
+        note = metrics.get("bag_note") or "truncated"
+        print(f"{PROG}: warning: {args.bag}: {note}; reported what was recovered",
+              file=sys.stderr)
+
+    def show(key, unit):
+        value = metrics.get(key)
+        return f"{key}={value:.6g}{unit}" if isinstance(value, float) else f"{key}={value}"
+
+    print(" ".join([show("rms_tracking_error", " rad"), show("max_abs_effort_after_1s", " N·m"),
+                     show("steps", ""), show("sim_duration", " s"),
+                     show("real_time_factor", "")]) + f" -> {out / METRICS_FILE}")
+    return 0
