@@ -52,13 +52,15 @@ class VariableDelayLine:
             if t_now <= t_last:
                 return last
             w = (t_query - t_last) / (t_now - t_last)
-            return last + (q_now - last) * (w if w < 1.0 else 1.0)
+            return last + (q_now - last) * w if w < 1.0 else q_now
         x = t_query / self.h
-        j = int(x)
+        j = round(x)
+        if abs(x - j) > 1e-9:              # between samples (else: on one, exactly)
+            j = int(x)
         if j < self._count - self.capacity:
             raise ValueError(f"delay line: t = {t_query} is older than the history kept "
                              f"(max delay {(self.capacity - 3) * self.h} s)")
         w = x - j
         cap = self.capacity
         a = ring[j % cap]
-        return a + (ring[(j + 1) % cap] - a) * w
+        return a + (ring[(j + 1) % cap] - a) * w if w > 1e-9 else a

@@ -51,12 +51,28 @@ class PlantSimulator:
 
     def hold(self, u1: float, u2: float):
         """The torque the joints get for u: clamped to the effort limit, if any."""
+        if not (math.isfinite(u1) and math.isfinite(u2)):
+            raise DivergenceError(f"plant diverged at t = {self.t:.4f} s: "
+                                  f"non-finite command ({u1}, {u2})")
         l1, l2 = self._limit
         return (max(-l1, min(l1, u1)), max(-l2, min(l2, u2)))
 
     def step(self, u1: float, u2: float):
         """Integrate over [t_k, t_k + T_s) with u held; returns the new state."""
         u1, u2 = self.effort = self.hold(u1, u2)
+        try:
+            state = self._integrate(u1, u2)
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
+            # a stage overflowed (math.cos(inf), ...) before the end-of-step guard
+            raise DivergenceError(f"plant diverged at t = {self.t:.4f} s: "
+                                  f"state overflowed within the step ({exc})") from None
+        self.k += 1
+        self.state = state
+        self._guard(*state)
+        return state
+
+    def _integrate(self, u1: float, u2: float):
+        """RK4 over the control period, ``substeps`` steps of h, u held."""
         f = self.model.derivatives
         hist = self.history
         h = self.h
@@ -79,10 +95,7 @@ class PlantSimulator:
             v1 += s * (a3 + 2.0 * (b3 + c3) + d3)
             v2 += s * (a4 + 2.0 * (b4 + c4) + d4)
             hist.push(q1, q2)
-        self.k += 1
-        self.state = (q1, q2, v1, v2)
-        self._guard(q1, q2, v1, v2)
-        return self.state
+        return q1, q2, v1, v2
 
     def _guard(self, q1, q2, v1, v2):
         """Divergence guard: a non-finite state or |q̇_i| beyond max_speed."""
@@ -92,4 +105,4 @@ class PlantSimulator:
         if abs(v1) > self.max_speed or abs(v2) > self.max_speed:
             raise DivergenceError(
                 f"plant diverged at t = {self.t:.4f} s: joint speed "
-                f"{max(abs(v1), abs(v2)):.1f} rad/s beyond max_speed {self.max_speed} rad/s")
+                f"{max(abs(v1), abs(v2)):.4g} rad/s beyond max_speed {self.max_speed} rad/s")
