@@ -11,13 +11,22 @@ import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.executor import make_executor, spin_until
 
+RCLError = _rclpy.RCLError
+
 
 def run_node(node_class, args=None) -> int:
-    rclpy.init(args=args)
+    name = getattr(node_class, "NODE_NAME", node_class.__name__)
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:       # e.g. --params-file that is missing or not YAML
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"{name}: cannot start: {reason}", file=sys.stderr)
+        return 2
     node = None
     code = 0
     try:
@@ -27,8 +36,7 @@ def run_node(node_class, args=None) -> int:
         code = node.exit_code or 0
         executor.shutdown()
     except ParameterError as exc:
-        print(f"{getattr(node_class, 'NODE_NAME', node_class.__name__)}: bad parameter: {exc}",
-              file=sys.stderr)
+        print(f"{name}: bad parameter: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0

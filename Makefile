@@ -1,0 +1,66 @@
+# The standalone route: a virtual environment at .venv with ROS 2 Jazzy as
+# Python wheels (requirements-ros.txt) and this package installed into it the
+# way a user gets it, `pip install .` (a regular install, not editable: only a
+# regular install puts the ament index entry and the `ros2 run` executables
+# under .venv/share and .venv/lib/delayed_arm_sim; see setup.py).
+#
+#   make install   create/refresh .venv (quick when nothing changed)
+#   make run       the paper's experiment into runs/paper
+#   make test      the test suite
+#   make bench     the speed benchmark
+#   make clean     remove .venv and build leftovers (keeps runs/)
+#
+# Which copy the tests import: pytest runs with .venv's Python from the repo
+# root, so `import delayed_arm_sim` in a test is the source tree; executables
+# the tests start (.venv/bin/delayed-arm, .venv/lib/delayed_arm_sim/*) run the
+# installed copy.  The two are the same code because the install stamp below
+# depends on every source file, and `make test` refreshes it first.
+
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip --disable-pip-version-check
+
+PACKAGES := delayed_arm_sim reference_gen adaptive_nn_controller
+# every module, and the directories (a removed module changes its directory)
+SOURCES := $(shell find $(PACKAGES) \( -name __pycache__ -prune \) -o \( -name '*.py' -o -type d \) -print) \
+	$(wildcard config/*.yaml) resource/delayed_arm_sim
+PACKAGING := setup.py setup.cfg pyproject.toml package.xml
+
+.PHONY: install run test bench clean
+
+install: $(VENV)/.installed
+
+$(PY):
+	$(PYTHON) -m venv $(VENV)
+
+# Dependencies from the registries: ROS wheels, the package's requirements
+# and test extras, and the build backend (so that re-installs below need no
+# network).  Redone only when a requirement list changes.
+$(VENV)/.deps: requirements-ros.txt $(PACKAGING) | $(PY)
+	rm -rf build
+	$(PIP) install -r requirements-ros.txt 'setuptools>=70.1' '.[test]'
+	touch $@
+
+# The package itself, re-installed (without dependencies) on any change.
+# (build/ goes first: setuptools would put a stale copy of a removed module
+# from build/lib into the wheel.  The in-tree egg-info goes after: at the repo
+# root it would shadow the installed metadata for `python -m`/`-c` programs.)
+$(VENV)/.installed: $(VENV)/.deps $(SOURCES)
+	rm -rf build
+	$(PIP) install --quiet --no-deps --force-reinstall --no-build-isolation .
+	rm -rf build *.egg-info
+	touch $@
+
+run: install
+	$(VENV)/bin/delayed-arm run --config config/paper.yaml --out runs/paper --force
+
+test: install
+	$(PY) -m pytest -q -p no:cacheprovider test
+
+bench: install
+	$(VENV)/bin/delayed-arm bench
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis
+	find $(PACKAGES) test -name __pycache__ -type d -prune -exec rm -rf {} +

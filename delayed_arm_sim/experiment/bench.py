@@ -1,0 +1,245 @@
+"""``delayed-arm bench``: the loop's speed, as one JSON object on stdout.
+
+Every figure is the median of ``--repeat`` measurements taken in this one
+invocation, so comparisons between them are fair:
+
+- ``pingpong_us``: the messaging floor, a JointState round trip (the loop's
+  own CDR bytes, raw subscriptions, the project's executor) in one process
+  and across two processes;
+- ``lockstep``: the paper scenario recorded, in-process and ``--processes``:
+  real-time factor (simulated s per wall s) and µs per step;
+- ``headless``: the same run without messaging;
+- ``step_split_us``: per step, the plant core, the controller core (with the
+  reference sample) and the rest of an in-process step (messaging, recording);
+- ``step_over_pingpong``: the three-process step time over the cross-process
+  round trip;
+- ``peak_rss_mib``: peak resident memory of a whole in-process run, short and
+  five times longer (nothing may grow with run length).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import platform
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+PINGPONG_ROUNDS = 5000
+WARMUP_ROUNDS = 200
+
+
+def _median(values):
+    return statistics.median(values) if values else None
+
+
+# ---------------------------------------------------------------- ping-pong
+
+
+def _pingpong_nodes(context, rounds):
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from delayed_arm_sim.ros.cdr import JointStateEncoder
+    from delayed_arm_sim.ros.interfaces import JOINT_NAMES, loop_qos
+
+    class Pinger(Node):
+        def __init__(self):
+            super().__init__("bench_ping", context=context)
+            self.pub = self.create_publisher(JointState, "/bench/ping", loop_qos())
+            self.create_subscription(JointState, "/bench/pong", self.on_pong, loop_qos(),
+                                     raw=True)
+            self.enc = JointStateEncoder(JOINT_NAMES)
+            self.left = rounds + WARMUP_ROUNDS
+            self.t0 = None
+            self.elapsed = None
+
+        def send(self):
+            self.pub.publish(self.enc.encode(self.left, (1.0, 2.0), (3.0, 4.0), (5.0, 6.0)))
+
+        def on_pong(self, data):
+            self.left -= 1
+            if self.left == rounds:
+                self.t0 = time.perf_counter()
+            if self.left == 0:
+                self.elapsed = time.perf_counter() - self.t0
+                return
+            self.send()
+
+    return Pinger()
+
+
+class Echo:
+    """Answers /bench/ping on /bench/pong with the same bytes (also a process)."""
+
+    def __init__(self, context):
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+
+        from delayed_arm_sim.ros.interfaces import loop_qos
+        self.node = Node("bench_echo", context=context)
+        pub = self.node.create_publisher(JointState, "/bench/pong", loop_qos())
+        self.node.create_subscription(JointState, "/bench/ping", pub.publish, loop_qos(),
+                                      raw=True)
+
+
+def pingpong(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS) -> float:
+    """µs per round trip."""
+    import rclpy
+    from rclpy.context import Context
+
+    from delayed_arm_sim.ros.executor import make_executor, spin_until
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    nodes, child = [], None
+    try:
+        if cross_process:
+            child = subprocess.Popen([sys.executable, "-m", __name__, "--echo"],
+                                     env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
+                                     stdin=subprocess.DEVNULL)
+        else:
+            nodes.append(Echo(context).node)
+        pinger = _pingpong_nodes(context, rounds)
+        nodes.append(pinger)
+        executor = make_executor(nodes, context=context)
+        # wait for both directions to be matched
+        if not spin_until(executor, lambda: pinger.pub.get_subscription_count() > 0
+                          and pinger.count_publishers("/bench/pong") > 0, timeout_sec=20):
+            raise RuntimeError("ping-pong peers did not match")
+        spin_until(executor, lambda: False, timeout_sec=0.3)
+        pinger.send()
+        spin_until(executor, lambda: pinger.elapsed is not None, timeout_sec=120)
+        executor.shutdown()
+        return pinger.elapsed / rounds * 1e6
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        if child is not None:
+            child.terminate()
+            child.wait(10)
+
+
+def _echo_main():
+    import rclpy
+
+    from delayed_arm_sim.ros.executor import make_executor, spin_until
+    rclpy.init()
+    echo = Echo(rclpy.get_default_context())
+    executor = make_executor([echo.node])
+    with contextlib.suppress(KeyboardInterrupt, Exception):
+        spin_until(executor, lambda: False)
+    rclpy.try_shutdown()
+
+
+# ---------------------------------------------------------------- runs
+
+
+def timed_run(duration: float, mode: str, out: Path) -> dict:
+    """One recorded run; its metrics (stdout of the run swallowed)."""
+    from delayed_arm_sim.experiment.run import RunOptions, run
+    options = RunOptions(duration=duration, out=out, processes=mode == "processes",
+                         headless=mode == "headless", force=True, progress=False)
+    with contextlib.redirect_stdout(io.StringIO()):
+        code = run(options)
+    if code != 0:
+        raise RuntimeError(f"{mode} run failed with status {code}")
+    return json.loads((out / "metrics.json").read_text())
+
+
+def step_split(duration: float) -> dict:
+    """µs per step of the plant core and of the controller core (+ reference)."""
+    from adaptive_nn_controller.law import AdaptiveNNController
+    from delayed_arm_sim.core.params import experiment_configs, parameter_tree
+    from delayed_arm_sim.core.simulator import PlantSimulator
+    from reference_gen.reference import ReferenceTrajectory
+    plant_cfg, ref_cfg, ctl_cfg = experiment_configs(parameter_tree())
+    plant, ref, law = (PlantSimulator(plant_cfg), ReferenceTrajectory(ref_cfg),
+                       AdaptiveNNController(ctl_cfg))
+    steps = round(duration / plant.period)
+    clock = time.perf_counter
+    t_plant = t_ctl = 0.0
+    for k in range(steps):
+        t0 = clock()
+        q1, q2, v1, v2 = plant.state
+        y, yd, _ = ref.at_step(k)
+        u, _ = law.step(k * plant.period, (q1, q2), (v1, v2), y, yd)
+        t1 = clock()
+        plant.step(*u)
+        t2 = clock()
+        t_ctl += t1 - t0
+        t_plant += t2 - t1
+    return {"plant": t_plant / steps * 1e6, "controller": t_ctl / steps * 1e6}
+
+
+def peak_rss_mib(duration: float, out: Path) -> float:
+    """Peak RSS of a whole in-process run in a child process."""
+    argv = [sys.executable, "-m", "delayed_arm_sim.cli", "run", "--duration", str(duration),
+            "--out", str(out), "--force", "--no-progress"]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise RuntimeError(f"memory run of {duration} s failed")
+    return usage.ru_maxrss / 1024.0
+
+
+def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)) -> dict:
+    from delayed_arm_sim.ros.isolation import claim_domain_id
+    result = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                          "platform": platform.platform()},
+              "repeat": repeat, "lockstep_duration_s": duration,
+              "executor": "rclpy.experimental.EventsExecutor"}
+    with claim_domain_id() as claim, tempfile.TemporaryDirectory(prefix="bench-") as tmp:
+        tmp = Path(tmp)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["ROS_DOMAIN_ID"] = str(claim.domain_id)
+        result["pingpong_us"] = {
+            "in_process": _median([pingpong(False, claim.domain_id) for _ in range(repeat)]),
+            "cross_process": _median([pingpong(True, claim.domain_id) for _ in range(repeat)]),
+        }
+        lockstep = {}
+        for mode in ("in_process", "processes", "headless"):
+            runs = [timed_run(duration, mode, tmp / mode) for _ in range(repeat)]
+            wall = _median([r["wall_time"] for r in runs])
+            steps = runs[0]["steps"]
+            lockstep[mode] = {"real_time_factor": _median([r["real_time_factor"] for r in runs]),
+                              "us_per_step": wall / steps * 1e6, "steps": steps}
+        result["headless"] = lockstep.pop("headless")
+        result["lockstep"] = lockstep
+        split = [step_split(duration) for _ in range(repeat)]
+        plant = _median([s["plant"] for s in split])
+        ctl = _median([s["controller"] for s in split])
+        in_step = lockstep["in_process"]["us_per_step"]
+        result["step_split_us"] = {"plant_core": plant, "controller_core": ctl,
+                                   "messaging_and_recording": in_step - plant - ctl,
+                                   "in_process_step": in_step}
+        result["step_over_pingpong"] = (lockstep["processes"]["us_per_step"]
+                                        / result["pingpong_us"]["cross_process"])
+        if memory_durations:
+            short, long = memory_durations
+            rss = {f"{short:g}s": peak_rss_mib(short, tmp / "mem_short"),
+                   f"{long:g}s": peak_rss_mib(long, tmp / "mem_long")}
+            rss["ratio"] = rss[f"{long:g}s"] / rss[f"{short:g}s"]
+            result["peak_rss_mib"] = rss
+    result["bench_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return result
+
+
+def main_from_args(args) -> int:
+    memory = (4.0, 20.0) if args.quick else (20.0, 100.0)
+    repeat = 1 if args.quick else args.repeat
+    duration = min(args.duration, 1.0) if args.quick else args.duration
+    print(json.dumps(bench(repeat, duration, memory), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    if sys.argv[1:] == ["--echo"]:
+        _echo_main()

@@ -1,0 +1,39 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>delayed_arm_sim</name>
+  <version>0.1.0</version>
+  <description>
+    Two-link robotic arm with unknown time-varying delays under command-filtered
+    adaptive neural-network tracking control (Complexity, 2022), as ROS 2 Jazzy
+    nodes on simulated time: plant, reference, controller, recorder, player.
+  </description>
+  <maintainer email="delayed-arm-sim@example.com">delayed_arm_sim maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <!-- The MCAP Python library (PyPI "mcap").  rosdistro has no key for it
+       (checked rosdep/python.yaml); this is the conventional pip key name,
+       to be defined in a local rosdep source or proposed to rosdistro. -->
+  <exec_depend>python3-mcap-pip</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- PyPI "rosbags", an independent bag reader for the tests; no rosdistro key
+       either (see python3-mcap-pip above). -->
+  <test_depend>python3-rosbags-pip</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
