@@ -3,7 +3,8 @@
 For each ``/joint_states`` sample t_k it takes the ``/reference`` sample of the
 same time, runs ``law.AdaptiveNNController.step`` and publishes u_k on
 ``/effort_command`` stamped t_k, and the internal signals on
-``/controller/diagnostics``: a ``sensor_msgs/JointState`` stamped t_k whose
+``/controller/diagnostics`` (on every ``diagnostics_every``-th sample): a
+``sensor_msgs/JointState`` stamped t_k whose
 ``name`` lists the signal labels (``law.DIAGNOSTIC_LABELS``) and whose
 ``position`` holds their values.  A sample whose reference has not arrived yet
 waits for it.  Bad samples are dropped, counted, and warned about.
@@ -59,6 +60,7 @@ class ControllerNode(Node):
         self.dropped = Counter()
         self.last_stamp = None
         self.steps = 0
+        self._diag_every = c.diagnostics_every
         self.done = False
         self.exit_code = None
         self._state_cdr = JointStateReader(JOINT_NAMES, effort=True)
@@ -151,9 +153,10 @@ class ControllerNode(Node):
         y_r, y_r_dot = ref
         u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot)
         self.last_stamp = stamp
-        self.steps += 1
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
-        self._diag_pub.publish(self._diag_cdr.encode(stamp, diagnostics))
+        if self.steps % self._diag_every == 0:
+            self._diag_pub.publish(self._diag_cdr.encode(stamp, diagnostics))
+        self.steps += 1
 
 
 def main(args=None):

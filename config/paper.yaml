@@ -82,3 +82,4 @@ controller:
       width: 2.0                    # b in S_j(Z) = exp(-||Z - c_j 1||^2 / b^2)
       enabled: true                 # project: false drops the Ŵ^T S(Z) term (an ablation)
     singularity_tolerance: 0.0      # ε_Y of the switch Y(z̃_2), eq. (26); paper: exact zero
+    diagnostics_every: 5            # project: /controller/diagnostics on every 5th sample (1 kHz)

@@ -85,7 +85,7 @@ class Loop:
 
     def __init__(self, h, params=None):
         self.h = h
-        params = {"expected_recorders": 1, **(params or {})}
+        params = {"expected_recorders": 1, "diagnostics_every": 1, **(params or {})}
         # with expected_recorders 1 the controller also waits for a reader of its
         # diagnostics; the second /effort_command reader stands in for the recorder
         self.efforts = h.subscribe(JointState, EFFORT_COMMAND)
@@ -135,6 +135,21 @@ def test_effort_and_diagnostics_equal_the_core_fed_the_same_samples(h):
     assert len(loop.efforts) == len(SAMPLES)
     assert all(math.isfinite(v) for v in u) and u != (0.0, 0.0)
     assert diag[DIAGNOSTIC_LABELS.index("W1_norm")] > 0.0      # the network adapted
+
+
+def test_diagnostics_every_n_th_sample_carry_that_samples_signals(h):
+    loop = Loop(h, {"diagnostics_every": 4})
+    loop.refs.publish(reference(0, REFS))
+    expected = []
+    for k, (q, qdot) in enumerate(SAMPLES):
+        loop.states.publish(joint_state(k, q, qdot))
+        y, yd, _ = REFS[k]
+        expected.append(loop.law.step(k * T_S_NS / 1e9, q, qdot, y, yd)[1])
+        h.spin_until(lambda: len(loop.efforts) > k, f"/effort_command {k}")
+    # 6 samples, every 4th: samples 0 and 4
+    h.spin_until(lambda: len(loop.diags) >= 2, "2 diagnostics messages")
+    assert [stamp_to_ns(d.header.stamp) for d in loop.diags] == [0, 4 * T_S_NS]
+    assert [list(d.position) for d in loop.diags] == [list(expected[0]), list(expected[4])]
 
 
 def test_reversed_joint_order_in_both_inputs_is_read_by_name(h):

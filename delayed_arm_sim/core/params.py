@@ -84,6 +84,7 @@ DEFAULTS: dict[str, dict] = {
         "nn": {"nodes": 20, "center_min": -2.0, "center_max": 2.0,
                "width": 2.0, "enabled": True},
         "singularity_tolerance": 0.0,  # ε_Y of eq. (26)
+        "diagnostics_every": 5,        # publish /controller/diagnostics every N-th sample
     },
 }
 
@@ -363,6 +364,7 @@ class ControllerConfig:
     nn_width: float
     nn_enabled: bool
     singularity_tolerance: float
+    diagnostics_every: int
     expected_recorders: int
 
 
@@ -398,6 +400,7 @@ def controller_config(params: dict) -> ControllerConfig:
         nn_enabled=_boolean("nn.enabled", nn["enabled"]),
         singularity_tolerance=_number("singularity_tolerance", p["singularity_tolerance"],
                                       nonnegative=True),
+        diagnostics_every=_integer("diagnostics_every", p["diagnostics_every"]),
         expected_recorders=_integer("expected_recorders", p["expected_recorders"], minimum=0),
     )
 

@@ -64,6 +64,7 @@ def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar):
     steps = round(plant_cfg.duration * 1e9 / period_ns)
     clock_every = plant_cfg.clock_period_ns // period_ns
     preview = ref_cfg.preview_points
+    diag_every = ctl_cfg.diagnostics_every
     clock_cdr = ClockEncoder()
     state_cdr = JointStateEncoder(JOINT_NAMES)
     effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
@@ -85,7 +86,8 @@ def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar):
         y_r, y_r_dot, _ = samples[k % preview]
         u, diagnostics = law.step(t_ns / NS_PER_S, (q1, q2), (v1, v2), y_r, y_r_dot)
         write(EFFORT_COMMAND, effort_cdr.encode(t_ns, effort=u), t_ns)
-        write(DIAGNOSTICS, diag_cdr.encode(t_ns, diagnostics), t_ns)
+        if k % diag_every == 0:
+            write(DIAGNOSTICS, diag_cdr.encode(t_ns, diagnostics), t_ns)
         try:
             plant.step(*u)
         except DivergenceError as exc:

@@ -21,10 +21,10 @@ from reference_gen.reference_node import ReferenceNode
 DRAIN_TIMEOUT = 30.0
 
 
-def recorded_all(recorder, steps: int) -> bool:
+def recorded_all(recorder, steps: int, diagnostics_every: int) -> bool:
     counts = recorder.counts()
-    return all(counts.get(topic, 0) >= steps
-               for topic in (JOINT_STATES, EFFORT_COMMAND, DIAGNOSTICS))
+    return (counts.get(JOINT_STATES, 0) >= steps and counts.get(EFFORT_COMMAND, 0) >= steps
+            and counts.get(DIAGNOSTICS, 0) >= -(-steps // diagnostics_every))
 
 
 def run_in_process(tree, out, params_path, env, progress) -> LoopOutcome:
@@ -43,7 +43,8 @@ def run_in_process(tree, out, params_path, env, progress) -> LoopOutcome:
         except ValueError as exc:
             raise RunError(str(exc)) from None
         nodes.append(recorder)
-        nodes += [ControllerNode(context=context), ReferenceNode(context=context)]
+        controller = ControllerNode(context=context)
+        nodes += [controller, ReferenceNode(context=context)]
         plant = PlantNode(context=context)
         nodes.append(plant)
         executor = make_executor(nodes, context=context)
@@ -56,7 +57,8 @@ def run_in_process(tree, out, params_path, env, progress) -> LoopOutcome:
         try:
             spin_until(executor, finished)
             if plant.exit_code == 0:
-                spin_until(executor, lambda: recorder.done or recorded_all(recorder, plant.sim.k),
+                spin_until(executor, lambda: recorder.done or recorded_all(
+                    recorder, plant.sim.k, controller.config.diagnostics_every),
                            timeout_sec=DRAIN_TIMEOUT)
         except (KeyboardInterrupt, ExternalShutdownException):
             return LoopOutcome(plant.sim.k, 130, "interrupted; the bag holds what was recorded")
