@@ -151,10 +151,11 @@ class ControllerNode(Node):
 
     def _control(self, stamp: int, q, qdot, ref):
         y_r, y_r_dot = ref
-        u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot)
+        report = self.steps % self._diag_every == 0
+        u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report)
         self.last_stamp = stamp
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
-        if self.steps % self._diag_every == 0:
+        if report:
             self._diag_pub.publish(self._diag_cdr.encode(stamp, diagnostics))
         self.steps += 1
 

@@ -165,8 +165,9 @@ class AdaptiveNNController:
         rate -= (Y * self._beta_gamma_sigma) * self.W
         return rate
 
-    def step(self, t: float, q, qdot, y_r, y_r_dot):
-        """u(t_k) and the diagnostics (DIAGNOSTIC_LABELS) for the sample at t_k."""
+    def step(self, t: float, q, qdot, y_r, y_r_dot, diagnostics: bool = True):
+        """u(t_k) and the diagnostics (DIAGNOSTIC_LABELS, or None if not wanted)
+        for the sample at t_k."""
         if self.t_prev is not None:
             dt = t - self.t_prev
             if not dt > 0:
@@ -189,7 +190,9 @@ class AdaptiveNNController:
         u = actual_control(Y, self.k3, self.eta, self.rho, z2_tilde, nn_output)
         r1_dot, r2_dot = compensating_rates(self.k1, self.k2, self.r1, self.r2, s2, s2_0)
         self._held = (t, s2_0, r1_dot, r2_dot, Y, z2_tilde, S)
+        u = (float(u[0]), float(u[1]))
+        if not diagnostics:
+            return u, None
         W = self.W
-        diagnostics = (*z1, *z1_tilde, *z2_tilde, *self.r1, *self.r2, *s2, *s2_dot,
-                       math.sqrt(W[0] @ W[0]), math.sqrt(W[1] @ W[1]), Y)
-        return (float(u[0]), float(u[1])), diagnostics
+        return u, (*z1, *z1_tilde, *z2_tilde, *self.r1, *self.r2, *s2, *s2_dot,
+                   math.sqrt(W[0] @ W[0]), math.sqrt(W[1] @ W[1]), Y)

@@ -28,16 +28,23 @@ class DelayedArmModel:
                   if c.delay_term else None)
         return cls(ArmParameters.from_config(c), delays, Sinusoid.from_config(c.disturbance))
 
-    def delayed_positions(self, t, q1, q2, history: VariableDelayLine):
+    def delayed_positions(self, t, q1, q2, history: VariableDelayLine, delays=None):
         """q_d = (q1(t − ϑ1(t)), q2(t − ϑ2(t))), MODEL.md "time-varying delays"."""
-        th1, th2 = self.delays.value(t)
-        return (history.read(0, t - th1, t, q1), history.read(1, t - th2, t, q2))
+        th1, th2 = delays or self.delays.value(t)
+        return history.read(0, t - th1, t, q1), history.read(1, t - th2, t, q2)
 
-    def derivatives(self, t, q1, q2, qd1, qd2, u1, u2, history: VariableDelayLine):
+    def exogenous(self, t):
+        """(ϑ1, ϑ2, p1, p2) at t: the delays and the disturbance, functions of t alone."""
+        th1, th2 = self.delays.value(t) if self.delays is not None else (0.0, 0.0)
+        return (th1, th2, *self.disturbance.value(t))
+
+    def derivatives(self, t, q1, q2, qd1, qd2, u1, u2, history: VariableDelayLine,
+                    exogenous=None):
+        """(q̇1, q̇2, q̈1, q̈2); ``exogenous`` is ``self.exogenous(t)`` if already known."""
+        th1, th2, p1, p2 = exogenous or self.exogenous(t)
         if self.delays is None:
             T1 = T2 = 0.0
         else:
-            T1, T2 = delay_term(*self.delayed_positions(t, q1, q2, history))
-        p1, p2 = self.disturbance.value(t)
+            T1, T2 = delay_term(*self.delayed_positions(t, q1, q2, history, (th1, th2)))
         qdd1, qdd2 = forward_dynamics(self.arm, q1, q2, qd1, qd2, u1, u2, T1, T2, p1, p2)
         return qd1, qd2, qdd1, qdd2

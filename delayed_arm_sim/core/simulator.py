@@ -74,21 +74,25 @@ class PlantSimulator:
     def _integrate(self, u1: float, u2: float):
         """RK4 over the control period, ``substeps`` steps of h, u held."""
         f = self.model.derivatives
+        exogenous = self.model.exogenous     # ϑ(t), p(t): once per distinct stage time
         hist = self.history
         h = self.h
         h2 = 0.5 * h
         q1, q2, v1, v2 = self.state
         t = self.k * self.period
+        e0 = exogenous(t)
         for _ in range(self.substeps):
-            a1, a2, a3, a4 = f(t, q1, q2, v1, v2, u1, u2, hist)
+            a1, a2, a3, a4 = f(t, q1, q2, v1, v2, u1, u2, hist, e0)
             tm = t + h2
+            em = exogenous(tm)
             b1, b2, b3, b4 = f(tm, q1 + h2 * a1, q2 + h2 * a2, v1 + h2 * a3, v2 + h2 * a4,
-                               u1, u2, hist)
+                               u1, u2, hist, em)
             c1, c2, c3, c4 = f(tm, q1 + h2 * b1, q2 + h2 * b2, v1 + h2 * b3, v2 + h2 * b4,
-                               u1, u2, hist)
+                               u1, u2, hist, em)
             t += h
+            e0 = exogenous(t)
             d1, d2, d3, d4 = f(t, q1 + h * c1, q2 + h * c2, v1 + h * c3, v2 + h * c4,
-                               u1, u2, hist)
+                               u1, u2, hist, e0)
             s = h / 6.0
             q1 += s * (a1 + 2.0 * (b1 + c1) + d1)
             q2 += s * (a2 + 2.0 * (b2 + c2) + d2)

@@ -84,9 +84,10 @@ def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar):
         q1, q2, v1, v2 = plant.state
         write(JOINT_STATES, state_cdr.encode(t_ns, (q1, q2), (v1, v2), plant.effort), t_ns)
         y_r, y_r_dot, _ = samples[k % preview]
-        u, diagnostics = law.step(t_ns / NS_PER_S, (q1, q2), (v1, v2), y_r, y_r_dot)
+        report = k % diag_every == 0
+        u, diagnostics = law.step(t_ns / NS_PER_S, (q1, q2), (v1, v2), y_r, y_r_dot, report)
         write(EFFORT_COMMAND, effort_cdr.encode(t_ns, effort=u), t_ns)
-        if k % diag_every == 0:
+        if report:
             write(DIAGNOSTICS, diag_cdr.encode(t_ns, diagnostics), t_ns)
         try:
             plant.step(*u)
