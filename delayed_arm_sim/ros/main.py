@@ -33,7 +33,6 @@ def run_node(node_class, args=None) -> int:
         node = node_class()
         executor = make_executor([node])
         spin_until(executor, lambda: node.done)
-        code = node.exit_code or 0
         executor.shutdown()
     except ParameterError as exc:
         print(f"{name}: bad parameter: {exc}", file=sys.stderr)
@@ -42,6 +41,7 @@ def run_node(node_class, args=None) -> int:
         code = 0
     finally:
         if node is not None:
-            node.destroy_node()
+            node.destroy_node()     # may still fail (a recorder finishing its file)
+            code = code or node.exit_code or 0
         rclpy.try_shutdown()
     return code

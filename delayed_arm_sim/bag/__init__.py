@@ -1,0 +1,18 @@
+"""rosbag2 (Jazzy) MCAP bags: writing, reading (and recovering), message definitions.
+
+No ROS import: the CDR bytes pass through untouched.
+"""
+
+from delayed_arm_sim.bag.reader import Bag, BagError, BagMessage, bag_topics, open_bag, read_bag
+from delayed_arm_sim.bag.writer import BagWriteError, BagWriter
+
+#: MCAP metadata record holding the run's parameter YAML: keys ``path``, ``text``.
+CONFIG_METADATA = "delayed_arm_sim/config"
+#: MCAP metadata record written at close: ``wall_time`` (s, repr of a float) and
+#: ``counts`` (JSON object topic -> messages recorded).
+RUN_METADATA = "delayed_arm_sim/run"
+
+__all__ = [
+    "Bag", "BagError", "BagMessage", "BagWriteError", "BagWriter",
+    "CONFIG_METADATA", "RUN_METADATA", "bag_topics", "open_bag", "read_bag",
+]

@@ -1,0 +1,176 @@
+"""The ``player`` node: a bag's messages republished with their recorded timing.
+
+Messages go out serialized (the recorded CDR bytes), in log-time order, each at
+``first wall time + (log time - first log time) / rate``; ``/clock`` is one of
+the recorded topics and is replayed like the others.  The scheduler sleeps
+until the next message is due and publishes every message already due in one
+go, so a 25 kHz stream costs no busy core.
+
+Parameters: ``bag`` (path), ``rate`` (> 0, default 1.0), ``topics`` (default:
+all in the bag), ``loop`` (start over when done), ``wait_for_subscribers``
+(before the first message, wait until every topic has this many subscribers).
+The node exits when done.  Publishers use the loop QoS.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rcl_interfaces.msg import ParameterDescriptor
+
+from delayed_arm_sim.bag import BagError, open_bag
+from delayed_arm_sim.core.params import ParameterError
+from delayed_arm_sim.nodes.recorder_node import message_class
+from delayed_arm_sim.ros.interfaces import loop_qos
+
+#: Sleep at most this long at once, to notice a shutdown.
+MAX_SLEEP = 0.1
+#: Messages due within this much are published now rather than slept for.
+SLEEP_THRESHOLD = 0.0005
+
+
+class Player(Node):
+    """Republishes a bag; ``run()`` plays it and returns the messages published."""
+
+    NODE_NAME = "player"
+
+    def __init__(self, bag: str | None = None, rate: float | None = None, topics=None,
+                 loop: bool | None = None, wait_for_subscribers: int | None = None, **kwargs):
+        overrides = list(kwargs.pop("parameter_overrides", []))
+        given = {"bag": None if bag is None else str(bag), "rate": rate,
+                 "topics": None if topics is None else list(topics), "loop": loop,
+                 "wait_for_subscribers": wait_for_subscribers}
+        overrides += [Parameter(k, value=v) for k, v in given.items() if v is not None]
+        super().__init__(self.NODE_NAME, parameter_overrides=overrides, **kwargs)
+        dynamic = ParameterDescriptor(dynamic_typing=True)
+        bag_path = self.declare_parameter("bag", "").value
+        rate = self.declare_parameter("rate", 1.0, dynamic).value
+        topics = list(self.declare_parameter("topics", [""]).value)
+        self.loop = bool(self.declare_parameter("loop", False).value)
+        wait = self.declare_parameter("wait_for_subscribers", 0, dynamic).value
+        if not bag_path:
+            raise ParameterError("parameter 'bag' (bag directory) is required")
+        try:
+            self.rate = float(rate)
+        except (TypeError, ValueError):
+            raise ParameterError(f"parameter 'rate' must be a number > 0, got {rate!r}") from None
+        if not self.rate > 0 or self.rate == float("inf"):
+            raise ParameterError(f"parameter 'rate' must be a number > 0, got {rate!r}")
+        if isinstance(wait, bool) or not isinstance(wait, int) or wait < 0:
+            raise ParameterError(
+                f"parameter 'wait_for_subscribers' must be an integer >= 0, got {wait!r}")
+        self.wait_for_subscribers = wait
+        try:
+            self.bag = open_bag(bag_path, recover=True)
+        except BagError as err:
+            raise BagError(f"parameter 'bag': {err}") from None
+        if self.bag.truncated:
+            self.get_logger().warning(f"{self.bag.mcap_path}: {self.bag.note}")
+        topics = [t for t in topics if t] or list(self.bag.topics)
+        for topic in topics:
+            if topic not in self.bag.topics:
+                raise ParameterError(f"parameter 'topics': {topic} is not in bag {bag_path}")
+        self.topics = topics
+        qos = loop_qos()
+        self._publishers_by_topic = {}
+        for topic in topics:
+            type_name = self.bag.topics[topic][0]
+            try:
+                msg_type = message_class(type_name)
+            except (ImportError, AttributeError, ValueError):
+                raise BagError(f"topic {topic}: message type {type_name!r} is not installed"
+                               ) from None
+            self._publishers_by_topic[topic] = self.create_publisher(msg_type, topic, qos)
+        self.to_play = sum(self.bag.topics[topic][1] for topic in topics)
+        self.published = 0
+
+    def _running(self) -> bool:
+        return self.context.ok()
+
+    def _sleep_until(self, deadline: float) -> bool:
+        """Sleep (in slices) until ``deadline``; False if ROS shut down meanwhile."""
+        while True:
+            if not self._running():
+                return False
+            left = deadline - time.monotonic()
+            if left <= SLEEP_THRESHOLD:
+                return True
+            time.sleep(min(left, MAX_SLEEP))
+
+    def wait_for_matches(self) -> bool:
+        """Block until every publisher has ``wait_for_subscribers`` subscribers."""
+        if self.wait_for_subscribers <= 0:
+            return True
+        waiting = set(self.topics)
+        while waiting:
+            if not self._running():
+                return False
+            waiting = {t for t in waiting
+                       if self._publishers_by_topic[t].get_subscription_count()
+                       < self.wait_for_subscribers}
+            if waiting:
+                time.sleep(0.01)
+        return True
+
+    def play_once(self) -> bool:
+        """One pass over the bag; False if interrupted."""
+        publishers = self._publishers_by_topic
+        scale = 1.0 / (self.rate * 1e9)
+        first_log = None
+        start = 0.0
+        for message in self.bag.messages(self.topics):
+            if first_log is None:
+                first_log, start = message.log_time_ns, time.monotonic()
+            due = start + (message.log_time_ns - first_log) * scale
+            if due - time.monotonic() > SLEEP_THRESHOLD and not self._sleep_until(due):
+                return False
+            try:
+                publishers[message.topic].publish(message.data)
+            except Exception:                # rclpy's errors once shut down meanwhile
+                if not self._running():
+                    return False
+                raise
+            self.published += 1
+        return self._running()
+
+    def run(self) -> int:
+        """Play (repeatedly if ``loop``); returns the number of messages published."""
+        self.get_logger().info(
+            f"playing {self.bag.path} ({self.to_play} messages) at rate {self.rate:g}")
+        if self.to_play and self.wait_for_matches():
+            while self.play_once() and self.loop:
+                pass
+        if self._running():
+            self.get_logger().info(f"published {self.published} messages")
+        return self.published
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    try:
+        node = Player()
+    except ParameterError as err:
+        print(f"player: bad parameter: {err}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    except (BagError, OSError) as err:
+        print(f"player: error: {err}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        node.run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

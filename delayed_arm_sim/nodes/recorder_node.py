@@ -1,0 +1,257 @@
+"""The ``recorder`` node: every loop message, as received, into a rosbag2 MCAP bag.
+
+Subscriptions are serialized (``raw=True``): the CDR bytes go straight into the
+bag, with the message's simulated stamp as log time, read from the bytes
+themselves (a builtin_interfaces/Time opens Clock and every Header; every loop
+topic carries one).
+
+Parameters: ``output`` (bag directory, required), ``topics`` (default: all
+loop topics), ``config_file`` or ``config_text`` (the run's parameter YAML,
+stored as MCAP metadata ``delayed_arm_sim/config``).  ``close()`` (also on
+SIGINT/SIGTERM) finishes the bag and adds ``delayed_arm_sim/run``: wall time
+between first and last message and per-topic counts.  Once subscribed it logs
+``recording ...`` at INFO.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import struct
+import sys
+import threading
+import time
+from pathlib import Path
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriteError, BagWriter
+from delayed_arm_sim.core.params import ParameterError
+from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, LOOP_TOPICS, loop_qos
+from delayed_arm_sim.ros.main import run_node
+
+#: Types whose CDR body starts with a builtin_interfaces/Time (own or header's).
+STAMPED_TYPES = frozenset({
+    "rosgraph_msgs/msg/Clock",
+    "sensor_msgs/msg/JointState",
+    "trajectory_msgs/msg/JointTrajectory",
+    "std_msgs/msg/Header",
+    "builtin_interfaces/msg/Time",
+})
+
+#: ``stop_after_steps``: how often (wall s) the counts are checked, and how long
+#: (wall s) the recorder goes on once both lockstep topics are complete.
+STOP_POLL = 0.05
+STOP_GRACE = 0.25
+
+_TIME_LE = struct.Struct("<iI").unpack_from
+_TIME_BE = struct.Struct(">iI").unpack_from
+
+
+def cdr_stamp_ns(data: bytes) -> int:
+    """The builtin_interfaces/Time right after the 4-byte CDR encapsulation header.
+
+    An odd second byte of the header (CDR_LE, PL_CDR_LE, CDR2_LE...) means
+    little-endian.  Negative times are clamped to 0 (MCAP times are unsigned).
+    """
+    sec, nanosec = (_TIME_LE if data[1] & 1 else _TIME_BE)(data, 4)
+    t_ns = sec * NS_PER_S + nanosec
+    return t_ns if t_ns > 0 else 0
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the generated Python class."""
+    package, namespace, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+
+
+class Recorder(Node):
+    """Records the loop topics into a bag; ``close()`` finishes it."""
+
+    NODE_NAME = "recorder"
+
+    def __init__(self, output: str | None = None, topics=None, config_text: str | None = None,
+                 config_file: str | None = None, **kwargs):
+        overrides = list(kwargs.pop("parameter_overrides", []))
+        given = {"output": output, "topics": topics, "config_text": config_text,
+                 "config_file": config_file}
+        overrides += [Parameter(k, value=list(v) if k == "topics" else str(v))
+                      for k, v in given.items() if v is not None]
+        super().__init__(self.NODE_NAME, parameter_overrides=overrides, **kwargs)
+        self.done = False           # run_node's stop condition: set when recording failed
+        self.exit_code = None
+        self._lock = threading.Lock()
+        self._writer: BagWriter | None = None
+        self._final_counts: dict[str, int] | None = None
+        try:
+            self._start()
+        except BaseException:
+            self.close()
+            super().destroy_node()
+            raise
+
+    def _start(self) -> None:
+        output = self.declare_parameter("output", "").value
+        topics = list(self.declare_parameter("topics", list(LOOP_TOPICS)).value)
+        config_file = self.declare_parameter("config_file", "").value
+        config_text = self.declare_parameter("config_text", "").value
+        stop_after = self.declare_parameter("stop_after_steps", 0).value
+        if isinstance(stop_after, bool) or not isinstance(stop_after, int) or stop_after < 0:
+            raise ParameterError(f"parameter 'stop_after_steps': must be an integer >= 0, "
+                                 f"got {stop_after!r}")
+        if not output:
+            raise ParameterError("parameter 'output' (bag directory) is required")
+        unknown = [t for t in topics if t not in LOOP_TOPICS]
+        if unknown:
+            raise ParameterError(f"parameter 'topics': {unknown[0]} is not a loop topic "
+                                 f"({', '.join(LOOP_TOPICS)})")
+        unstamped = [t for t in topics if LOOP_TOPICS[t] not in STAMPED_TYPES]
+        if unstamped:            # a contract change: interfaces.py names a type without stamp
+            raise ParameterError(f"parameter 'topics': {unstamped[0]} has type "
+                                 f"{LOOP_TOPICS[unstamped[0]]}, which carries no stamp")
+        if config_file and config_text:
+            raise ParameterError("parameters 'config_file' and 'config_text' exclude each other")
+        if config_file:
+            try:
+                config_text = Path(config_file).read_text(encoding="utf-8")
+            except (OSError, UnicodeDecodeError) as err:
+                raise ParameterError(f"parameter 'config_file': cannot read {config_file}: "
+                                     f"{getattr(err, 'strerror', None) or err}") from None
+
+        try:
+            self._writer = BagWriter(output)
+        except BagWriteError as err:
+            raise ParameterError(f"parameter 'output': {err}") from None
+        self.output = self._writer.path
+        self._first_wall: float | None = None
+        self._last_wall: float | None = None
+        self._failure: str | None = None
+        qos = loop_qos()
+        for topic in dict.fromkeys(topics):
+            self._writer.add_topic(topic, LOOP_TOPICS[topic], qos=qos)
+        if config_text:
+            self._writer.add_metadata(CONFIG_METADATA,
+                                      {"path": config_file or "", "text": config_text})
+        self._subscriptions_by_topic = {
+            topic: self.create_subscription(
+                message_class(LOOP_TOPICS[topic]), topic,
+                self._callback(topic), qos, raw=True)
+            for topic in dict.fromkeys(topics)
+        }
+        self._stop_after = stop_after
+        self._stop_at = None
+        if stop_after:
+            self._stop_timer = self.create_timer(STOP_POLL, self._check_stop)
+        self.get_logger().info(
+            f"recording {len(self._subscriptions_by_topic)} topics to {self.output}")
+
+    def _check_stop(self) -> None:
+        """``stop_after_steps``: once both lockstep topics hold that many messages,
+        record for a grace period more (the last diagnostics, /clock), then close."""
+        if self.done:
+            return
+        if self._stop_at is None:
+            counts = self.counts()
+            if min(counts.get(JOINT_STATES, 0), counts.get(EFFORT_COMMAND, 0)) >= self._stop_after:
+                self._stop_at = time.monotonic() + STOP_GRACE
+        elif time.monotonic() >= self._stop_at:
+            self.close()
+            self.exit_code = 0
+            self.done = True
+
+    def _callback(self, topic: str):
+        """A lean per-topic callback: parse the stamp, append the bytes."""
+        lock, write, clock, stamp = self._lock, self._writer.write, time.monotonic, cdr_stamp_ns
+
+        def record(data: bytes) -> None:
+            t_ns = stamp(data)
+            with lock:
+                if self._writer is None:
+                    return
+                now = clock()
+                if self._first_wall is None:
+                    self._first_wall = now
+                self._last_wall = now
+                try:
+                    write(topic, data, t_ns)
+                except OSError as err:
+                    self._fail(err)
+
+        return record
+
+    def _fail(self, err: OSError) -> None:
+        self._failure = f"recording to {self.output} failed: {err.strerror or err}"
+        self.get_logger().error(self._failure)
+        writer, self._writer = self._writer, None
+        self._final_counts = writer.counts()
+        try:
+            writer.close()               # keep what can be kept
+        except OSError:
+            pass
+        self.exit_code = 1
+        self.done = True
+
+    # --- public ------------------------------------------------------------------
+
+    def counts(self) -> dict[str, int]:
+        """Messages recorded so far, per topic."""
+        with self._lock:
+            if self._writer is None:
+                return dict(self._final_counts or {})
+            return self._writer.counts()
+
+    @property
+    def message_count(self) -> int:
+        return sum(self.counts().values())
+
+    @property
+    def failure(self) -> str | None:
+        """The one-line reason recording stopped early, if it did."""
+        return self._failure
+
+    def wall_time(self) -> float:
+        """Wall seconds between the first and the last recorded message."""
+        if self._first_wall is None:
+            return 0.0
+        return self._last_wall - self._first_wall
+
+    def close(self) -> None:
+        """Finish the bag (MCAP summary, run metadata, metadata.yaml); idempotent.
+
+        Raises ``BagWriteError`` (an OSError, one line) if the file cannot be finished.
+        """
+        with self._lock:
+            writer, self._writer = self._writer, None
+            if writer is None:
+                return
+            counts = writer.counts()
+            self._final_counts = counts
+            writer.add_metadata(RUN_METADATA, {
+                "wall_time": repr(self.wall_time()),
+                "counts": json.dumps(counts),
+            })
+            writer.close()
+        text = f"recorded {sum(counts.values())} messages to {self.output}"
+        if self.context.ok():
+            self.get_logger().info(text)
+        else:                                  # after a signal: no /rosout to log to
+            print(f"{self.NODE_NAME}: {text}", file=sys.stderr)
+
+    def destroy_node(self):
+        try:
+            self.close()
+        except OSError as err:                 # a full disk: say so in one line
+            self._failure = str(err)
+            self.exit_code = 1
+            print(f"{self.NODE_NAME}: error: {err}", file=sys.stderr)
+        return super().destroy_node()
+
+
+def main(args=None):
+    return run_node(Recorder, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

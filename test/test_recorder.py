@@ -1,0 +1,179 @@
+"""The ``recorder`` node on real rclpy/DDS (issue 6).
+
+In-process: a probe publishes stamped messages, the recorder writes their
+bytes with log time = stamp, and the finished bag is read back with rosbags.
+As a process: SIGTERM must leave a finished, readable bag.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rclpy.duration import Duration
+from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, open_bag
+from delayed_arm_sim.core.params import ParameterError
+from delayed_arm_sim.nodes.recorder_node import Recorder, cdr_stamp_ns
+from delayed_arm_sim.ros.interfaces import CLOCK, DIAGNOSTICS, JOINT_STATES, set_stamp
+
+from ros_node_helpers import Harness
+
+T_S = 200_000
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def h():
+    harness = Harness()
+    try:
+        yield harness
+    finally:
+        harness.close()
+
+
+def joint_state(t_ns, k):
+    msg = JointState()
+    set_stamp(msg.header.stamp, t_ns)
+    msg.name = ["joint1", "joint2"]
+    msg.position = [float(k), -float(k)]
+    msg.velocity = [0.0, 0.0]
+    msg.effort = [0.0, 0.0]
+    return msg
+
+
+def test_stamp_is_read_from_either_byte_order():
+    little = serialize_message(joint_state(3 * 10**9 + 5, 0))
+    assert little[:2] == b"\x00\x01"
+    assert cdr_stamp_ns(little) == 3_000_000_005
+    # CDR_BE: encapsulation 00 00, then big-endian int32 sec and uint32 nanosec.
+    big = b"\x00\x00\x00\x00" + (3).to_bytes(4, "big") + (5).to_bytes(4, "big")
+    assert cdr_stamp_ns(big) == 3_000_000_005
+
+
+def test_records_each_message_at_its_stamp(h, tmp_path):
+    out = tmp_path / "rec"
+    config = "plant:\n  ros__parameters:\n    gravity: 9.81\n"
+    recorder = h.add(Recorder(output=str(out), topics=[JOINT_STATES, CLOCK],
+                              config_text=config, context=h.context))
+    states = h.publisher(JointState, JOINT_STATES)
+    clocks = h.publisher(Clock, CLOCK)
+    h.wait_matched(states)
+    h.wait_matched(clocks)
+    n = 120
+    stamps = [5_000_000_000 + k * T_S for k in range(n)]
+    for k, t in enumerate(stamps):
+        states.publish(joint_state(t, k))
+        if k % 10 == 0:
+            msg = Clock()
+            set_stamp(msg.clock, t)
+            clocks.publish(msg)
+        if k % 20 == 19:             # let the recorder keep up with the probe
+            h.spin_until(lambda: recorder.counts()[JOINT_STATES] == k + 1, "recorder")
+    h.spin_until(lambda: recorder.counts() == {JOINT_STATES: n, CLOCK: n // 10}, "all")
+    recorder.close()
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with AnyReader([out], default_typestore=typestore) as reader:
+        got = {}
+        for connection, log_time, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            got.setdefault(connection.topic, []).append((log_time, msg))
+    assert [t for t, _ in got[JOINT_STATES]] == stamps
+    assert [m.position[0] for _, m in got[JOINT_STATES]] == [float(k) for k in range(n)]
+    assert [t for t, _ in got[CLOCK]] == stamps[::10]
+
+    bag = open_bag(out)
+    assert bag.metadata[CONFIG_METADATA] == {"path": "", "text": config}
+    run = bag.metadata[RUN_METADATA]
+    assert json.loads(run["counts"]) == {JOINT_STATES: n, CLOCK: n // 10}
+    assert 0.0 < float(run["wall_time"]) < 60.0
+
+
+def test_closing_twice_and_counts_after_close(h, tmp_path):
+    recorder = h.add(Recorder(output=str(tmp_path / "r"), topics=[DIAGNOSTICS],
+                              context=h.context))
+    recorder.close()
+    recorder.close()
+    assert recorder.counts() == {DIAGNOSTICS: 0}
+    assert open_bag(tmp_path / "r").topics == {DIAGNOSTICS: ("sensor_msgs/msg/JointState", 0)}
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({}, "parameter 'output' (bag directory) is required"),
+    ({"topics": ["/nope"]}, "parameter 'topics': /nope is not a loop topic"),
+    ({"config_file": "/no/such/file.yaml"}, "parameter 'config_file': cannot read"),
+])
+def test_bad_parameters_are_one_line(h, tmp_path, kwargs, message):
+    if kwargs:
+        kwargs["output"] = str(tmp_path / "o")
+    with pytest.raises(ParameterError) as err:
+        Recorder(context=h.context, **kwargs)
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_output_in_the_way_is_a_parameter_error(h, tmp_path):
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("x")
+    with pytest.raises(ParameterError, match="parameter 'output': bag output .* exists"):
+        Recorder(output=str(tmp_path / "full"), context=h.context)
+
+
+def _recorder_process(out: Path, extra=()):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    return subprocess.Popen(
+        [sys.executable, "-m", "delayed_arm_sim.nodes.recorder_node", "--ros-args",
+         "-p", f"output:={out}", *extra],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_sigterm_finishes_the_bag(h, tmp_path):
+    out = tmp_path / "proc"
+    config = tmp_path / "params.yaml"
+    config.write_text("/**:\n  ros__parameters:\n    control_period: 0.0002\n")
+    proc = _recorder_process(out, ["-p", f"config_file:={config}"])
+    try:
+        states = h.publisher(JointState, JOINT_STATES)
+        h.wait_matched(states)
+        n = 30
+        for k in range(n):
+            states.publish(joint_state(k * T_S, k))
+        assert states.wait_for_all_acked(Duration(seconds=10))   # in the recorder's queue
+        time.sleep(0.5)                     # and through its callback (microseconds each)
+        proc.send_signal(signal.SIGTERM)
+        output, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, output
+    assert "recording 5 topics" in output
+    assert "Traceback" not in output
+    assert (out / "metadata.yaml").is_file()
+    bag = open_bag(out)                     # finished: no recovery needed
+    assert not bag.truncated
+    assert bag.topics[JOINT_STATES] == ("sensor_msgs/msg/JointState", n)
+    assert [m.log_time_ns for m in bag.messages([JOINT_STATES])] == [k * T_S for k in range(n)]
+    assert bag.metadata[CONFIG_METADATA]["text"] == config.read_text()
+    assert json.loads(bag.metadata[RUN_METADATA]["counts"])[JOINT_STATES] == n
+
+
+def test_missing_output_exits_2_with_one_line(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    result = subprocess.run(
+        [sys.executable, "-m", "delayed_arm_sim.nodes.recorder_node"],
+        env=env, capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "recorder: bad parameter: parameter 'output' (bag directory) is required"]
