@@ -42,6 +42,8 @@ def _add_run(sub):
     p.add_argument("--open-network", action="store_true",
                    help="let DDS discovery leave this host (default: localhost only)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-report", action="store_true",
+                   help="only the bag and params.yaml (`delayed-arm report DIR` makes the rest)")
     p.set_defaults(func=_run)
 
 
@@ -50,7 +52,8 @@ def _run(args) -> int:
     return run(RunOptions(config=args.config, duration=args.duration, out=args.out,
                           processes=args.processes, headless=args.headless, force=args.force,
                           open_network=args.open_network,
-                          progress=False if args.no_progress else None))
+                          progress=False if args.no_progress else None,
+                          report=not args.no_report))
 
 
 def _add_report(sub):

@@ -180,9 +180,10 @@ def step_split(duration: float) -> dict:
 
 
 def peak_rss_mib(duration: float, out: Path) -> float:
-    """Peak RSS of a whole in-process run in a child process."""
+    """Peak RSS of an in-process run (the loop and its recording; no report,
+    which holds the whole recording in memory by design) in a child process."""
     argv = [sys.executable, "-m", "delayed_arm_sim.cli", "run", "--duration", str(duration),
-            "--out", str(out), "--force", "--no-progress"]
+            "--out", str(out), "--force", "--no-progress", "--no-report"]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     _, status, usage = os.wait4(proc.pid, 0)
     if os.waitstatus_to_exitcode(status) != 0:
