@@ -76,6 +76,8 @@ def _add_bench(sub):
     p.add_argument("--duration", type=_positive_float, default=2.0,
                    help="simulated seconds per lockstep run (default 2)")
     p.add_argument("--quick", action="store_true", help="fewer, shorter measurements")
+    p.add_argument("--memory", nargs=2, type=_positive_float, metavar=("SHORT", "LONG"),
+                   help="simulated s of the two memory runs (default 20 100; --quick: 4 20)")
     p.set_defaults(func=_bench)
 
 

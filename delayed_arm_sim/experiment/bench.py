@@ -234,7 +234,7 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
 
 
 def main_from_args(args) -> int:
-    memory = (4.0, 20.0) if args.quick else (20.0, 100.0)
+    memory = tuple(args.memory) if args.memory else (4.0, 20.0) if args.quick else (20.0, 100.0)
     repeat = 1 if args.quick else args.repeat
     duration = min(args.duration, 1.0) if args.quick else args.duration
     print(json.dumps(bench(repeat, duration, memory), indent=2))

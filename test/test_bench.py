@@ -1,0 +1,45 @@
+"""``delayed-arm bench`` prints one JSON object with every figure issue 4 asks for.
+
+No timing is asserted (speed is for the benchmark to report, not for a test
+to judge); the test checks that each figure is there, is measured (a positive
+finite number) and is consistent with the others it is derived from.
+"""
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.skipif(
+    not (sys.prefix and (__import__("pathlib").Path(sys.prefix) / "lib" / "delayed_arm_sim"
+                         / "plant").exists()),
+    reason="needs the package installed in this interpreter's prefix (make install)")
+
+
+def positive(x):
+    return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
+
+
+def test_bench_quick_prints_every_figure():
+    out = subprocess.run([sys.executable, "-m", "delayed_arm_sim.cli", "bench", "--quick",
+                          "--duration", "0.2", "--memory", "0.4", "2"],
+                         capture_output=True, text=True, timeout=300, check=True).stdout
+    result = json.loads(out)                       # one JSON object, nothing else on stdout
+    assert positive(result["pingpong_us"]["in_process"])
+    assert positive(result["pingpong_us"]["cross_process"])
+    for mode in ("in_process", "processes"):
+        figures = result["lockstep"][mode]
+        assert figures["steps"] == 1000            # 0.2 s at T_s = 0.2 ms
+        assert positive(figures["real_time_factor"]) and positive(figures["us_per_step"])
+    assert result["headless"]["steps"] == 1000 and positive(result["headless"]["real_time_factor"])
+    split = result["step_split_us"]
+    assert positive(split["plant_core"]) and positive(split["controller_core"])
+    assert split["in_process_step"] == pytest.approx(
+        split["plant_core"] + split["controller_core"] + split["messaging_and_recording"])
+    assert result["step_over_pingpong"] == pytest.approx(
+        result["lockstep"]["processes"]["us_per_step"] / result["pingpong_us"]["cross_process"])
+    rss = result["peak_rss_mib"]
+    assert positive(rss["0.4s"]) and positive(rss["2s"])
+    assert rss["ratio"] == pytest.approx(rss["2s"] / rss["0.4s"])
