@@ -10,8 +10,6 @@ is off the loop's critical path.
 
 from __future__ import annotations
 
-import time
-
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
@@ -43,17 +41,9 @@ class ReferenceNode(Node):
         self.exit_code = None
         self._cdr = JointTrajectoryEncoder(
             JOINT_NAMES, [j * c.control_period_ns for j in range(c.preview_points)])
-        self._start_timer = self.create_timer(0.005, self._try_start)
-        self._waiting_since = time.monotonic()
+        self._gate.then(self, self._start)
 
-    def _try_start(self):
-        if not self._gate.check():
-            if time.monotonic() - self._waiting_since > 5.0:
-                self._waiting_since = time.monotonic()
-                self.get_logger().info(f"waiting for subscribers: {self._gate.missing()}")
-            return
-        self._start_timer.cancel()
-        self.destroy_timer(self._start_timer)
+    def _start(self):
         self.started = True
         self._publish_ahead()
 

@@ -9,3 +9,18 @@ os.environ["ROS_DOMAIN_ID"] = str(_CLAIM.domain_id)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+import pytest  # noqa: E402
+
+from ros_node_helpers import Harness  # noqa: E402
+
+
+@pytest.fixture
+def h():
+    """A private rclpy context with the project's executor, closed whatever happens."""
+    harness = Harness()
+    try:
+        yield harness
+    finally:
+        harness.close()

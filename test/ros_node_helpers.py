@@ -13,11 +13,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from delayed_arm_sim.core.params import (
-    CONFIGS,
-    node_parameters,
-    parameter_tree,
-)
+from delayed_arm_sim.core.params import CONFIGS, node_parameters, parameter_tree, unflatten
 from delayed_arm_sim.ros.executor import make_executor
 from delayed_arm_sim.ros.interfaces import loop_qos
 
@@ -33,14 +29,7 @@ def overrides(params: dict) -> list[Parameter]:
 def core_config(node: str, params: dict):
     """The checked config a node with these (flat) overrides should build, from
     ``core.params`` alone: what the core is fed in the node-vs-core checks."""
-    nested: dict = {}
-    for name, value in params.items():
-        *parents, leaf = name.split(".")
-        section = nested
-        for part in parents:
-            section = section.setdefault(part, {})
-        section[leaf] = value
-    tree = parameter_tree({node: {"ros__parameters": nested}})
+    tree = parameter_tree({node: {"ros__parameters": unflatten(params)}})
     return CONFIGS[node](node_parameters(tree, node))
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 
-import pytest
 from rclpy.serialization import serialize_message
 from builtin_interfaces.msg import Duration
 from sensor_msgs.msg import JointState
@@ -29,7 +28,7 @@ from delayed_arm_sim.ros.interfaces import (
     stamp_to_ns,
 )
 
-from ros_node_helpers import Harness, core_config
+from ros_node_helpers import core_config
 
 T_S_NS = 200_000
 
@@ -40,15 +39,6 @@ SAMPLES = [((0.10 + 0.002 * k, -0.20 + 0.001 * k), (0.30 - 0.01 * k, 0.05 + 0.01
            for k in range(6)]
 REFS = [((0.09 + 0.002 * k, -0.195 + 0.001 * k), (0.19 + 0.001 * k, -0.095 - 0.001 * k),
          (0.0, 0.0)) for k in range(6)]
-
-
-@pytest.fixture
-def h():
-    harness = Harness()
-    try:
-        yield harness
-    finally:
-        harness.close()
 
 
 def joint_state(k, q, qdot, names=("joint1", "joint2")):

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 
-import pytest
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -25,18 +24,9 @@ from delayed_arm_sim.ros.interfaces import (
     stamp_to_ns,
 )
 
-from ros_node_helpers import Harness, core_config
+from ros_node_helpers import core_config
 
 T_S_NS = 200_000                       # the default control_period, 0.2 ms
-
-
-@pytest.fixture
-def h():
-    harness = Harness()
-    try:
-        yield harness
-    finally:
-        harness.close()
 
 
 def command(stamp_ns, effort, names=("joint1", "joint2")):

@@ -27,20 +27,10 @@ from delayed_arm_sim.experiment import play as play_cli
 from delayed_arm_sim.nodes.player_node import Player
 from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_STATES, loop_qos, set_stamp, stamp_to_ns
 
-from ros_node_helpers import Harness
 
 STEP = 20_000_000                       # 20 ms of recorded time between samples
 N = 26
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture
-def h():
-    harness = Harness()
-    try:
-        yield harness
-    finally:
-        harness.close()
 
 
 @pytest.fixture

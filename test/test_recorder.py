@@ -28,19 +28,9 @@ from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.nodes.recorder_node import Recorder, cdr_stamp_ns
 from delayed_arm_sim.ros.interfaces import CLOCK, DIAGNOSTICS, JOINT_STATES, set_stamp
 
-from ros_node_helpers import Harness
 
 T_S = 200_000
 REPO = Path(__file__).resolve().parents[1]
-
-
-@pytest.fixture
-def h():
-    harness = Harness()
-    try:
-        yield harness
-    finally:
-        harness.close()
 
 
 def joint_state(t_ns, k):

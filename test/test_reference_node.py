@@ -18,21 +18,12 @@ from delayed_arm_sim.ros.interfaces import CLOCK, REFERENCE, set_stamp, stamp_to
 from reference_gen.reference import ReferenceTrajectory
 from reference_gen.reference_node import ReferenceNode
 
-from ros_node_helpers import Harness, core_config
+from ros_node_helpers import core_config
 
 T_S_NS = 200_000
 P = 10                                  # preview_points in these tests
 LOOKAHEAD_NS = 1_000_000                # 1 ms = 5 control periods
 PARAMS = {"preview_points": P, "lookahead": 0.001}
-
-
-@pytest.fixture
-def h():
-    harness = Harness()
-    try:
-        yield harness
-    finally:
-        harness.close()
 
 
 def duration_ns(d):

@@ -38,7 +38,8 @@ def prepare_output(out: Path, replace: bool) -> None:
         ours = {p for pattern in RUN_FILES for p in out.glob(pattern)}
         foreign = [p.name for p in present if p not in ours]
         if foreign:
-            raise OutputError(f"{out}: holds files that are not a run's ({', '.join(foreign[:3])}); "
+            names = ", ".join(foreign[:3])
+            raise OutputError(f"{out}: holds files that are not a run's ({names}); "
                               f"choose an empty or new --out")
         if ours and not replace:
             raise OutputError(f"{out}: already holds a run; pass --force to replace it")

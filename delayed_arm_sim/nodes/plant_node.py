@@ -60,8 +60,7 @@ class PlantNode(Node):
         self._clock_cdr = ClockEncoder()
         self._state_cdr = JointStateEncoder(JOINT_NAMES)
         self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False)
-        self._start_timer = self.create_timer(0.005, self._try_start)
-        self._waiting_since = time.monotonic()
+        self._gate.then(self, self._start)
         self.get_logger().info(
             f"plant ready: T_s = {c.control_period_ns / 1e9} s, "
             f"{'lockstep' if c.lockstep else 'free-running'}, "
@@ -69,14 +68,7 @@ class PlantNode(Node):
 
     # -- start, stop ------------------------------------------------------------
 
-    def _try_start(self):
-        if not self._gate.check():
-            if time.monotonic() - self._waiting_since > 5.0:
-                self._waiting_since = time.monotonic()
-                self.get_logger().info(f"waiting for subscribers: {self._gate.missing()}")
-            return
-        self._start_timer.cancel()
-        self.destroy_timer(self._start_timer)
+    def _start(self):
         if self.config.lockstep:
             self._watchdog = self.create_timer(
                 min(0.5, self.config.command_timeout / 2), self._check_timeout)

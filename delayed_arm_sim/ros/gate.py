@@ -8,6 +8,11 @@ loop partner, plus ``expected_recorders``).
 
 from __future__ import annotations
 
+import time
+
+#: Wall seconds between two "waiting for subscribers" log lines.
+WAIT_LOG_PERIOD = 5.0
+
 
 class SubscriberGate:
     """Open once every publisher has at least its minimum subscriber count."""
@@ -27,3 +32,21 @@ class SubscriberGate:
         return ", ".join(f"{pub.topic_name} ({pub.get_subscription_count()}/{n})"
                          for pub, n in self._requirements
                          if pub.get_subscription_count() < n)
+
+    def then(self, node, on_open, poll_period: float = 0.005):
+        """Call ``on_open()`` once the gate opens, polling on a timer of ``node``
+        and logging what is awaited every WAIT_LOG_PERIOD seconds meanwhile."""
+        logged = [time.monotonic()]
+
+        def poll():
+            if not self.check():
+                if time.monotonic() - logged[0] > WAIT_LOG_PERIOD:
+                    logged[0] = time.monotonic()
+                    node.get_logger().info(f"waiting for subscribers: {self.missing()}")
+                return
+            timer.cancel()
+            node.destroy_timer(timer)
+            on_open()
+
+        timer = node.create_timer(poll_period, poll)
+        return timer
