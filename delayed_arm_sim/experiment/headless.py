@@ -43,20 +43,20 @@ def run_headless(tree, out, params_path, progress) -> LoopOutcome:
     bar = Progress(progress, plant_cfg.duration)
     started = time.monotonic()
     try:
-        steps, error = _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar)
+        error = _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar)
+        code = 1 if error else 0
     except KeyboardInterrupt:
-        steps, error = None, "interrupted; the bag holds what was recorded"
+        code, error = 130, "interrupted; the bag holds what was recorded"
     finally:
         wall = time.monotonic() - started
         bar.close()
         writer.add_metadata(RUN_METADATA, {"wall_time": repr(wall), "mode": "headless"})
         writer.close()
-    if steps is None:
-        return LoopOutcome(0, 130, error)
-    return LoopOutcome(steps, 1 if error else 0, error)
+    return LoopOutcome(code, error)
 
 
-def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar):
+def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar) -> str | None:
+    """The lockstep order without messaging; the divergence message, if any."""
     plant = PlantSimulator(plant_cfg)
     reference = ReferenceTrajectory(ref_cfg)
     law = AdaptiveNNController(ctl_cfg)
@@ -92,6 +92,6 @@ def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar):
         try:
             plant.step(*u)
         except DivergenceError as exc:
-            return k + 1, str(exc)
+            return str(exc)
     bar.update(steps * period_ns / NS_PER_S)
-    return steps, None
+    return None

@@ -61,13 +61,13 @@ def run_in_process(tree, out, params_path, env, progress) -> LoopOutcome:
                     recorder, plant.sim.k, controller.config.diagnostics_every),
                            timeout_sec=DRAIN_TIMEOUT)
         except (KeyboardInterrupt, ExternalShutdownException):
-            return LoopOutcome(plant.sim.k, 130, "interrupted; the bag holds what was recorded")
+            return LoopOutcome(130, "interrupted; the bag holds what was recorded")
         finally:
             recorder.close()
             executor.shutdown()
         if recorder.failure:
-            return LoopOutcome(plant.sim.k, 1, recorder.failure)
-        return LoopOutcome(plant.sim.k, plant.exit_code or 0, plant.error)
+            return LoopOutcome(1, recorder.failure)
+        return LoopOutcome(plant.exit_code or 0, plant.error)
     finally:
         bar.close()
         for node in nodes:

@@ -133,7 +133,7 @@ def _supervise(children, stop_requested, bar, clock) -> LoopOutcome:
     drain_deadline = None
     while True:
         if stop_requested:
-            return LoopOutcome(0, 130, "interrupted; the bag holds what was recorded")
+            return LoopOutcome(130, "interrupted; the bag holds what was recorded")
         if clock is not None:
             bar.update(clock.spin())
         else:
@@ -142,25 +142,25 @@ def _supervise(children, stop_requested, bar, clock) -> LoopOutcome:
         for name, child in children.items():
             other = child.poll()
             if name not in ("plant", "recorder") and other is not None:
-                return LoopOutcome(0, 1, f"{name} exited with status {other}: "
+                return LoopOutcome(1, f"{name} exited with status {other}: "
                                          f"{child.last_error()}")
         rec = recorder.poll()
         if code is None:
             if rec is not None:
-                return LoopOutcome(0, 1, f"recorder exited with status {rec}: "
+                return LoopOutcome(1, f"recorder exited with status {rec}: "
                                          f"{recorder.last_error()}")
             continue
         if code != 0:
-            return LoopOutcome(0, 1, plant.last_error() or f"plant exited with status {code}")
+            return LoopOutcome(1, plant.last_error() or f"plant exited with status {code}")
         # the plant finished: let the recorder take the last messages and stop
         if rec is not None:
             if rec != 0:
-                return LoopOutcome(0, 1, f"recorder exited with status {rec}: "
+                return LoopOutcome(1, f"recorder exited with status {rec}: "
                                          f"{recorder.last_error()}")
-            return LoopOutcome(0, 0, None)
+            return LoopOutcome(0, None)
         drain_deadline = drain_deadline or time.monotonic() + DRAIN_TIMEOUT
         if time.monotonic() > drain_deadline:
-            return LoopOutcome(0, 1, f"recorder did not receive every step within "
+            return LoopOutcome(1, f"recorder did not receive every step within "
                                      f"{DRAIN_TIMEOUT} s after the plant finished")
 
 

@@ -56,7 +56,6 @@ class RunOptions:
 
 @dataclass
 class LoopOutcome:
-    steps: int
     exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
     error: str | None = None
 
