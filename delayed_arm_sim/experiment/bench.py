@@ -24,7 +24,6 @@ import io
 import json
 import os
 import platform
-import resource
 import statistics
 import subprocess
 import sys
@@ -179,16 +178,35 @@ def step_split(duration: float) -> dict:
     return {"plant": t_plant / steps * 1e6, "controller": t_ctl / steps * 1e6}
 
 
+def _vm_hwm_kib(pid: int) -> int | None:
+    """The process's peak resident set (VmHWM) so far, KiB."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except (OSError, ValueError):
+        return None
+    return None
+
+
 def peak_rss_mib(duration: float, out: Path) -> float:
     """Peak RSS of an in-process run (the loop and its recording; no report,
-    which holds the whole recording in memory by design) in a child process."""
+    which holds the whole recording in memory by design) in a child process.
+
+    Read from the child's own VmHWM while it runs: ``ru_maxrss`` of a child
+    starts from the RSS of the parent it was forked from (here the bench
+    itself), which would hide the child's own peak.
+    """
     argv = [sys.executable, "-m", "delayed_arm_sim.cli", "run", "--duration", str(duration),
             "--out", str(out), "--force", "--no-progress", "--no-report"]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    _, status, usage = os.wait4(proc.pid, 0)
-    if os.waitstatus_to_exitcode(status) != 0:
+    peak = 0
+    while proc.poll() is None:
+        peak = max(peak, _vm_hwm_kib(proc.pid) or 0)
+        time.sleep(0.1)
+    if proc.returncode != 0:
         raise RuntimeError(f"memory run of {duration} s failed")
-    return usage.ru_maxrss / 1024.0
+    return peak / 1024.0
 
 
 def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)) -> dict:
@@ -229,7 +247,6 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
                    f"{long:g}s": peak_rss_mib(long, tmp / "mem_long")}
             rss["ratio"] = rss[f"{long:g}s"] / rss[f"{short:g}s"]
             result["peak_rss_mib"] = rss
-    result["bench_peak_rss_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     return result
 
 
