@@ -2,20 +2,22 @@
 
 rclpy's EventsExecutor (experimental in Jazzy) measured 3–5x faster than the
 SingleThreadedExecutor on this loop (issue 4), so it is the project's choice.
-It spins inside C++; but its ``spin()`` does not return when a signal shuts
-the context down (seen with rclpy 7.1), so ``spin_until`` spins in slices of
-``POLL_PERIOD`` and checks its stop condition between them, which also lets
-Ctrl-C and SIGTERM through as ``ExternalShutdownException``.
+Two of its habits (seen with rclpy 7.1) shape ``spin_until``: a spin with a
+timeout returns only once no event is pending, so a busy loop never gets
+back to Python; and a signal that shuts the context down does not end a
+spin.  So the stop condition is polled by a timer inside the executor, which
+completes a future when the condition holds or the context is shut down.
 """
 
 from __future__ import annotations
 
 import time
 
+from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.task import Future
 
-#: Wall seconds of one spin slice of ``spin_until``.
+#: Wall seconds between two polls of the stop condition.
 POLL_PERIOD = 0.05
 
 
@@ -28,15 +30,36 @@ def make_executor(nodes=(), context=None):
 
 def spin_until(executor, done, timeout_sec: float | None = None,
                poll_period: float = POLL_PERIOD) -> bool:
-    """Spin until ``done()`` is true; returns False if ``timeout_sec`` passed first."""
-    never = Future()
+    """Spin until ``done()`` is true; False if ``timeout_sec`` passed first.
+
+    Raises ExternalShutdownException if the context is shut down (a signal).
+    """
+    node = executor.get_nodes()[0]
+    context = node.context
+    finished = Future()
     deadline = None if timeout_sec is None else time.monotonic() + timeout_sec
-    while not done():
-        if deadline is not None:
-            left = deadline - time.monotonic()
-            if left <= 0:
+
+    def poll():
+        if finished.done():
+            return
+        if (done() or not context.ok()
+                or (deadline is not None and time.monotonic() >= deadline)):
+            finished.set_result(True)
+
+    timer = node.create_timer(poll_period, poll)
+    try:
+        while not done():
+            if not context.ok():
+                raise ExternalShutdownException()
+            if deadline is not None and time.monotonic() >= deadline:
                 return False
-            executor.spin_until_future_complete(never, timeout_sec=min(poll_period, left))
-        else:
-            executor.spin_until_future_complete(never, timeout_sec=poll_period)
-    return True
+            executor.spin_until_future_complete(finished, timeout_sec=poll_period)
+            if finished.done() and not done():
+                if not context.ok():
+                    raise ExternalShutdownException()
+                if deadline is not None and time.monotonic() >= deadline:
+                    return False
+        return True
+    finally:
+        if context.ok():
+            node.destroy_timer(timer)
