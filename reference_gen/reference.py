@@ -24,3 +24,20 @@ class ReferenceTrajectory:
 
     def at_step(self, k: int):
         return self.signal.with_derivatives(k * self.period_ns / NS_PER_S)
+
+
+class PreviewSchedule:
+    """Which /reference messages are due: chunks of ``points`` samples, published
+    until they reach ``lookahead`` past the latest /clock (the node's policy,
+    shared with the headless run so both write the same messages)."""
+
+    def __init__(self, period_ns: int, points: int, lookahead_ns: int):
+        self.period_ns, self.points, self.lookahead_ns = period_ns, points, lookahead_ns
+        self.next_step = 0               # first step not yet published
+
+    def due(self, clock_ns: int):
+        """First steps of the chunks to publish now, in order."""
+        horizon = clock_ns + self.lookahead_ns
+        while self.next_step * self.period_ns < horizon:
+            yield self.next_step
+            self.next_step += self.points

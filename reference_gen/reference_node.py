@@ -20,7 +20,7 @@ from delayed_arm_sim.ros.gate import SubscriberGate
 from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE, loop_qos
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
-from reference_gen.reference import ReferenceTrajectory
+from reference_gen.reference import PreviewSchedule, ReferenceTrajectory
 
 
 class ReferenceNode(Node):
@@ -34,7 +34,7 @@ class ReferenceNode(Node):
         self._pub = self.create_publisher(JointTrajectory, REFERENCE, qos)
         self.create_subscription(Clock, CLOCK, self._on_clock, qos, raw=True)
         self._gate = SubscriberGate([(self._pub, 1 + c.expected_recorders)])
-        self.next_step = 0               # first grid step not yet published
+        self.schedule = PreviewSchedule(c.control_period_ns, c.preview_points, c.lookahead_ns)
         self.clock_ns = 0
         self.started = False
         self.done = False
@@ -56,13 +56,15 @@ class ReferenceNode(Node):
         if self.started:
             self._publish_ahead()
 
+    @property
+    def next_step(self) -> int:
+        """First grid step not yet published."""
+        return self.schedule.next_step
+
     def _publish_ahead(self):
         """Publish chunks until the samples reach lookahead past /clock."""
-        c = self.config
-        horizon = self.clock_ns + c.lookahead_ns
-        while self.next_step * c.control_period_ns < horizon:
-            self._pub.publish(self.chunk(self.next_step))
-            self.next_step += c.preview_points
+        for first_step in self.schedule.due(self.clock_ns):
+            self._pub.publish(self.chunk(first_step))
 
     def chunk(self, first_step: int) -> bytes:
         """CDR of the message with the samples of steps first_step .. + preview_points − 1."""

@@ -15,7 +15,7 @@ from delayed_arm_sim.bag import RUN_METADATA, CONFIG_METADATA, BagWriteError, Ba
 from delayed_arm_sim.core.params import experiment_configs
 from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
 from delayed_arm_sim.core.timebase import NS_PER_S
-from delayed_arm_sim.experiment.run import LoopOutcome, Progress, RunError
+from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, RunError
 from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
@@ -27,10 +27,10 @@ from delayed_arm_sim.ros.interfaces import (
     REFERENCE,
     loop_qos,
 )
-from reference_gen.reference import ReferenceTrajectory
+from reference_gen.reference import PreviewSchedule, ReferenceTrajectory
 
 
-def run_headless(tree, out, params_path, progress) -> LoopOutcome:
+def run_headless(tree, out, params_path, progress, stop) -> LoopOutcome:
     plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree)
     try:
         writer = BagWriter(out)
@@ -43,10 +43,8 @@ def run_headless(tree, out, params_path, progress) -> LoopOutcome:
     bar = Progress(progress, plant_cfg.duration)
     started = time.monotonic()
     try:
-        error = _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar)
-        code = 1 if error else 0
-    except KeyboardInterrupt:
-        code, error = 130, "interrupted; the bag holds what was recorded"
+        error = _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop)
+        code = 130 if error is INTERRUPTED else 1 if error else 0
     finally:
         wall = time.monotonic() - started
         bar.close()
@@ -55,7 +53,7 @@ def run_headless(tree, out, params_path, progress) -> LoopOutcome:
     return LoopOutcome(code, error)
 
 
-def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar) -> str | None:
+def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop) -> str | None:
     """The lockstep order without messaging; the divergence message, if any."""
     plant = PlantSimulator(plant_cfg)
     reference = ReferenceTrajectory(ref_cfg)
@@ -70,20 +68,29 @@ def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar) -> str | None:
     effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
     diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False)
     chunk_cdr = JointTrajectoryEncoder(JOINT_NAMES, [j * period_ns for j in range(preview)])
+    schedule = PreviewSchedule(period_ns, preview, ref_cfg.lookahead_ns)
     write = writer.write
-    samples = []
+    samples = {}                           # step -> (y_r, ẏ_r, ÿ_r) published, not yet used
+
+    def publish_reference(clock_ns):
+        for first in schedule.due(clock_ns):
+            chunk = [reference.at_step(first + j) for j in range(preview)]
+            samples.update(zip(range(first, first + preview), chunk))
+            write(REFERENCE, chunk_cdr.encode(first * period_ns, chunk), first * period_ns)
+
+    publish_reference(0)                   # the node's first messages, before any /clock
     for k in range(steps):
         t_ns = k * period_ns
-        if k % preview == 0:
-            samples = [reference.at_step(k + j) for j in range(preview)]
-            write(REFERENCE, chunk_cdr.encode(t_ns, samples), t_ns)
         if k % clock_every == 0:
             write(CLOCK, clock_cdr.encode(t_ns), t_ns)
+            publish_reference(t_ns)
+            if stop:
+                return INTERRUPTED
             if k % 5000 == 0:
                 bar.update(t_ns / NS_PER_S)
         q1, q2, v1, v2 = plant.state
         write(JOINT_STATES, state_cdr.encode(t_ns, (q1, q2), (v1, v2), plant.effort), t_ns)
-        y_r, y_r_dot, _ = samples[k % preview]
+        y_r, y_r_dot, _ = samples.pop(k)
         report = k % diag_every == 0
         u, diagnostics = law.step(t_ns / NS_PER_S, (q1, q2), (v1, v2), y_r, y_r_dot, report)
         write(EFFORT_COMMAND, effort_cdr.encode(t_ns, effort=u), t_ns)

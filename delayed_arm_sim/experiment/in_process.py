@@ -7,18 +7,21 @@ import os
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 from adaptive_nn_controller.controller_node import ControllerNode
 from delayed_arm_sim.core.timebase import NS_PER_S
-from delayed_arm_sim.experiment.run import LoopOutcome, Progress, RunError
+from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, RunError
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from delayed_arm_sim.nodes.recorder_node import Recorder
 from delayed_arm_sim.ros.executor import make_executor, spin_until
 from delayed_arm_sim.ros.interfaces import DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
 from reference_gen.reference_node import ReferenceNode
 
-#: Wall seconds the recorder may take to catch up once the plant has finished.
+#: Wall seconds the recorder may take to catch up once the plant has finished,
+#: and how long without a new message counts as caught up (/clock, /reference).
 DRAIN_TIMEOUT = 30.0
+DRAIN_QUIET = 0.1
 
 
 def recorded_all(recorder, steps: int, diagnostics_every: int) -> bool:
@@ -27,13 +30,16 @@ def recorded_all(recorder, steps: int, diagnostics_every: int) -> bool:
             and counts.get(DIAGNOSTICS, 0) >= -(-steps // diagnostics_every))
 
 
-def run_in_process(tree, out, params_path, env, progress) -> LoopOutcome:
+def run_in_process(tree, out, params_path, env, progress, stop) -> LoopOutcome:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
     if "ROS_STATIC_PEERS" not in env:
         os.environ.pop("ROS_STATIC_PEERS", None)
     context = Context()
+    # signals are StopRequest's: rclpy's handler would raise KeyboardInterrupt
+    # anywhere (into the MCAP writer) or, for a private context, kill the process
     rclpy.init(args=["--ros-args", "--params-file", str(params_path)], context=context,
-               domain_id=int(env["ROS_DOMAIN_ID"]))
+               domain_id=int(env["ROS_DOMAIN_ID"]),
+               signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     bar = Progress(progress, tree["plant"]["duration"])
     try:
@@ -52,19 +58,24 @@ def run_in_process(tree, out, params_path, env, progress) -> LoopOutcome:
 
         def finished():
             bar.update(plant.sim.k * period_s)
-            return plant.done or recorder.done
+            return plant.done or recorder.done or bool(stop)
+
+        def drained():
+            return stop or recorder.done or (recorded_all(
+                recorder, plant.sim.k, controller.config.diagnostics_every)
+                and recorder.idle_for(DRAIN_QUIET))
 
         try:
             spin_until(executor, finished)
-            if plant.exit_code == 0:
-                spin_until(executor, lambda: recorder.done or recorded_all(
-                    recorder, plant.sim.k, controller.config.diagnostics_every),
-                           timeout_sec=DRAIN_TIMEOUT)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            return LoopOutcome(130, "interrupted; the bag holds what was recorded")
+            if plant.exit_code == 0 and not stop:
+                spin_until(executor, drained, timeout_sec=DRAIN_TIMEOUT)
+        except ExternalShutdownException:
+            pass
         finally:
             recorder.close()
             executor.shutdown()
+        if stop:
+            return LoopOutcome(130, INTERRUPTED)
         if recorder.failure:
             return LoopOutcome(1, recorder.failure)
         return LoopOutcome(plant.exit_code or 0, plant.error)

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from delayed_arm_sim.experiment.run import (
+    INTERRUPTED,
     LoopOutcome,
     Progress,
     RunError,
@@ -91,18 +92,12 @@ class Child:
         return lines[-1].strip() if lines else ""
 
 
-def run_processes(tree, out, params_path, env, progress) -> LoopOutcome:
+def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
     env = environment_for_children(env)
     steps = planned_steps(tree)
     ros_args = ["--ros-args", "--params-file", str(params_path)]
     executables = {name: find_executable(name, env)
                    for name in ("recorder", "controller", "reference", "plant")}
-    stop_requested = []
-
-    def request_stop(signum, frame):
-        stop_requested.append(signum)
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     children: dict[str, Child] = {}
     bar = Progress(progress, tree["plant"]["duration"])
     clock = _ClockWatch(env) if progress else None
@@ -114,7 +109,7 @@ def run_processes(tree, out, params_path, env, progress) -> LoopOutcome:
                 argv = [executables[name], *ros_args,
                         *(recorder_args if name == "recorder" else [])]
                 children[name] = Child(name, argv, env, Path(logs))
-            return _supervise(children, stop_requested, bar, clock)
+            return _supervise(children, stop, bar, clock)
         finally:
             for name in ("plant", "controller", "reference"):
                 if name in children:
@@ -124,16 +119,14 @@ def run_processes(tree, out, params_path, env, progress) -> LoopOutcome:
             if clock is not None:
                 clock.close()
             bar.close()
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
 
 
-def _supervise(children, stop_requested, bar, clock) -> LoopOutcome:
+def _supervise(children, stop, bar, clock) -> LoopOutcome:
     plant, recorder = children["plant"], children["recorder"]
     drain_deadline = None
     while True:
-        if stop_requested:
-            return LoopOutcome(130, "interrupted; the bag holds what was recorded")
+        if stop:
+            return LoopOutcome(130, INTERRUPTED)
         if clock is not None:
             bar.update(clock.spin())
         else:

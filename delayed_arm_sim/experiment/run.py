@@ -18,7 +18,9 @@ parameters, metrics and figures beside it; metrics and figures are made by
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 import tempfile
 import time
 from dataclasses import dataclass
@@ -54,6 +56,9 @@ class RunOptions:
     report: bool = True
 
 
+INTERRUPTED = "interrupted; the bag holds what was recorded"
+
+
 @dataclass
 class LoopOutcome:
     exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
@@ -62,6 +67,36 @@ class LoopOutcome:
 
 class RunError(RuntimeError):
     """A run that could not be carried out; its text is one line."""
+
+
+class StopRequest:
+    """Ctrl-C and SIGTERM set this flag instead of raising.
+
+    An exception raised at an arbitrary point could land inside the MCAP
+    writer and leave a half-written record in the bag; the loops poll the
+    flag between steps instead, and finish the bag cleanly.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum = None
+        self._previous = {}
+
+    def _handle(self, signum, frame):
+        self.signum = signum
+
+    def __bool__(self):
+        return self.signum is not None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {sig: signal.signal(sig, self._handle) for sig in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
 
 
 def experiment_tree(options: RunOptions) -> dict:
@@ -110,16 +145,17 @@ def run(options: RunOptions) -> int:
 
 
 def _drive(options, tree, params_path, progress) -> LoopOutcome:
-    if options.headless:
-        from delayed_arm_sim.experiment.headless import run_headless
-        return run_headless(tree, options.out, params_path, progress)
-    with claim_domain_id() as claim:
-        env = ros_environment(claim.domain_id, options.open_network)
-        if options.processes:
-            from delayed_arm_sim.experiment.processes import run_processes
-            return run_processes(tree, options.out, params_path, env, progress)
-        from delayed_arm_sim.experiment.in_process import run_in_process
-        return run_in_process(tree, options.out, params_path, env, progress)
+    with StopRequest() as stop:
+        if options.headless:
+            from delayed_arm_sim.experiment.headless import run_headless
+            return run_headless(tree, options.out, params_path, progress, stop)
+        with claim_domain_id() as claim:
+            env = ros_environment(claim.domain_id, options.open_network)
+            if options.processes:
+                from delayed_arm_sim.experiment.processes import run_processes
+                return run_processes(tree, options.out, params_path, env, progress, stop)
+            from delayed_arm_sim.experiment.in_process import run_in_process
+            return run_in_process(tree, options.out, params_path, env, progress, stop)
 
 
 def planned_steps(tree) -> int:

@@ -42,7 +42,8 @@ STAMPED_TYPES = frozenset({
 })
 
 #: ``stop_after_steps``: how often (wall s) the counts are checked, and how long
-#: (wall s) the recorder goes on once both lockstep topics are complete.
+#: (wall s) without a message, once both lockstep topics are complete, means
+#: that the rest (/clock, /reference, the last diagnostics) is in too.
 STOP_POLL = 0.05
 STOP_GRACE = 0.25
 
@@ -141,25 +142,27 @@ class Recorder(Node):
             for topic in dict.fromkeys(topics)
         }
         self._stop_after = stop_after
-        self._stop_at = None
         if stop_after:
             self._stop_timer = self.create_timer(STOP_POLL, self._check_stop)
         self.get_logger().info(
             f"recording {len(self._subscriptions_by_topic)} topics to {self.output}")
 
     def _check_stop(self) -> None:
-        """``stop_after_steps``: once both lockstep topics hold that many messages,
-        record for a grace period more (the last diagnostics, /clock), then close."""
+        """``stop_after_steps``: once both lockstep topics hold that many messages
+        and nothing more has come for STOP_GRACE, close."""
         if self.done:
             return
-        if self._stop_at is None:
-            counts = self.counts()
-            if min(counts.get(JOINT_STATES, 0), counts.get(EFFORT_COMMAND, 0)) >= self._stop_after:
-                self._stop_at = time.monotonic() + STOP_GRACE
-        elif time.monotonic() >= self._stop_at:
+        counts = self.counts()
+        if (min(counts.get(JOINT_STATES, 0), counts.get(EFFORT_COMMAND, 0)) >= self._stop_after
+                and self.idle_for(STOP_GRACE)):
             self.close()
             self.exit_code = 0
             self.done = True
+
+    def idle_for(self, seconds: float) -> bool:
+        """Whether no message has come for ``seconds`` (wall) or more."""
+        last = self._last_wall
+        return last is None or time.monotonic() - last >= seconds
 
     def _callback(self, topic: str):
         """A lean per-topic callback: parse the stamp, append the bytes."""
