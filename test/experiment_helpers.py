@@ -1,0 +1,207 @@
+"""Shared plumbing of the end-to-end experiment tests (test_experiment.py, test_run_cli.py).
+
+The installed ``delayed-arm`` command as a subprocess, the child processes of
+a PID (to check that none outlives a run), and a bag read back with the
+independent reader (``rosbags``' ``AnyReader``).  The expected values are the
+hand-known ones of INTERFACES.md and MODEL.md: T_s = 0.2 ms, diagnostics on
+every 5th sample.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+DELAYED_ARM = REPO / ".venv" / "bin" / "delayed-arm"
+EXECUTABLES_DIR = REPO / ".venv" / "lib" / "delayed_arm_sim"
+
+#: T_s of the paper scenario (MODEL.md), in ns.
+T_S_NS = 200_000
+#: The controller's default ``diagnostics_every``.
+DIAGNOSTICS_EVERY = 5
+
+EXPECTED_TYPES = {
+    "/clock": "rosgraph_msgs/msg/Clock",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/reference": "trajectory_msgs/msg/JointTrajectory",
+    "/effort_command": "sensor_msgs/msg/JointState",
+    "/controller/diagnostics": "sensor_msgs/msg/JointState",
+}
+
+
+def steps_of(duration_s: float) -> int:
+    """duration / T_s, by hand."""
+    return round(duration_s * 1e9 / T_S_NS)
+
+
+def diagnostics_of(steps: int) -> int:
+    """ceil(steps / diagnostics_every)."""
+    return -(-steps // DIAGNOSTICS_EVERY)
+
+
+# --------------------------------------------------------------- the command
+
+
+def cli_env() -> dict:
+    """The test's environment (conftest's private domain, localhost discovery)."""
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)          # the installed copy, as a user runs it
+    return env
+
+
+def run_cli(*args, timeout: float = 120.0, cwd=None) -> subprocess.CompletedProcess:
+    """``delayed-arm ARGS`` to completion, output captured as text."""
+    return subprocess.run([str(DELAYED_ARM), *map(str, args)], env=cli_env(),
+                          capture_output=True, text=True, timeout=timeout, cwd=cwd)
+
+
+def start_cli(*args, cwd=None) -> subprocess.Popen:
+    """``delayed-arm ARGS`` started, output captured as text (stop it with ``stop``)."""
+    return subprocess.Popen([str(DELAYED_ARM), *map(str, args)], env=cli_env(),
+                            stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=cwd)
+
+
+def kill_all(proc: subprocess.Popen, descendants=()) -> None:
+    """Kill ``proc`` and any recorded descendant still alive (cleanup, never a test step)."""
+    if proc.poll() is None:
+        proc.kill()
+        try:
+            proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+    for process in descendants:
+        if process.alive():
+            try:
+                os.kill(process.pid, 9)
+            except ProcessLookupError:
+                pass
+
+
+def one_line(stderr: str, prefix: str = "delayed-arm run: ") -> str:
+    """The single line of ``stderr`` (asserting there is exactly one and no traceback)."""
+    assert "Traceback" not in stderr, stderr
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, f"expected one line on stderr, got {len(lines)}:\n{stderr}"
+    assert lines[0].startswith(prefix), lines[0]
+    return lines[0]
+
+
+# ------------------------------------------------------------ child processes
+
+
+class ProcessId:
+    """A PID with its start time (so a reused PID is not taken for the same process)."""
+
+    def __init__(self, pid: int):
+        self.pid = pid
+        self.start = _start_time(pid)
+        try:
+            raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+        except OSError:
+            raw = b""
+        self.argv = [a.decode(errors="replace") for a in raw.split(b"\0") if a]
+        self.cmdline = " ".join(self.argv)
+
+    def alive(self) -> bool:
+        """Still running (a zombie counts as gone: it has ended, only not yet reaped)."""
+        if self.start is None or _start_time(self.pid) != self.start:
+            return False
+        try:
+            stat = Path(f"/proc/{self.pid}/stat").read_text()
+        except OSError:
+            return False
+        return stat.rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+
+    def __repr__(self):
+        return f"<pid {self.pid}: {self.cmdline}>"
+
+
+def _start_time(pid: int):
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return int(stat.rsplit(")", 1)[1].split()[19])     # field 22: starttime
+
+
+def node_executable(process: ProcessId) -> str | None:
+    """The name of the installed node executable ``process`` runs, if it runs one."""
+    for arg in process.argv:
+        path = Path(arg)
+        if path.parent == EXECUTABLES_DIR:
+            return path.name
+    return None
+
+
+def descendants(pid: int) -> list[ProcessId]:
+    """Every live descendant of ``pid`` (children of all its threads, recursively)."""
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        for children in Path(f"/proc/{parent}/task").glob("*/children"):
+            try:
+                pids = [int(p) for p in children.read_text().split()]
+            except OSError:
+                continue
+            for child in pids:
+                if child not in (p.pid for p in found):
+                    found.append(ProcessId(child))
+                    todo.append(child)
+    return found
+
+
+def wait_for_recording(out: Path, proc: subprocess.Popen, timeout: float = 40.0) -> Path:
+    """Wait until the run in ``out`` has an .mcap that has grown since first seen."""
+    deadline = time.monotonic() + timeout
+    first_size = None
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, f"the run ended early: {proc.communicate()}"
+        files = list(out.glob("*.mcap")) if out.is_dir() else []
+        if files:
+            size = files[0].stat().st_size
+            if first_size is None:
+                first_size = size
+            elif size > first_size:
+                return files[0]
+        time.sleep(0.1)
+    raise AssertionError(f"no growing .mcap in {out} after {timeout} s")
+
+
+# ------------------------------------------------------ the independent reader
+
+
+def read_with_rosbags(bag_dir: Path) -> dict:
+    """{topic: (type, [(log time ns, deserialized message), ...])} through rosbags."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    topics: dict = {}
+    with AnyReader([Path(bag_dir)], default_typestore=typestore) as reader:
+        for connection in reader.connections:
+            topics.setdefault(connection.topic, (connection.msgtype, []))
+        for connection, log_time, raw in reader.messages():
+            msg = reader.deserialize(raw, connection.msgtype)
+            topics[connection.topic][1].append((log_time, msg))
+    return topics
+
+
+def raw_messages(bag_dir: Path, topics) -> dict:
+    """{topic: [CDR bytes, ...]} in log-time order, through the mcap library."""
+    from mcap.reader import make_reader
+
+    found = {topic: [] for topic in topics}
+    (mcap_path,) = Path(bag_dir).glob("*.mcap")
+    with open(mcap_path, "rb") as stream:
+        for _, channel, message in make_reader(stream).iter_messages(topics=list(found)):
+            found[channel.topic].append(bytes(message.data))
+    return found
+
+
+def stamp_ns(msg) -> int:
+    """header.stamp of a rosbags-deserialized message, in ns."""
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
