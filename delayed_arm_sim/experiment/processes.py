@@ -184,8 +184,10 @@ class _ClockWatch:
         self.executor = make_executor([self.node], context=self.context)
 
     def spin(self) -> float:
-        from rclpy.task import Future
-        self.executor.spin_until_future_complete(Future(), timeout_sec=0.05)
+        """Take /clock for a moment (a timed spin of the EventsExecutor alone
+        would not return while messages keep coming); the latest sim time."""
+        from delayed_arm_sim.ros.executor import spin_until
+        spin_until(self.executor, lambda: False, timeout_sec=0.05)
         return self.sim_s
 
     def close(self):
