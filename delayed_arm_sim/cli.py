@@ -25,6 +25,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number > 0, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a whole number > 0, got {text!r}")
+    return value
+
+
 def _add_run(sub):
     p = sub.add_parser("run", help="run the lockstep experiment, record it, report it")
     p.add_argument("--config", type=Path, metavar="FILE",
@@ -72,7 +82,8 @@ def _add_play(sub):
 
 def _add_bench(sub):
     p = sub.add_parser("bench", help="measure the loop's speed; prints one JSON object")
-    p.add_argument("--repeat", type=int, default=3, help="runs per figure (median reported)")
+    p.add_argument("--repeat", type=_positive_int, default=3,
+                   help="runs per figure (median reported)")
     p.add_argument("--duration", type=_positive_float, default=2.0,
                    help="simulated seconds per lockstep run (default 2)")
     p.add_argument("--quick", action="store_true", help="fewer, shorter measurements")

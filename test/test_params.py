@@ -236,3 +236,41 @@ def test_empty_file_is_the_defaults(tmp_path):
     path = tmp_path / "empty.yaml"
     path.write_text("# nothing\n")
     assert experiment_configs(load_parameter_file(path)) == configs()
+
+
+# ------------------------------------------------ checks added after review
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_scientific_floats_read_as_rcl_reads_them(tmp_path):
+    # YAML 1.1 (PyYAML) reads 2e-4 as a string; rcl reads it as a double
+    tree = load_parameter_file(_write(
+        tmp_path, "/**: {ros__parameters: {control_period: 2e-4}}\n"
+                  "plant: {ros__parameters: {delay: {max: 1.5E0}, gravity: -9.81e+0}}\n"))
+    assert tree["/**"]["control_period"] == 0.0002
+    assert tree["plant"]["delay"]["max"] == 1.5
+    assert tree["plant"]["gravity"] == -9.81
+
+
+def test_a_lookahead_inside_one_clock_period_is_refused():
+    # /clock at 10 Hz is every 0.1 s; the reference only publishes 0.05 s past /clock
+    tree = parameter_tree({"plant": {"ros__parameters": {"clock_rate": 10.0}}})
+    with pytest.raises(ParameterError) as err:
+        experiment_configs(tree)
+    assert "reference.lookahead" in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("section, override, name", [
+    ("plant", {"delay": {"max": 1.0e9}}, "delay.max"),      # 5e12 samples of history
+    ("controller", {"nn": {"nodes": 100_000_000}}, "nn.nodes"),
+])
+def test_sizes_that_would_exhaust_memory_are_refused(section, override, name):
+    tree = parameter_tree({section: {"ros__parameters": override}})
+    with pytest.raises(ParameterError) as err:
+        experiment_configs(tree)
+    assert name in str(err.value)

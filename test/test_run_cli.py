@@ -93,6 +93,23 @@ def test_previous_run_is_kept_without_force_and_replaced_with_it(tmp_path):
     counts = {topic: len(messages) for topic, (_, messages) in eh.read_with_rosbags(out).items()}
     assert counts["/joint_states"] == counts["/effort_command"] == eh.steps_of(0.2)
 
+def test_processes_take_an_out_dir_whose_name_yaml_reads_as_a_number(tmp_path):
+    # rcl reads `-p output:=42` as an integer; the recorder must still get the path
+    result = eh.run_cli("run", "--processes", "--duration", "0.05", "--out", "42",
+                        "--no-progress", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "42" / "metadata.yaml").exists()
+    assert json.loads((tmp_path / "42" / "metrics.json").read_text())["steps"] == eh.steps_of(0.05)
+
+
+def test_a_duration_shorter_than_one_control_period_is_refused(tmp_path):
+    result = eh.run_cli("run", "--headless", "--duration", "0.00001", "--out", tmp_path / "o",
+                        "--no-progress")
+    assert result.returncode == 2
+    assert "--duration" in eh.one_line(result.stderr)
+    assert not (tmp_path / "o").exists()
+
+
 
 def test_divergence_is_one_line_and_keeps_the_bag(tmp_path):
     """T_s = 0.5 ms diverges (MODEL.md): the run says so, and what it recorded stays."""

@@ -137,7 +137,6 @@ class BagWriter:
         self._channels: dict[str, int] = {}
         self._topics: list[dict] = []          # rosbag2 topic_metadata, in add order
         self._counts: dict[str, int] = {}
-        self._custom_data: dict[str, str] = {}
         self._start_ns: int | None = None
         self._end_ns: int | None = None
         self._add_message = self._mcap.add_message
@@ -187,12 +186,6 @@ class BagWriter:
         """An MCAP metadata record (string keys and values), written at once."""
         self._mcap.add_metadata(name, {str(k): str(v) for k, v in data.items()})
 
-    def set_custom_data(self, key: str, value: str) -> None:
-        """An entry of ``custom_data`` in ``metadata.yaml``."""
-        self._custom_data[str(key)] = str(value)
-
-    # --- state ---------------------------------------------------------------
-
     def counts(self) -> dict[str, int]:
         """Messages written so far, per topic."""
         return dict(self._counts)
@@ -227,7 +220,7 @@ class BagWriter:
                 "duration": {"nanoseconds": duration},
                 "message_count": count,
             }],
-            "custom_data": dict(self._custom_data) or None,
+            "custom_data": None,
             "ros_distro": ROS_DISTRO,
         }
 

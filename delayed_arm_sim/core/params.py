@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,6 +88,21 @@ DEFAULTS: dict[str, dict] = {
         "diagnostics_every": 5,        # publish /controller/diagnostics every N-th sample
     },
 }
+
+
+class _Yaml12Floats(yaml.SafeLoader):
+    """SafeLoader reading 2e-4 and 1.0e9 as floats, as rcl's parser does (YAML 1.1
+    wants a dot and a signed exponent), so one file means the same to both."""
+
+
+_Yaml12Floats.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+#: Upper bounds that keep a mistyped value from exhausting memory.
+MAX_DELAY_SAMPLES = 10_000_000
+MAX_NN_NODES = 10_000
 
 
 class ParameterError(ValueError):
@@ -172,7 +188,7 @@ def load_parameter_file(path) -> dict:
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read parameter file ({exc.strerror})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_Yaml12Floats)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark else ""
@@ -258,6 +274,16 @@ def _sinusoidal(prefix, section) -> Sinusoidal:
                         for key in ("amplitude", "frequency", "phase", "offset")))
 
 
+def _delay_max(value, period_ns, substeps) -> float:
+    """ϑ_max, bounded so that its delay line (ϑ_max / h samples) fits in memory."""
+    delay_max = _number("delay.max", value, nonnegative=True)
+    h = period_ns / 1e9 / max(1, substeps if isinstance(substeps, int) else 1)
+    if delay_max / h > MAX_DELAY_SAMPLES:
+        raise ParameterError(f"delay.max: at most {MAX_DELAY_SAMPLES * h:g} s at this "
+                             f"control_period and substeps, got {delay_max!r}")
+    return delay_max
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     control_period_ns: int
@@ -309,7 +335,7 @@ def plant_config(params: dict) -> PlantConfig:
         initial_velocity=_pair("initial_velocity", p["initial_velocity"]),
         delay_term=p["delay_term"] == "paper",
         delay=_sinusoidal("delay.", p["delay"]),
-        delay_max=_number("delay.max", p["delay"]["max"], nonnegative=True),
+        delay_max=_delay_max(p["delay"]["max"], period_ns, p["substeps"]),
         disturbance=_sinusoidal("disturbance.", p["disturbance"]),
         lockstep=_boolean("lockstep", p["lockstep"]),
         substeps=_integer("substeps", p["substeps"]),
@@ -342,6 +368,13 @@ def reference_config(params: dict) -> ReferenceConfig:
         lookahead_ns=seconds_to_ns(_number("lookahead", p["lookahead"], positive=True)),
         expected_recorders=_integer("expected_recorders", p["expected_recorders"], minimum=0),
     )
+
+
+def _nodes(value) -> int:
+    nodes = _integer("nn.nodes", value)
+    if nodes > MAX_NN_NODES:
+        raise ParameterError(f"nn.nodes: at most {MAX_NN_NODES}, got {nodes}")
+    return nodes
 
 
 @dataclass(frozen=True)
@@ -393,7 +426,7 @@ def controller_config(params: dict) -> ControllerConfig:
         filter_a=_number("filter.a", f["a"], positive=True),
         filter_omega=_number("filter.omega", f["omega"], positive=True),
         filter_c=_number("filter.c", f["c"], positive=True),
-        nn_nodes=_integer("nn.nodes", nn["nodes"]),
+        nn_nodes=_nodes(nn["nodes"]),
         nn_center_min=lo,
         nn_center_max=hi,
         nn_width=_number("nn.width", nn["width"], positive=True),
@@ -422,4 +455,10 @@ def experiment_configs(tree: dict):
     if len(periods) > 1:
         raise ParameterError("control_period: plant, reference and controller must share "
                              "one value (set it under /**)")
+    plant, reference, _ = out
+    if reference.lookahead_ns <= plant.clock_period_ns:
+        # the reference publishes up to /clock + lookahead: the loop would starve
+        raise ParameterError(f"reference.lookahead: must exceed the /clock period "
+                             f"{plant.clock_period_ns / 1e9:g} s (plant.clock_rate), "
+                             f"got {reference.lookahead_ns / 1e9:g} s")
     return tuple(out)

@@ -17,6 +17,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import yaml
+
 from delayed_arm_sim.experiment.run import (
     INTERRUPTED,
     LoopOutcome,
@@ -103,8 +105,13 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
     clock = _ClockWatch(env) if progress else None
     with tempfile.TemporaryDirectory(prefix="delayed_arm_logs-") as logs:
         try:
-            recorder_args = ["-p", f"output:={out}", "-p", f"config_file:={params_path}",
-                             "-p", f"stop_after_steps:={steps}"]
+            # a parameter file, not -p: rcl reads -p values as YAML, so an --out
+            # named 42 or true would reach the recorder as a number or a bool
+            recorder_params = Path(logs) / "recorder.yaml"
+            recorder_params.write_text(yaml.safe_dump({"recorder": {"ros__parameters": {
+                "output": str(out), "config_file": str(params_path),
+                "stop_after_steps": steps}}}))
+            recorder_args = ["--params-file", str(recorder_params)]
             for name in ("recorder", "controller", "reference", "plant"):
                 argv = [executables[name], *ros_args,
                         *(recorder_args if name == "recorder" else [])]

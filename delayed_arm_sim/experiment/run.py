@@ -107,7 +107,10 @@ def experiment_tree(options: RunOptions) -> dict:
     tree["plant"]["duration"] = float(options.duration)
     tree["plant"]["lockstep"] = True
     tree[SHARED]["expected_recorders"] = 1
-    experiment_configs(tree)           # every value checked before anything starts
+    plant = experiment_configs(tree)[0]          # every value checked before anything starts
+    if options.duration * 1e9 < plant.control_period_ns:
+        raise ParameterError(f"--duration: must be at least one control period "
+                             f"({plant.control_period_ns / 1e9:g} s), got {options.duration}")
     return tree
 
 
@@ -125,11 +128,11 @@ def run(options: RunOptions) -> int:
         params_path.write_text(parameter_file_text(tree))
         try:
             outcome = _drive(options, tree, params_path, progress)
-        except RunError as exc:
+            if options.out.is_dir():
+                install_file(params_path, options.out / PARAMS_FILE)
+        except (RunError, OutputError) as exc:
             print(f"delayed-arm run: {exc}", file=sys.stderr)
             return 1
-        if options.out.is_dir():
-            install_file(params_path, options.out / PARAMS_FILE)
     if outcome.error:
         print(f"delayed-arm run: {outcome.error}", file=sys.stderr)
     if not options.report or not (options.out / "metadata.yaml").exists():
@@ -149,7 +152,11 @@ def _drive(options, tree, params_path, progress) -> LoopOutcome:
         if options.headless:
             from delayed_arm_sim.experiment.headless import run_headless
             return run_headless(tree, options.out, params_path, progress, stop)
-        with claim_domain_id() as claim:
+        try:
+            claim = claim_domain_id()
+        except (OSError, RuntimeError) as exc:
+            raise RunError(f"cannot claim a ROS domain id: {exc}") from None
+        with claim:
             env = ros_environment(claim.domain_id, options.open_network)
             if options.processes:
                 from delayed_arm_sim.experiment.processes import run_processes

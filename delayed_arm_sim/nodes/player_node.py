@@ -27,6 +27,7 @@ from delayed_arm_sim.bag import BagError, open_bag
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.nodes.recorder_node import message_class
 from delayed_arm_sim.ros.interfaces import loop_qos
+from delayed_arm_sim.ros.main import RCLError
 
 #: Sleep at most this long at once, to notice a shutdown.
 MAX_SLEEP = 0.1
@@ -151,7 +152,11 @@ class Player(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except RCLError as err:      # e.g. a --params-file that is missing or not YAML
+        print(f"player: cannot start: {str(err).splitlines()[0]}", file=sys.stderr)
+        return 2
     try:
         node = Player()
     except ParameterError as err:

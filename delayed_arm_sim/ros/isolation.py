@@ -16,7 +16,7 @@ from pathlib import Path
 
 #: Domain ids whose DDS ports stay clear of Linux's ephemeral range.
 DOMAIN_IDS = range(1, 102)
-LOCK_DIR = Path(tempfile.gettempdir()) / "delayed_arm_sim-domains"
+LOCK_DIR = Path(tempfile.gettempdir()) / f"delayed_arm_sim-domains-{os.getuid()}"
 
 
 class DomainClaim:
