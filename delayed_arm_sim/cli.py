@@ -15,7 +15,8 @@ import sys
 from pathlib import Path
 
 
-def _positive_float(text: str) -> float:
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
     try:
         value = float(text)
     except ValueError:
@@ -25,7 +26,8 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: a whole number > 0."""
     try:
         value = int(text)
     except ValueError:
@@ -39,7 +41,7 @@ def _add_run(sub):
     p = sub.add_parser("run", help="run the lockstep experiment, record it, report it")
     p.add_argument("--config", type=Path, metavar="FILE",
                    help="ROS 2 parameter YAML (missing keys take the paper's values)")
-    p.add_argument("--duration", type=_positive_float, default=20.0, metavar="SECONDS",
+    p.add_argument("--duration", type=positive_float, default=20.0, metavar="SECONDS",
                    help="simulated seconds (default 20)")
     p.add_argument("--out", type=Path, default=Path("runs/latest"), metavar="DIR",
                    help="output directory: the bag, metrics.json, figures (default runs/latest)")
@@ -82,12 +84,12 @@ def _add_play(sub):
 
 def _add_bench(sub):
     p = sub.add_parser("bench", help="measure the loop's speed; prints one JSON object")
-    p.add_argument("--repeat", type=_positive_int, default=3,
+    p.add_argument("--repeat", type=positive_int, default=3,
                    help="runs per figure (median reported)")
-    p.add_argument("--duration", type=_positive_float, default=2.0,
+    p.add_argument("--duration", type=positive_float, default=2.0,
                    help="simulated seconds per lockstep run (default 2)")
     p.add_argument("--quick", action="store_true", help="fewer, shorter measurements")
-    p.add_argument("--memory", nargs=2, type=_positive_float, metavar=("SHORT", "LONG"),
+    p.add_argument("--memory", nargs=2, type=positive_float, metavar=("SHORT", "LONG"),
                    help="simulated s of the two memory runs (default 20 100; --quick: 4 20)")
     p.set_defaults(func=_bench)
 

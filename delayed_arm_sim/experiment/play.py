@@ -9,21 +9,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-
-def _positive_rate(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--rate must be a number > 0, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"--rate must be a number > 0, got {text!r}")
-    return value
+from delayed_arm_sim.cli import positive_float
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``play`` subcommand's arguments."""
     parser.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or .mcap file")
-    parser.add_argument("--rate", type=_positive_rate, default=1.0,
+    parser.add_argument("--rate", type=positive_float, default=1.0,
                         help="playback speed factor (default 1.0)")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
                         help="topics to play (default: all in the bag)")
