@@ -25,6 +25,10 @@ class ReferenceTrajectory:
     def at_step(self, k: int):
         return self.signal.with_derivatives(k * self.period_ns / NS_PER_S)
 
+    def chunk(self, first_step: int, points: int):
+        """The samples of steps first_step .. first_step + points − 1 (one /reference message)."""
+        return [self.at_step(first_step + j) for j in range(points)]
+
 
 class PreviewSchedule:
     """Which /reference messages are due: chunks of ``points`` samples, published

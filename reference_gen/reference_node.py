@@ -68,9 +68,8 @@ class ReferenceNode(Node):
 
     def chunk(self, first_step: int) -> bytes:
         """CDR of the message with the samples of steps first_step .. + preview_points − 1."""
-        at = self.trajectory.at_step
         return self._cdr.encode(first_step * self.config.control_period_ns,
-                                [at(first_step + j) for j in range(self._cdr.points)])
+                                self.trajectory.chunk(first_step, self._cdr.points))
 
 
 def main(args=None):

@@ -16,11 +16,21 @@ import pytest  # noqa: E402
 from ros_node_helpers import Harness  # noqa: E402
 
 
-@pytest.fixture
-def h():
-    """A private rclpy context with the project's executor, closed whatever happens."""
+def _harness():
     harness = Harness()
     try:
         yield harness
     finally:
         harness.close()
+
+
+@pytest.fixture
+def h():
+    """A private rclpy context with the project's executor, closed whatever happens."""
+    yield from _harness()
+
+
+@pytest.fixture(scope="module")
+def module_h():
+    """The same, shared by a module's tests (for many cheap constructions)."""
+    yield from _harness()

@@ -20,7 +20,6 @@ from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from reference_gen.reference_node import ReferenceNode
 
-from ros_node_helpers import Harness
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -67,12 +66,8 @@ BAD = [
 
 
 @pytest.fixture(scope="module")
-def h():
-    harness = Harness()
-    try:
-        yield harness
-    finally:
-        harness.close()
+def h(module_h):
+    return module_h
 
 
 @pytest.mark.parametrize("node_class, name, value", BAD,

@@ -206,6 +206,14 @@ def test_yaml_unknown_key_names_the_file_and_the_key(tmp_path):
     assert str(path) in str(info.value)
 
 
+def assert_one_line_naming_the_file(path):
+    with pytest.raises(ParameterError) as info:
+        load_parameter_file(path)
+    message = str(info.value)
+    assert "\n" not in message
+    assert str(path) in message
+
+
 @pytest.mark.parametrize("text", [
     "plant:\n  ros__parameters:\n    link_mass: [1.0, 0.7\n",     # unclosed list
     "plant: {ros__parameters: {gravity: 9.81}\n",                  # unclosed mapping
@@ -216,20 +224,12 @@ def test_yaml_unknown_key_names_the_file_and_the_key(tmp_path):
 def test_bad_yaml_file_is_one_line_naming_the_file(tmp_path, text):
     path = tmp_path / "broken.yaml"
     path.write_text(text)
-    with pytest.raises(ParameterError) as info:
-        load_parameter_file(path)
-    message = str(info.value)
-    assert "\n" not in message
-    assert str(path) in message
+    assert_one_line_naming_the_file(path)
 
 
 def test_missing_file_is_one_line_naming_the_file(tmp_path):
     path = tmp_path / "nowhere" / "params.yaml"
-    with pytest.raises(ParameterError) as info:
-        load_parameter_file(path)
-    message = str(info.value)
-    assert "\n" not in message
-    assert str(path) in message
+    assert_one_line_naming_the_file(path)
 
 
 def test_empty_file_is_the_defaults(tmp_path):

@@ -308,6 +308,16 @@ class PlantConfig:
     command_timeout_limit: float
     expected_recorders: int
 
+    @property
+    def steps(self) -> int | None:
+        """Control periods in ``duration`` (None: run until stopped)."""
+        return round(self.duration * 1e9 / self.control_period_ns) if self.duration else None
+
+    @property
+    def clock_every(self) -> int:
+        """Samples per /clock message."""
+        return self.clock_period_ns // self.control_period_ns
+
 
 def plant_config(params: dict) -> PlantConfig:
     """Check the plant's nested parameters (MODEL.md: plant, delays, disturbance)."""

@@ -59,8 +59,8 @@ def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop) -> str | None:
     reference = ReferenceTrajectory(ref_cfg)
     law = AdaptiveNNController(ctl_cfg)
     period_ns = plant_cfg.control_period_ns
-    steps = round(plant_cfg.duration * 1e9 / period_ns)
-    clock_every = plant_cfg.clock_period_ns // period_ns
+    steps = plant_cfg.steps
+    clock_every = plant_cfg.clock_every
     preview = ref_cfg.preview_points
     diag_every = ctl_cfg.diagnostics_every
     clock_cdr = ClockEncoder()
@@ -74,7 +74,7 @@ def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop) -> str | None:
 
     def publish_reference(clock_ns):
         for first in schedule.due(clock_ns):
-            chunk = [reference.at_step(first + j) for j in range(preview)]
+            chunk = reference.chunk(first, preview)
             samples.update(zip(range(first, first + preview), chunk))
             write(REFERENCE, chunk_cdr.encode(first * period_ns, chunk), first * period_ns)
 

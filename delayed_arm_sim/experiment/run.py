@@ -167,8 +167,7 @@ def _drive(options, tree, params_path, progress) -> LoopOutcome:
 
 def planned_steps(tree) -> int:
     """Control periods in the run: duration / T_s."""
-    plant = experiment_configs(tree)[0]
-    return round(plant.duration * 1e9 / plant.control_period_ns)
+    return experiment_configs(tree)[0].steps
 
 
 def summary_table(metrics: dict, out: Path) -> str:

@@ -47,8 +47,8 @@ class PlantNode(Node):
         self.create_subscription(JointState, EFFORT_COMMAND, self._on_command, qos, raw=True)
         self._gate = SubscriberGate([(self._state_pub, 1 + c.expected_recorders),
                                      (self._clock_pub, c.expected_recorders)])
-        self._clock_every = c.clock_period_ns // c.control_period_ns
-        self.total_steps = round(c.duration * 1e9 / c.control_period_ns) if c.duration else None
+        self._clock_every = c.clock_every
+        self.total_steps = c.steps
         self.dropped = Counter()            # reason -> count of commands dropped
         self.done = False
         self.exit_code = None

@@ -31,38 +31,40 @@ def _fallback(data: bytes, cls):
         raise MalformedMessage(f"cannot deserialize {cls.__name__}: {exc}") from None
 
 
+def _read(fast_read, data: bytes, cls, from_message):
+    """``fast_read(data)``; for another encoding, rclpy's message through ``from_message``."""
+    try:
+        values = fast_read(data)
+    except _BROKEN as exc:
+        raise MalformedMessage(f"malformed {cls.__name__} ({exc})") from None
+    return from_message(_fallback(data, cls)) if values is None else values
+
+
+def _joint_state_values(m):
+    return (stamp_to_ns(m.header.stamp), tuple(m.name), tuple(m.position),
+            tuple(m.velocity), tuple(m.effort))
+
+
+def _joint_trajectory_values(m):
+    return (stamp_to_ns(m.header.stamp), tuple(m.joint_names),
+            [(stamp_to_ns(p.time_from_start), tuple(p.positions), tuple(p.velocities))
+             for p in m.points])
+
+
+def _clock_values(m):
+    return stamp_to_ns(m.clock)
+
+
 def joint_state(reader: cdr.JointStateReader, data: bytes):
     """(stamp_ns, names, position, velocity, effort)."""
-    try:
-        values = reader.read(data)
-    except _BROKEN as exc:
-        raise MalformedMessage(f"malformed JointState ({exc})") from None
-    if values is None:
-        m = _fallback(data, JointState)
-        values = (stamp_to_ns(m.header.stamp), tuple(m.name), tuple(m.position),
-                  tuple(m.velocity), tuple(m.effort))
-    return values
+    return _read(reader.read, data, JointState, _joint_state_values)
 
 
 def joint_trajectory(data: bytes):
     """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities)])."""
-    try:
-        values = cdr.read_joint_trajectory(data)
-    except _BROKEN as exc:
-        raise MalformedMessage(f"malformed JointTrajectory ({exc})") from None
-    if values is None:
-        m = _fallback(data, JointTrajectory)
-        values = (stamp_to_ns(m.header.stamp), tuple(m.joint_names),
-                  [(stamp_to_ns(p.time_from_start), tuple(p.positions), tuple(p.velocities))
-                   for p in m.points])
-    return values
+    return _read(cdr.read_joint_trajectory, data, JointTrajectory, _joint_trajectory_values)
 
 
 def clock(data: bytes) -> int:
-    try:
-        values = cdr.read_clock(data)
-    except _BROKEN as exc:
-        raise MalformedMessage(f"malformed Clock ({exc})") from None
-    if values is None:
-        values = stamp_to_ns(_fallback(data, Clock).clock)
-    return values
+    """The stamp of a Clock, ns."""
+    return _read(cdr.read_clock, data, Clock, _clock_values)
