@@ -24,7 +24,7 @@ PIP := $(PY) -m pip --disable-pip-version-check
 PACKAGES := delayed_arm_sim reference_gen adaptive_nn_controller
 # every module, and the directories (a removed module changes its directory)
 SOURCES := $(shell find $(PACKAGES) \( -name __pycache__ -prune \) -o \( -name '*.py' -o -type d \) -print) \
-	$(wildcard config/*.yaml) resource/delayed_arm_sim
+	$(wildcard config/*.yaml launchers/*) resource/delayed_arm_sim
 PACKAGING := setup.py setup.cfg pyproject.toml package.xml
 
 .PHONY: install run test bench clean
@@ -39,7 +39,7 @@ $(PY):
 # network).  Redone only when a requirement list changes.
 $(VENV)/.deps: requirements-ros.txt $(PACKAGING) | $(PY)
 	rm -rf build
-	$(PIP) install -r requirements-ros.txt 'setuptools>=70.1' '.[test]'
+	$(PIP) install -r requirements-ros.txt 'setuptools>=70.1,<80' '.[test]'
 	touch $@
 
 # The package itself, re-installed (without dependencies) on any change.
