@@ -33,6 +33,7 @@ from delayed_arm_sim.ros.interfaces import (
     REFERENCE,
     loop_qos,
 )
+from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 
@@ -46,7 +47,7 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.config = c = declare_and_check(self, self.NODE_NAME)
+        self.config = c = declare_and_check(self, self.NODE_NAME, on_live=self.apply_gains)
         self.law = AdaptiveNNController(c)
         qos = loop_qos()
         self._effort_pub = self.create_publisher(JointState, EFFORT_COMMAND, qos)
@@ -66,8 +67,23 @@ class ControllerNode(Node):
         self._state_cdr = JointStateReader(JOINT_NAMES, effort=True)
         self._effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
         self._diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False)
-        self._retry = self.create_timer(0.01, self._drain)
+        self._retry = steady_timer(self, 0.01, self._drain)
         self._stalled_since = None
+
+    def apply_gains(self, config):
+        """Live parameters (the gains the schema marks live: k1, k2, k3, eta,
+        rho, sigma, beta, gamma, singularity_tolerance) into the running law,
+        its states kept; called after a successful ``set_parameters``."""
+        self.config = c = config
+        law = self.law
+        law.config = c
+        law.k1, law.k2, law.k3 = c.k1, c.k2, c.k3
+        law.eta, law.rho, law.sigma = c.eta, c.rho, c.sigma
+        law.beta_gamma = (c.beta * c.gamma[0], c.beta * c.gamma[1])
+        law._beta_gamma_sigma[:, 0] = (law.beta_gamma[0] * c.sigma[0],
+                                       law.beta_gamma[1] * c.sigma[1])
+        law.tolerance = c.singularity_tolerance
+        self.get_logger().info("gains updated")
 
     # -- inputs -----------------------------------------------------------------
 

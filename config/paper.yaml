@@ -1,18 +1,22 @@
 # The paper's simulation example (section 4), as a ROS 2 parameter file:
 #
 #   ros2 run delayed_arm_sim plant --ros-args --params-file config/paper.yaml
+#   ros2 run delayed_arm_sim plant --ros-args --params-file config/paper.yaml -p duration:=2.0
 #   delayed-arm run --config config/paper.yaml
 #
-# Symbols and equation numbers are the paper's; /work/shared/spec/MODEL.md
-# pins the reading where the paper is silent or misprints (its "Readings"
-# table, cited here as "reading N").  Keys marked "project" are this
+# (a -p after the file wins over the file.)  Symbols and equation numbers are
+# the paper's; docs/MODEL.md pins the reading where the paper is silent or
+# misprints (its "Readings" table, cited here as "reading N");
+# docs/INTERFACES.md lists every parameter with its unit, bounds and whether
+# a running node takes a new value.  Keys marked "project" are this
 # project's additions, not in the paper.  Lists are [joint 1, joint 2].
 # Floats are written as floats: a ROS parameter's type comes from its default.
 
 /**:
   ros__parameters:
-    control_period: 0.0002          # T_s, s: controller sample period, zero-order hold (reading 9; MODEL.md "Sampling")
+    control_period: 0.0002          # T_s, s: controller sample period, zero-order hold (reading 9; docs/MODEL.md "Sampling")
     expected_recorders: 0           # project: recorders each publisher waits for before its first message
+    use_sim_time: false             # ROS: the nodes' ROS clock follows /clock (the plant publishes it)
 
 plant:
   ros__parameters:

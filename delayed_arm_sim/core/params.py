@@ -1,13 +1,17 @@
-"""Parameters of the three nodes: the paper's values, YAML loading, validation.
+"""Parameters of the three nodes: one declarative schema, YAML loading, validation.
 
-This is the one place where a parameter is named, defaulted and checked.  The
-nodes declare what ``DEFAULTS`` lists and hand what they read to the
-``*_config`` functions below; ``delayed-arm run`` and the headless loop call the
-same functions on a parameter YAML.  A bad value raises ``ParameterError``
-whose text is one line naming the parameter and what it must be.
+This is the one place where a parameter is named, typed, defaulted, bounded
+and described (``SCHEMA``).  From it come ``DEFAULTS`` (the tree of defaults),
+the checks the ``*_config`` functions run, the nodes' ``ParameterDescriptor``s
+(``delayed_arm_sim.ros.parameters``), and the README's tables and
+``config/paper.yaml`` are tested against it.  ``delayed-arm run`` and the
+headless loop call the same functions on a parameter YAML; nothing here
+imports ROS.  A bad value raises ``ParameterError`` whose text is one line
+naming the parameter and what it must be.
 
 The tree mirrors a ROS 2 parameter file: ``{"/**": {...}, "plant": {...}}``,
-each section the content of its ``ros__parameters``.
+each section the content of its ``ros__parameters``.  The model behind the
+values is in docs/MODEL.md, the parameters' contract in docs/INTERFACES.md.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import copy
 import math
 import re
+import reprlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,89 +32,150 @@ HALF_PI = math.pi / 2
 NODE_NAMES = ("plant", "reference", "controller")
 SHARED = "/**"
 
-#: Every parameter, with the paper's value (MODEL.md) or the project's default.
-DEFAULTS: dict[str, dict] = {
-    SHARED: {
-        "control_period": 0.0002,     # T_s, s (MODEL.md, "Sampling")
-        "expected_recorders": 0,      # recorders each publisher waits for before its first message
-    },
-    "plant": {
-        "link_mass": [1.0, 0.7],                # m_a, m_b, kg
-        "link_length": [0.36, 0.32],            # L_a, L_b, m
-        "link_com": [0.18, 0.16],               # L_ca, L_cb, m
-        "link_inertia": [0.05612, 0.01978],     # I_a, I_b, kg m^2
-        "gravity": 9.81,                        # g, m/s^2
-        "initial_position": [0.0, 0.0],         # q(0)
-        "initial_velocity": [0.0, 0.0],         # q̇(0)
-        "delay_term": "paper",                  # paper: T of eq. (72); none: T = 0
-        "delay": {                              # ϑ_i(t), clamped to [0, max]
-            "amplitude": [1.5, 0.7],
-            "frequency": [0.8, 1.2],
-            "phase": [0.0, HALF_PI],
-            "offset": [0.0, 0.0],
-            "max": 1.5,
-        },
-        "disturbance": {                        # p(t)
-            "amplitude": [0.5, 1.5],
-            "frequency": [1.0, 1.0],
-            "phase": [0.0, HALF_PI],
-            "offset": [1.5, 0.5],
-        },
-        "lockstep": True,              # step only on the command stamped t_k
-        "substeps": 1,                 # RK4 steps per control period
-        "duration": 0.0,               # simulated s, then stop; 0: run until stopped
-        "effort_limit": [0.0, 0.0],    # |u_i| clamp, N m; 0: no limit (the paper's)
-        "max_speed": 500.0,            # divergence guard on |q̇_i|, rad/s
-        "clock_rate": 1000.0,          # /clock messages per simulated second
-        "command_timeout": 2.0,        # wall s without the awaited command: warn
-        "command_timeout_limit": 30.0, # wall s without it: stop with an error
-    },
-    "reference": {                     # y_r,i = offset + amplitude sin(frequency t + phase)
-        "amplitude": [1.5, 1.5],
-        "frequency": [1.0, 1.0],
-        "phase": [0.0, HALF_PI],
-        "offset": [0.0, 0.0],
-        "preview_points": 100,         # points per /reference message, T_s apart
-        "lookahead": 0.05,             # simulated s published ahead of /clock
-    },
-    "controller": {
-        "k1": [19.0, 19.0],
-        "k2": [37.0, 37.0],
-        "k3": [37.0, 37.0],
-        "eta": [0.01, 0.02],
-        "rho": 0.02,
-        "sigma": [0.005, 0.001],
-        "beta": 10.0,
-        "gamma": [0.5, 0.3],
-        "filter": {"a": 0.001, "omega": 0.001, "c": 0.001},
-        "nn": {"nodes": 20, "center_min": -2.0, "center_max": 2.0,
-               "width": 2.0, "enabled": True},
-        "singularity_tolerance": 0.0,  # ε_Y of eq. (26)
-        "diagnostics_every": 5,        # publish /controller/diagnostics every N-th sample
-    },
-}
-
-
-class _Yaml12Floats(yaml.SafeLoader):
-    """SafeLoader reading 2e-4 and 1.0e9 as floats, as rcl's parser does (YAML 1.1
-    wants a dot and a signed exponent), so one file means the same to both."""
-
-
-_Yaml12Floats.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
-
-#: Upper bounds that keep a mistyped value from exhausting memory.
+#: Upper bounds that keep a mistyped value from exhausting memory or time.
 MAX_DELAY_SAMPLES = 10_000_000
 MAX_NN_NODES = 10_000
 
 
-class ParameterError(ValueError):
-    """A parameter (or parameter file) a user got wrong; its text is one line."""
+@dataclass(frozen=True)
+class Param:
+    """One parameter of the schema.
+
+    ``kind``: "float", "int", "bool", "str" or "pair" (a list of 2 floats,
+    [joint 1, joint 2]).  ``low``/``high`` bound a number (each element of a
+    pair), inclusive; ``positive`` makes the lower bound 0 exclusive.
+    ``live``: a running node takes a new value (``set_parameters``);
+    otherwise the parameter is read-only once the node has started.
+    ``ros``: declared by rclpy itself (``use_sim_time``), not by the node.
+    """
+
+    name: str
+    kind: str
+    default: object
+    description: str
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    positive: bool = False
+    choices: tuple = ()
+    live: bool = False
+    ros: bool = False
+    paper: bool = False          # the paper's symbol (not a project addition)
+
+    def bounds_text(self) -> str:
+        """The allowed range in words, e.g. "> 0 and <= 1"."""
+        parts = []
+        if self.positive:
+            parts.append("> 0")
+        elif self.low is not None:
+            parts.append(f">= {self.low:g}")
+        if self.high is not None:
+            parts.append(f"<= {self.high:g}")
+        return " and ".join(parts)
 
 
-# ---------------------------------------------------------------- the tree
+def _p(name, kind, default, description, unit="", **kw) -> Param:
+    return Param(name, kind, default, description, unit, **kw)
+
+
+_POS = {"positive": True}
+_NONNEG = {"low": 0.0}
+_GAIN = {"positive": True, "live": True, "paper": True}
+
+#: Every parameter, per section of the parameter file.
+SCHEMA: dict[str, tuple[Param, ...]] = {
+    SHARED: (
+        _p("control_period", "float", 0.0002, "T_s, the control sample period (zero-order hold)",
+           "s", positive=True, high=1.0, paper=True),
+        _p("expected_recorders", "int", 0,
+           "recorders each publisher waits for before its first message", low=0, high=100),
+        _p("use_sim_time", "bool", False,
+           "rclpy's own: the node's ROS clock follows /clock", ros=True, live=True),
+    ),
+    "plant": (
+        _p("link_mass", "pair", [1.0, 0.7], "m_a, m_b", "kg", paper=True, **_POS),
+        _p("link_length", "pair", [0.36, 0.32], "L_a, L_b", "m", paper=True, **_POS),
+        _p("link_com", "pair", [0.18, 0.16], "L_ca, L_cb, joint to centre of mass", "m",
+           paper=True, **_POS),
+        _p("link_inertia", "pair", [0.05612, 0.01978], "I_a, I_b", "kg m^2", paper=True,
+           **_POS),
+        _p("gravity", "float", 9.81, "g in G(q)", "m/s^2", paper=True),
+        _p("initial_position", "pair", [0.0, 0.0], "q(0)", "rad", paper=True),
+        _p("initial_velocity", "pair", [0.0, 0.0], "q̇(0)", "rad/s", paper=True),
+        _p("delay_term", "str", "paper", "paper: T(q_d) of eq. (72); none: T = 0",
+           choices=("paper", "none")),
+        _p("delay.amplitude", "pair", [1.5, 0.7], "ϑ_i amplitude", "s", paper=True),
+        _p("delay.frequency", "pair", [0.8, 1.2], "ϑ_i frequency", "rad/s", paper=True),
+        _p("delay.phase", "pair", [0.0, HALF_PI], "ϑ_i phase", "rad", paper=True),
+        _p("delay.offset", "pair", [0.0, 0.0], "ϑ_i offset", "s", paper=True),
+        _p("delay.max", "float", 1.5, "ϑ_max, the clamp of reading 1", "s", **_NONNEG),
+        _p("disturbance.amplitude", "pair", [0.5, 1.5], "p_i amplitude", "N m", paper=True),
+        _p("disturbance.frequency", "pair", [1.0, 1.0], "p_i frequency", "rad/s", paper=True),
+        _p("disturbance.phase", "pair", [0.0, HALF_PI], "p_i phase", "rad", paper=True),
+        _p("disturbance.offset", "pair", [1.5, 0.5], "p_i offset", "N m", paper=True),
+        _p("lockstep", "bool", True, "step only on the command stamped t_k"),
+        _p("substeps", "int", 1, "RK4 steps per control period", low=1, high=1000),
+        _p("duration", "float", 0.0, "simulated time, then stop; 0: until stopped", "s",
+           low=0.0, high=1e7),
+        _p("effort_limit", "pair", [0.0, 0.0], "|u_i| clamp; 0: none (the paper's)", "N m",
+           **_NONNEG),
+        _p("max_speed", "float", 500.0, "divergence guard on |q̇_i|", "rad/s", **_POS),
+        _p("clock_rate", "float", 1000.0, "/clock messages per simulated second", "Hz",
+           low=1.0, high=1e9),
+        _p("command_timeout", "float", 2.0, "wall time without the awaited command: warn",
+           "s", positive=True, high=1e6),
+        _p("command_timeout_limit", "float", 30.0,
+           "wall time without it: stop with an error", "s", positive=True, high=1e6),
+    ),
+    "reference": (
+        _p("amplitude", "pair", [1.5, 1.5], "y_r,i amplitude", "rad", paper=True),
+        _p("frequency", "pair", [1.0, 1.0], "y_r,i frequency", "rad/s", paper=True),
+        _p("phase", "pair", [0.0, HALF_PI], "y_r,i phase", "rad", paper=True),
+        _p("offset", "pair", [0.0, 0.0], "y_r,i offset", "rad", paper=True),
+        _p("preview_points", "int", 100, "points per /reference message, T_s apart",
+           low=1, high=10_000),
+        _p("lookahead", "float", 0.05, "simulated time published ahead of /clock", "s",
+           positive=True, high=2.0),
+    ),
+    "controller": (
+        _p("k1", "pair", [19.0, 19.0], "k_1, virtual control s_2^0, eq. (10)", **_GAIN),
+        _p("k2", "pair", [37.0, 37.0], "k_2, compensating signal r_2, eq. (15) (reading 6)",
+           **_GAIN),
+        _p("k3", "pair", [37.0, 37.0], "k_3, control u, eq. (30)", **_GAIN),
+        _p("eta", "pair", [0.01, 0.02], "η, control u, eq. (30)", **_GAIN),
+        _p("rho", "float", 0.02, "ϱ, control u, eq. (30)", **_GAIN),
+        _p("sigma", "pair", [0.005, 0.001], "σ_i, leakage of the adaptation, eq. (32)",
+           **_GAIN),
+        _p("beta", "float", 10.0, "β, adaptation, eq. (32)", **_GAIN),
+        _p("gamma", "pair", [0.5, 0.3], "γ_i in Γ_i = γ_i I, adaptation, eq. (32)", **_GAIN),
+        _p("filter.a", "float", 0.001, "a in F(t) = a e^(-ω t) + c, eq. (76)", paper=True,
+           **_POS),
+        _p("filter.omega", "float", 0.001, "ω in F(t), eq. (76)", "1/s", paper=True, **_POS),
+        _p("filter.c", "float", 0.001, "c in F(t), eq. (76)", paper=True, **_POS),
+        _p("nn.nodes", "int", 20, "l, RBF nodes per joint", low=1, high=MAX_NN_NODES,
+           paper=True),
+        _p("nn.center_min", "float", -2.0, "first RBF centre (reading 7)"),
+        _p("nn.center_max", "float", 2.0, "last RBF centre (reading 7)"),
+        _p("nn.width", "float", 2.0, "b, RBF width (reading 7)", **_POS),
+        _p("nn.enabled", "bool", True, "false drops Ŵ^T S(Z) (an ablation)"),
+        _p("singularity_tolerance", "float", 0.0,
+           "ε_Y of the switch Y(z̃_2), eq. (26); the paper's is an exact zero",
+           low=0.0, live=True),
+        _p("diagnostics_every", "int", 5, "/controller/diagnostics on every N-th sample",
+           low=1, high=1_000_000),
+    ),
+}
+
+
+def unflatten(flat: dict) -> dict:
+    tree: dict = {}
+    for name, value in flat.items():
+        *parents, leaf = name.split(".")
+        node = tree
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
 
 
 def flatten(tree: dict, prefix: str = "") -> dict:
@@ -124,15 +190,106 @@ def flatten(tree: dict, prefix: str = "") -> dict:
     return flat
 
 
-def unflatten(flat: dict) -> dict:
-    tree: dict = {}
-    for name, value in flat.items():
-        *parents, leaf = name.split(".")
-        node = tree
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return tree
+#: The schema by section and name.
+SPECS: dict[str, dict[str, Param]] = {
+    section: {p.name: p for p in params} for section, params in SCHEMA.items()}
+
+#: Every parameter's default, as a tree (the paper's values, docs/MODEL.md).
+DEFAULTS: dict[str, dict] = {
+    section: unflatten({p.name: copy.deepcopy(p.default) for p in params})
+    for section, params in SCHEMA.items()}
+
+
+def node_specs(node: str) -> dict[str, Param]:
+    """The parameters one node has: the shared ones and its own."""
+    return {**SPECS[SHARED], **SPECS[node]}
+
+
+def spec_of(name: str, node: str | None = None) -> Param | None:
+    """The schema entry of a (dotted) name, in ``node``'s view or in any section."""
+    sections = [SHARED, node] if node else list(SPECS)
+    for section in sections:
+        if name in SPECS[section]:
+            return SPECS[section][name]
+    return None
+
+
+def coerce(spec: Param | None, value):
+    """Whole numbers given for a float (or pair) parameter, as floats: rcl types a
+    parameter by its value, so [1, 0.7] (mixed) or 9 must not reach it as given."""
+    if spec is None or isinstance(value, bool):
+        return value
+    if spec.kind == "float" and isinstance(value, int):
+        return float(value)
+    if spec.kind == "pair" and isinstance(value, (list, tuple)):
+        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                for v in value]
+    return value
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 2, 4, 4, 40, 40
+
+
+def _show(value) -> str:
+    """repr of a value for a one-line message, bounded in length and work."""
+    return _REPR.repr(value).replace("\n", " ")
+
+
+class ParameterError(ValueError):
+    """A parameter (or parameter file) a user got wrong; its text is one line."""
+
+
+class _Refused(yaml.YAMLError):
+    """What the loader refuses in a parameter file, with the line."""
+
+
+class _ParamLoader(yaml.SafeLoader):
+    """SafeLoader reading 2e-4 and 1.0e9 as floats, as rcl's parser does (YAML 1.1
+    wants a dot and a signed exponent), so one file means the same to both.
+
+    It refuses aliases (``*name``: rcl's parser has none, and a tree of nested
+    aliases can expand a small file into billions of nodes) and duplicate keys
+    (YAML forbids them; PyYAML would keep the last silently).
+    """
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise _Refused(f"line {event.start_mark.line + 1}: aliases (*{event.anchor}) "
+                           f"are not allowed in a parameter file")
+        return super().compose_node(parent, index)
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = key_node.value if isinstance(key_node, yaml.ScalarNode) else None
+            if key is not None and key in seen:
+                raise _Refused(f"line {key_node.start_mark.line + 1}: duplicate key {key!r}")
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+_ParamLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
+def load_yaml(text: str, what: str):
+    """Parse a parameter YAML (a file's text or one ``-p`` value); ParameterError
+    naming ``what`` if it is not valid."""
+    try:
+        return yaml.load(text, Loader=_ParamLoader)
+    except _Refused as exc:
+        raise ParameterError(f"{what}: {exc}") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark else ""
+        raise ParameterError(f"{what}: not valid YAML{line}") from None
+
+
+# ---------------------------------------------------------------- the tree
 
 
 def node_defaults(node: str) -> dict:
@@ -140,17 +297,17 @@ def node_defaults(node: str) -> dict:
     return {**flatten(DEFAULTS[SHARED]), **flatten(DEFAULTS[node])}
 
 
-def _merge(base: dict, override: dict, where: str) -> None:
+def _merge(base: dict, override: dict, where: str, section: str, prefix: str = "") -> None:
     for key, value in override.items():
-        if key not in base:
-            raise ParameterError(f"{where}{key}: unknown parameter")
+        if not isinstance(key, str) or key not in base:
+            raise ParameterError(f"{where}{prefix}{key}: unknown parameter")
         if isinstance(base[key], dict):
             if not isinstance(value, dict):
-                raise ParameterError(f"{where}{key}: must be a mapping of "
+                raise ParameterError(f"{where}{prefix}{key}: must be a mapping of "
                                      f"{', '.join(base[key])}")
-            _merge(base[key], value, f"{where}{key}.")
+            _merge(base[key], value, where, section, f"{prefix}{key}.")
         else:
-            base[key] = value
+            base[key] = coerce(spec_of(prefix + key, section), value)
 
 
 def parameter_tree(overrides: dict | None = None) -> dict:
@@ -171,28 +328,35 @@ def parameter_tree(overrides: dict | None = None) -> dict:
                 if not owners:
                     raise ParameterError(f"/**.{key}: unknown parameter")
                 for owner in owners:
-                    _merge(tree[owner], {key: value}, f"{section}.")
+                    _merge(tree[owner], {key: value}, f"{section}.", owner)
         else:
             own = {k: v for k, v in params.items() if k not in tree[SHARED]}
             # a shared key in a node's own section overrides /** for that node
-            tree[name].update({k: v for k, v in params.items() if k in tree[SHARED]})
-            _merge(tree[name], own, f"{name}.")
+            tree[name].update({k: coerce(SPECS[SHARED][k], v)
+                               for k, v in params.items() if k in tree[SHARED]})
+            _merge(tree[name], own, f"{name}.", name)
     return tree
+
+
+#: A parameter file larger than this is refused before it is parsed.
+MAX_FILE_BYTES = 1_000_000
 
 
 def load_parameter_file(path) -> dict:
     """Read a ROS 2 parameter YAML and lay it over the defaults."""
     path = Path(path)
     try:
-        text = path.read_text()
+        with path.open("rb") as handle:
+            raw = handle.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read parameter file ({exc.strerror})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ParameterError(f"{path}: larger than {MAX_FILE_BYTES} bytes; not a parameter file")
     try:
-        data = yaml.load(text, Loader=_Yaml12Floats)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f" at line {mark.line + 1}" if mark else ""
-        raise ParameterError(f"{path}: not valid YAML{line}") from None
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+    data = load_yaml(text, str(path))
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -211,47 +375,83 @@ def node_parameters(tree: dict, node: str) -> dict:
 # ---------------------------------------------------------------- checks
 
 
-def _number(name, value, *, positive=False, nonnegative=False) -> float:
+def _in_bounds(spec: Param, value: float) -> bool:
+    if spec.positive and not value > 0:
+        return False
+    if spec.low is not None and value < spec.low:
+        return False
+    return spec.high is None or value <= spec.high
+
+
+def _number(name, value, spec: Param) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParameterError(f"{name}: must be a number, got {value!r}")
+        raise ParameterError(f"{name}: must be a number, got {_show(value)}")
     value = float(value)
     if not math.isfinite(value):
         raise ParameterError(f"{name}: must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise ParameterError(f"{name}: must be positive, got {value!r}")
-    if nonnegative and value < 0:
-        raise ParameterError(f"{name}: must be non-negative, got {value!r}")
+    if not _in_bounds(spec, value):
+        raise ParameterError(f"{name}: must be {spec.bounds_text()}, got {value!r}")
     return value
 
 
-def _pair(name, value, **sign) -> tuple[float, float]:
+def _pair(name, value, spec: Param) -> tuple[float, float]:
     """A per-joint list [joint 1, joint 2] of numbers."""
-    kind = ("positive " if sign.get("positive") else
-            "non-negative " if sign.get("nonnegative") else "")
+    kind = f"numbers {spec.bounds_text()} " if spec.bounds_text() else "finite numbers "
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ParameterError(f"{name}: must be a list of 2 {kind}numbers "
-                             f"[joint 1, joint 2], got {value!r}")
+        raise ParameterError(f"{name}: must be a list of 2 {kind}[joint 1, joint 2], "
+                             f"got {_show(value)}")
     try:
-        return tuple(_number(name, v, **sign) for v in value)
+        first, second = (_number(name, v, spec) for v in value)
     except ParameterError:
-        raise ParameterError(f"{name}: must be a list of 2 {kind}finite numbers "
-                             f"[joint 1, joint 2], got {list(value)!r}") from None
+        raise ParameterError(f"{name}: must be a list of 2 {kind}[joint 1, joint 2], "
+                             f"got {_show(list(value))}") from None
+    return first, second
 
 
-def _integer(name, value, *, minimum=1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ParameterError(f"{name}: must be an integer >= {minimum}, got {value!r}")
+def _integer(name, value, spec: Param) -> int:
+    if (isinstance(value, bool) or not isinstance(value, int)
+            or not _in_bounds(spec, value)):
+        raise ParameterError(f"{name}: must be an integer {spec.bounds_text()}, "
+                             f"got {_show(value)}")
     return value
 
 
-def _boolean(name, value) -> bool:
-    if not isinstance(value, bool):
-        raise ParameterError(f"{name}: must be true or false, got {value!r}")
+def check(spec: Param, value, name: str | None = None):
+    """``value`` checked against ``spec`` (type, length, bounds, choices), as the
+    config takes it; ParameterError naming the parameter otherwise."""
+    name = name or spec.name
+    if spec.kind == "float":
+        return _number(name, value, spec)
+    if spec.kind == "pair":
+        return _pair(name, value, spec)
+    if spec.kind == "int":
+        return _integer(name, value, spec)
+    if spec.kind == "bool":
+        if not isinstance(value, bool):
+            raise ParameterError(f"{name}: must be true or false, got {_show(value)}")
+        return value
+    if not isinstance(value, str) or (spec.choices and value not in spec.choices):
+        allowed = " or ".join(repr(c) for c in spec.choices) or "a string"
+        raise ParameterError(f"{name}: must be {allowed}, got {_show(value)}")
     return value
+
+
+def _value(section: str, p: dict, name: str):
+    """The checked value of (dotted) ``name`` in a node's nested parameters ``p``."""
+    *groups, leaf = name.split(".")
+    node = p
+    for depth, group in enumerate(groups):
+        node = node[group]
+        if not isinstance(node, dict):
+            keys = [s.name.split(".", 1)[1] for s in SCHEMA[section]
+                    if s.name.startswith(group + ".")]
+            raise ParameterError(f"{'.'.join(groups[:depth + 1])}: must be a mapping of "
+                                 f"{', '.join(keys)}")
+    return check(spec_of(name, section), node[leaf])
 
 
 def _period_ns(name, value) -> int:
-    period = _number(name, value, positive=True)
+    period = check(SPECS[SHARED]["control_period"], value, name)
     ns = seconds_to_ns(period)
     if ns <= 0 or abs(ns - period * 1e9) > 1e-3:
         raise ParameterError(f"{name}: must be a positive whole number of "
@@ -269,14 +469,15 @@ class Sinusoidal:
     offset: tuple[float, float]
 
 
-def _sinusoidal(prefix, section) -> Sinusoidal:
-    return Sinusoidal(*(_pair(f"{prefix}{key}", section[key])
+def _sinusoidal(section, p, prefix="") -> Sinusoidal:
+    return Sinusoidal(*(_value(section, p, f"{prefix}{key}")
                         for key in ("amplitude", "frequency", "phase", "offset")))
 
 
-def _delay_max(value, period_ns, substeps) -> float:
+def _delay_max(p, period_ns) -> float:
     """ϑ_max, bounded so that its delay line (ϑ_max / h samples) fits in memory."""
-    delay_max = _number("delay.max", value, nonnegative=True)
+    delay_max = _value("plant", p, "delay.max")
+    substeps = p["substeps"]
     h = period_ns / 1e9 / max(1, substeps if isinstance(substeps, int) else 1)
     if delay_max / h > MAX_DELAY_SAMPLES:
         raise ParameterError(f"delay.max: at most {MAX_DELAY_SAMPLES * h:g} s at this "
@@ -320,42 +521,45 @@ class PlantConfig:
 
 
 def plant_config(params: dict) -> PlantConfig:
-    """Check the plant's nested parameters (MODEL.md: plant, delays, disturbance)."""
+    """Check the plant's nested parameters (docs/MODEL.md: plant, delays, disturbance)."""
     p = params
+
+    def v(name):
+        return _value("plant", p, name)
+
     period_ns = _period_ns("control_period", p["control_period"])
-    if p["delay_term"] not in ("paper", "none"):
-        raise ParameterError(f"delay_term: must be 'paper' or 'none', got {p['delay_term']!r}")
-    if not isinstance(p["delay"], dict) or not isinstance(p["disturbance"], dict):
-        raise ParameterError("delay, disturbance: must be mappings")
-    clock_rate = _number("clock_rate", p["clock_rate"], positive=True)
+    delay_term = v("delay_term")
+    for group in ("delay", "disturbance"):
+        v(f"{group}.amplitude")                  # a mapping, or a one-line refusal
+    clock_rate = v("clock_rate")
     clock_every = max(1, round(1e9 / clock_rate / period_ns))
-    timeout = _number("command_timeout", p["command_timeout"], positive=True)
-    limit = _number("command_timeout_limit", p["command_timeout_limit"], positive=True)
+    timeout = v("command_timeout")
+    limit = v("command_timeout_limit")
     if limit < timeout:
         raise ParameterError(f"command_timeout_limit: must be at least command_timeout "
                              f"({timeout}), got {limit}")
     return PlantConfig(
         control_period_ns=period_ns,
-        link_mass=_pair("link_mass", p["link_mass"], positive=True),
-        link_length=_pair("link_length", p["link_length"], positive=True),
-        link_com=_pair("link_com", p["link_com"], positive=True),
-        link_inertia=_pair("link_inertia", p["link_inertia"], positive=True),
-        gravity=_number("gravity", p["gravity"]),
-        initial_position=_pair("initial_position", p["initial_position"]),
-        initial_velocity=_pair("initial_velocity", p["initial_velocity"]),
-        delay_term=p["delay_term"] == "paper",
-        delay=_sinusoidal("delay.", p["delay"]),
-        delay_max=_delay_max(p["delay"]["max"], period_ns, p["substeps"]),
-        disturbance=_sinusoidal("disturbance.", p["disturbance"]),
-        lockstep=_boolean("lockstep", p["lockstep"]),
-        substeps=_integer("substeps", p["substeps"]),
-        duration=_number("duration", p["duration"], nonnegative=True),
-        effort_limit=_pair("effort_limit", p["effort_limit"], nonnegative=True),
-        max_speed=_number("max_speed", p["max_speed"], positive=True),
+        link_mass=v("link_mass"),
+        link_length=v("link_length"),
+        link_com=v("link_com"),
+        link_inertia=v("link_inertia"),
+        gravity=v("gravity"),
+        initial_position=v("initial_position"),
+        initial_velocity=v("initial_velocity"),
+        delay_term=delay_term == "paper",
+        delay=_sinusoidal("plant", p, "delay."),
+        delay_max=_delay_max(p, period_ns),
+        disturbance=_sinusoidal("plant", p, "disturbance."),
+        lockstep=v("lockstep"),
+        substeps=v("substeps"),
+        duration=v("duration"),
+        effort_limit=v("effort_limit"),
+        max_speed=v("max_speed"),
         clock_period_ns=clock_every * period_ns,
         command_timeout=timeout,
         command_timeout_limit=limit,
-        expected_recorders=_integer("expected_recorders", p["expected_recorders"], minimum=0),
+        expected_recorders=v("expected_recorders"),
     )
 
 
@@ -369,22 +573,15 @@ class ReferenceConfig:
 
 
 def reference_config(params: dict) -> ReferenceConfig:
-    """Check the reference's parameters (MODEL.md: reference, assumption 1)."""
+    """Check the reference's parameters (docs/MODEL.md: reference, assumption 1)."""
     p = params
     return ReferenceConfig(
         control_period_ns=_period_ns("control_period", p["control_period"]),
-        signal=_sinusoidal("", p),
-        preview_points=_integer("preview_points", p["preview_points"]),
-        lookahead_ns=seconds_to_ns(_number("lookahead", p["lookahead"], positive=True)),
-        expected_recorders=_integer("expected_recorders", p["expected_recorders"], minimum=0),
+        signal=_sinusoidal("reference", p),
+        preview_points=_value("reference", p, "preview_points"),
+        lookahead_ns=seconds_to_ns(_value("reference", p, "lookahead")),
+        expected_recorders=_value("reference", p, "expected_recorders"),
     )
-
-
-def _nodes(value) -> int:
-    nodes = _integer("nn.nodes", value)
-    if nodes > MAX_NN_NODES:
-        raise ParameterError(f"nn.nodes: at most {MAX_NN_NODES}, got {nodes}")
-    return nodes
 
 
 @dataclass(frozen=True)
@@ -412,39 +609,37 @@ class ControllerConfig:
 
 
 def controller_config(params: dict) -> ControllerConfig:
-    """Check the controller's gains (MODEL.md: controller)."""
+    """Check the controller's gains (docs/MODEL.md: controller)."""
     p = params
-    for group, keys in (("filter", ("a", "omega", "c")),
-                        ("nn", ("nodes", "center_min", "center_max", "width", "enabled"))):
-        if not isinstance(p[group], dict):
-            raise ParameterError(f"{group}: must be a mapping of {', '.join(keys)}")
-    f, nn = p["filter"], p["nn"]
-    lo = _number("nn.center_min", nn["center_min"])
-    hi = _number("nn.center_max", nn["center_max"])
+
+    def v(name):
+        return _value("controller", p, name)
+
+    lo = v("nn.center_min")
+    hi = v("nn.center_max")
     if hi < lo:
         raise ParameterError(f"nn.center_max: must be at least nn.center_min ({lo}), got {hi}")
     return ControllerConfig(
         control_period_ns=_period_ns("control_period", p["control_period"]),
-        k1=_pair("k1", p["k1"], positive=True),
-        k2=_pair("k2", p["k2"], positive=True),
-        k3=_pair("k3", p["k3"], positive=True),
-        eta=_pair("eta", p["eta"], positive=True),
-        rho=_number("rho", p["rho"], positive=True),
-        sigma=_pair("sigma", p["sigma"], positive=True),
-        beta=_number("beta", p["beta"], positive=True),
-        gamma=_pair("gamma", p["gamma"], positive=True),
-        filter_a=_number("filter.a", f["a"], positive=True),
-        filter_omega=_number("filter.omega", f["omega"], positive=True),
-        filter_c=_number("filter.c", f["c"], positive=True),
-        nn_nodes=_nodes(nn["nodes"]),
+        k1=v("k1"),
+        k2=v("k2"),
+        k3=v("k3"),
+        eta=v("eta"),
+        rho=v("rho"),
+        sigma=v("sigma"),
+        beta=v("beta"),
+        gamma=v("gamma"),
+        filter_a=v("filter.a"),
+        filter_omega=v("filter.omega"),
+        filter_c=v("filter.c"),
+        nn_nodes=v("nn.nodes"),
         nn_center_min=lo,
         nn_center_max=hi,
-        nn_width=_number("nn.width", nn["width"], positive=True),
-        nn_enabled=_boolean("nn.enabled", nn["enabled"]),
-        singularity_tolerance=_number("singularity_tolerance", p["singularity_tolerance"],
-                                      nonnegative=True),
-        diagnostics_every=_integer("diagnostics_every", p["diagnostics_every"]),
-        expected_recorders=_integer("expected_recorders", p["expected_recorders"], minimum=0),
+        nn_width=v("nn.width"),
+        nn_enabled=v("nn.enabled"),
+        singularity_tolerance=v("singularity_tolerance"),
+        diagnostics_every=v("diagnostics_every"),
+        expected_recorders=v("expected_recorders"),
     )
 
 

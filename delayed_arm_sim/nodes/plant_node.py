@@ -28,6 +28,7 @@ from delayed_arm_sim.ros.interfaces import (
     JOINT_STATES,
     loop_qos,
 )
+from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 
@@ -70,13 +71,13 @@ class PlantNode(Node):
 
     def _start(self):
         if self.config.lockstep:
-            self._watchdog = self.create_timer(
-                min(0.5, self.config.command_timeout / 2), self._check_timeout)
+            self._watchdog = steady_timer(
+                self, min(0.5, self.config.command_timeout / 2), self._check_timeout)
             self._publish_sample()
         else:
             self._publish_sample()
-            self._step_timer = self.create_timer(self.config.control_period_ns / 1e9,
-                                                 self._free_step)
+            self._step_timer = steady_timer(self, self.config.control_period_ns / 1e9,
+                                            self._free_step)
 
     def _finish(self, code: int, error: str | None = None):
         if error:

@@ -27,7 +27,11 @@ from delayed_arm_sim.bag import BagError, open_bag
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.nodes.recorder_node import message_class
 from delayed_arm_sim.ros.interfaces import loop_qos
-from delayed_arm_sim.ros.main import RCLError
+from delayed_arm_sim.ros.main import init
+from delayed_arm_sim.ros.parameters import refuse_unknown
+
+#: The player's own parameters (README "Parameters").
+PARAMETERS = ("bag", "rate", "topics", "loop", "wait_for_subscribers")
 
 #: Sleep at most this long at once, to notice a shutdown.
 MAX_SLEEP = 0.1
@@ -48,6 +52,7 @@ class Player(Node):
                  "wait_for_subscribers": wait_for_subscribers}
         overrides += [Parameter(k, value=v) for k, v in given.items() if v is not None]
         super().__init__(self.NODE_NAME, parameter_overrides=overrides, **kwargs)
+        refuse_unknown(self, dict.fromkeys(PARAMETERS), self.NODE_NAME)
         dynamic = ParameterDescriptor(dynamic_typing=True)
         bag_path = self.declare_parameter("bag", "").value
         rate = self.declare_parameter("rate", 1.0, dynamic).value
@@ -152,13 +157,11 @@ class Player(Node):
 
 
 def main(args=None):
-    try:
-        rclpy.init(args=args)
-    except RCLError as err:      # e.g. a --params-file that is missing or not YAML
-        print(f"player: cannot start: {str(err).splitlines()[0]}", file=sys.stderr)
+    overrides = init(Player.NODE_NAME, args)     # one line and None if it cannot start
+    if overrides is None:
         return 2
     try:
-        node = Player()
+        node = Player(parameter_overrides=overrides)
     except ParameterError as err:
         print(f"player: bad parameter: {err}", file=sys.stderr)
         rclpy.try_shutdown()

@@ -30,7 +30,12 @@ from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriteError, Ba
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, LOOP_TOPICS, loop_qos
+from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
+from delayed_arm_sim.ros.parameters import refuse_unknown
+
+#: The recorder's own parameters (README "Parameters").
+PARAMETERS = ("output", "topics", "config_file", "config_text", "stop_after_steps")
 
 #: Types whose CDR body starts with a builtin_interfaces/Time (own or header's).
 STAMPED_TYPES = frozenset({
@@ -94,6 +99,7 @@ class Recorder(Node):
             raise
 
     def _start(self) -> None:
+        refuse_unknown(self, dict.fromkeys(PARAMETERS), self.NODE_NAME)
         output = self.declare_parameter("output", "").value
         topics = list(self.declare_parameter("topics", list(LOOP_TOPICS)).value)
         config_file = self.declare_parameter("config_file", "").value
@@ -143,7 +149,7 @@ class Recorder(Node):
         }
         self._stop_after = stop_after
         if stop_after:
-            self._stop_timer = self.create_timer(STOP_POLL, self._check_stop)
+            self._stop_timer = steady_timer(self, STOP_POLL, self._check_stop)
         self.get_logger().info(
             f"recording {len(self._subscriptions_by_topic)} topics to {self.output}")
 

@@ -7,18 +7,30 @@ timeout returns only once no event is pending, so a busy loop never gets
 back to Python; and a signal that shuts the context down does not end a
 spin.  So the stop condition is polled by a timer inside the executor, which
 completes a future when the condition holds or the context is shut down.
+
+Timers that must tick while ``/clock`` waits (the start gate, the plant's
+watchdog and free-running step, the controller's retry, the recorder's stop
+check, this poll) run on a steady clock (``steady_timer``): with
+``use_sim_time`` a node's ROS clock stands still until the plant publishes
+``/clock``, and the plant publishes only once those timers have fired.
 """
 
 from __future__ import annotations
 
 import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.task import Future
 
 #: Wall seconds between two polls of the stop condition.
 POLL_PERIOD = 0.05
+
+
+def steady_timer(node, period_s: float, callback):
+    """A timer of ``node`` on the steady clock, whatever ``use_sim_time`` says."""
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 def make_executor(nodes=(), context=None):
@@ -46,7 +58,7 @@ def spin_until(executor, done, timeout_sec: float | None = None,
                 or (deadline is not None and time.monotonic() >= deadline)):
             finished.set_result(True)
 
-    timer = node.create_timer(poll_period, poll)
+    timer = steady_timer(node, poll_period, poll)
     try:
         while not done():
             if not context.ok():

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import time
 
+from delayed_arm_sim.ros.executor import steady_timer
+
 #: Wall seconds between two "waiting for subscribers" log lines.
 WAIT_LOG_PERIOD = 5.0
 
@@ -34,8 +36,8 @@ class SubscriberGate:
                          if pub.get_subscription_count() < n)
 
     def then(self, node, on_open, poll_period: float = 0.005):
-        """Call ``on_open()`` once the gate opens, polling on a timer of ``node``
-        and logging what is awaited every WAIT_LOG_PERIOD seconds meanwhile."""
+        """Call ``on_open()`` once the gate opens, polling on a steady-clock timer
+        of ``node`` (it must tick before any /clock exists) and logging what is awaited every WAIT_LOG_PERIOD seconds meanwhile."""
         logged = [time.monotonic()]
 
         def poll():
@@ -48,5 +50,5 @@ class SubscriberGate:
             node.destroy_timer(timer)
             on_open()
 
-        timer = node.create_timer(poll_period, poll)
+        timer = steady_timer(node, poll_period, poll)
         return timer

@@ -2,7 +2,9 @@
 
 A bad parameter ends the process with one line on stderr and exit status 2,
 never a traceback; Ctrl-C and SIGTERM end it cleanly.  A node says it is
-finished by setting ``done`` and ``exit_code``.
+finished by setting ``done`` and ``exit_code``.  ``-p name:=value`` given on
+the command line is handed to the node as an explicit override, so it wins
+over ``--params-file`` (see ``ros.parameters.command_line_overrides``).
 """
 
 from __future__ import annotations
@@ -10,32 +12,54 @@ from __future__ import annotations
 import sys
 
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.executor import make_executor, spin_until
+from delayed_arm_sim.ros.parameters import command_line_overrides, node_arguments
 
 RCLError = _rclpy.RCLError
+#: rclpy's own refusals of a parameter value (e.g. ``use_sim_time:=1``).
+RCLPY_PARAMETER_ERRORS = (InvalidParameterTypeException, InvalidParameterValueException)
+
+
+def init(name: str, args=None):
+    """rclpy.init and the node's command-line ``-p`` overrides; None (after
+    printing one line) if it cannot start."""
+    argv = node_arguments(args)
+    try:
+        overrides = command_line_overrides(argv, name)
+    except ParameterError as exc:
+        print(f"{name}: bad parameter: {exc}", file=sys.stderr)
+        return None
+    try:
+        rclpy.init(args=argv)
+    except RCLError as exc:       # e.g. --params-file that is missing or not YAML
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"{name}: cannot start: {reason}", file=sys.stderr)
+        return None
+    return overrides
 
 
 def run_node(node_class, args=None) -> int:
     name = getattr(node_class, "NODE_NAME", node_class.__name__)
-    try:
-        rclpy.init(args=args)
-    except RCLError as exc:       # e.g. --params-file that is missing or not YAML
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"{name}: cannot start: {reason}", file=sys.stderr)
+    overrides = init(name, args)
+    if overrides is None:
         return 2
     node = None
     code = 0
     try:
-        node = node_class()
+        node = node_class(parameter_overrides=overrides)
         executor = make_executor([node])
         spin_until(executor, lambda: node.done)
         executor.shutdown()
     except ParameterError as exc:
         print(f"{name}: bad parameter: {exc}", file=sys.stderr)
+        code = 2
+    except RCLPY_PARAMETER_ERRORS as exc:
+        print(f"{name}: bad parameter: {str(exc).splitlines()[0]}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
