@@ -105,6 +105,13 @@ EXECUTABLES = [
     ("reference_gen.reference_node", "reference", "control_period", "-1.0"),
     ("adaptive_nn_controller.controller_node", "controller", "nn.nodes", "0"),
     ("adaptive_nn_controller.controller_node", "controller", "k1", "[19.0, 19.0, 19.0]"),
+    # issue 13: overflowing values, and parameters the node does not have
+    ("delayed_arm_sim.nodes.plant_node", "plant", "control_period", "1e300"),
+    ("reference_gen.reference_node", "reference", "lookahead", "1e300"),
+    ("delayed_arm_sim.nodes.plant_node", "plant", "bogus", "1"),
+    ("adaptive_nn_controller.controller_node", "controller", "k4", "[1.0, 1.0]"),
+    ("delayed_arm_sim.nodes.recorder_node", "recorder", "outptu", "x"),
+    ("delayed_arm_sim.nodes.player_node", "player", "rat", "2.0"),
 ]
 
 
@@ -128,3 +135,22 @@ def test_executables_exit_2_with_one_line_naming_the_parameter():
         assert len(lines) == 1, err
         assert lines[0].startswith(f"{node}: bad parameter: {name}: "), lines[0]
         assert out == ""
+
+
+@pytest.mark.parametrize("content", [
+    "plant:\n  ros__parameters:\n    delay_term: caf\xe9\n".encode("latin-1"),
+    b"a: &a [1.0, 0.7]\nplant:\n  ros__parameters:\n    link_mass: *a\n",
+    b"plant:\n  ros__parameters:\n    gravity: 9.81\n    gravity: 1.0\n",
+], ids=["not-utf8", "alias", "duplicate-key"])
+def test_an_executable_refuses_a_bad_file_in_one_line(tmp_path, content):
+    path = tmp_path / "bad.yaml"
+    path.write_bytes(content)
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
+    proc = subprocess.run(
+        [sys.executable, "-m", "delayed_arm_sim.nodes.plant_node", "--ros-args",
+         "--params-file", str(path)], cwd=REPO, env=env, capture_output=True, text=True,
+        timeout=30)
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"plant: bad parameter: {path}: "), lines

@@ -274,3 +274,54 @@ def test_sizes_that_would_exhaust_memory_are_refused(section, override, name):
     with pytest.raises(ParameterError) as err:
         experiment_configs(tree)
     assert name in str(err.value)
+
+
+# ------------------------------------------------ issue 13: bad input, one line
+
+
+@pytest.mark.parametrize("name, sections", [
+    ("control_period", {"shared": {"control_period": 1e300}}),
+    ("lookahead", {"reference": {"lookahead": 1e300}}),
+    ("duration", {"plant": {"duration": 1e300}}),
+    ("clock_rate", {"plant": {"clock_rate": 1e-300}}),
+    ("command_timeout", {"plant": {"command_timeout": 1e300,
+                                   "command_timeout_limit": 1e300}}),
+    ("preview_points", {"reference": {"preview_points": 10**12}}),
+])
+def test_huge_values_are_refused_not_overflowed(name, sections):
+    refused(name, **sections)
+
+
+def test_a_file_that_is_not_utf8_is_one_line_naming_the_file(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes("plant:\n  ros__parameters:\n    delay_term: caf\xe9\n".encode("latin-1"))
+    assert_one_line_naming_the_file(path)
+
+
+def test_an_alias_bomb_is_refused_before_it_expands(tmp_path):
+    lines = ["a0: &a0 [1.0, 0.7]"]
+    lines += [f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * 9) + "]" for i in range(1, 10)]
+    path = tmp_path / "bomb.yaml"
+    path.write_text("\n".join(lines) + "\nplant:\n  ros__parameters:\n    link_mass: *a9\n")
+    with pytest.raises(ParameterError) as info:
+        load_parameter_file(path)
+    assert "alias" in str(info.value) and "\n" not in str(info.value)
+
+
+def test_a_duplicate_key_is_refused_naming_it(tmp_path):
+    path = tmp_path / "dup.yaml"
+    path.write_text("plant:\n  ros__parameters:\n    gravity: 9.81\n    gravity: 1.0\n")
+    with pytest.raises(ParameterError) as info:
+        load_parameter_file(path)
+    assert "duplicate key 'gravity'" in str(info.value) and "line 4" in str(info.value)
+
+
+def test_whole_numbers_of_float_parameters_are_floats_in_the_tree():
+    tree = parameter_tree({"plant": {"ros__parameters": {"link_mass": [1, 0.7], "gravity": 9,
+                                                         "delay": {"max": 1}}},
+                           "/**": {"ros__parameters": {"control_period": 0}}})
+    assert tree["plant"]["link_mass"] == [1.0, 0.7]
+    assert [type(v) for v in tree["plant"]["link_mass"]] == [float, float]
+    assert type(tree["plant"]["gravity"]) is float and type(tree["plant"]["delay"]["max"]) is float
+    assert type(tree["/**"]["control_period"]) is float
+    assert type(tree["plant"]["substeps"]) is int      # an int parameter stays an int

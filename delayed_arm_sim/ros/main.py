@@ -10,6 +10,7 @@ over ``--params-file`` (see ``ros.parameters.command_line_overrides``).
 from __future__ import annotations
 
 import sys
+import tempfile
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -18,7 +19,11 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.executor import make_executor, spin_until
-from delayed_arm_sim.ros.parameters import command_line_overrides, node_arguments
+from delayed_arm_sim.ros.parameters import (
+    command_line_overrides,
+    node_arguments,
+    prepare_arguments,
+)
 
 RCLError = _rclpy.RCLError
 #: rclpy's own refusals of a parameter value (e.g. ``use_sim_time:=1``).
@@ -29,17 +34,19 @@ def init(name: str, args=None):
     """rclpy.init and the node's command-line ``-p`` overrides; None (after
     printing one line) if it cannot start."""
     argv = node_arguments(args)
-    try:
-        overrides = command_line_overrides(argv, name)
-    except ParameterError as exc:
-        print(f"{name}: bad parameter: {exc}", file=sys.stderr)
-        return None
-    try:
-        rclpy.init(args=argv)
-    except RCLError as exc:       # e.g. --params-file that is missing or not YAML
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"{name}: cannot start: {reason}", file=sys.stderr)
-        return None
+    with tempfile.TemporaryDirectory(prefix=f"delayed_arm_{name}-") as scratch:
+        try:
+            overrides = command_line_overrides(argv, name)
+            argv = prepare_arguments(argv, scratch)
+        except ParameterError as exc:
+            print(f"{name}: bad parameter: {exc}", file=sys.stderr)
+            return None
+        try:
+            rclpy.init(args=argv)     # rcl parses the parameter files here
+        except RCLError as exc:       # e.g. --params-file that is missing
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            print(f"{name}: cannot start: {reason}", file=sys.stderr)
+            return None
     return overrides
 
 

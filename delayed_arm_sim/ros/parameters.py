@@ -185,3 +185,64 @@ def command_line_overrides(argv, node_name: str) -> list[Parameter]:
 def node_arguments(args=None) -> list:
     """The argv rclpy.init reads (``args``, or the process's)."""
     return list(sys.argv if args is None else args)
+
+
+def _floats(value):
+    """``value`` with every list that mixes whole and decimal numbers as floats
+    (rcl refuses a mixed list); None if nothing had to change."""
+    if isinstance(value, dict):
+        changed = {k: _floats(v) for k, v in value.items()}
+        if all(v is None for v in changed.values()):
+            return None
+        return {k: value[k] if changed[k] is None else changed[k] for k in value}
+    if isinstance(value, list):
+        numbers = [v for v in value if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        if (len(numbers) == len(value) and any(isinstance(v, float) for v in numbers)
+                and any(isinstance(v, int) for v in numbers)):
+            return [float(v) for v in value]
+    return None
+
+
+def _read_text(path: str) -> str:
+    try:
+        with open(path, "rb") as handle:
+            raw = handle.read()
+    except OSError:
+        raise ParameterError(f"{path}: cannot read parameter file") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start})") from None
+
+
+def prepare_arguments(argv, scratch_dir: str) -> list:
+    """``argv`` as rcl should read it: each ``--params-file`` checked by the
+    project's loader first (one line for a file that is not UTF-8 or not YAML,
+    or holds aliases or duplicate keys), and mixed int/float lists, in a file
+    or a ``-p`` value, written as floats (a copy of the file in ``scratch_dir``)."""
+    import os
+
+    import yaml
+
+    out = list(argv)
+    in_ros = False
+    for i, arg in enumerate(out):
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg == "--params-file" and i + 1 < len(out):
+            data = load_yaml(_read_text(out[i + 1]), out[i + 1])
+            fixed = _floats(data)
+            if fixed is not None:
+                copy_path = os.path.join(scratch_dir, f"params-{i}.yaml")
+                with open(copy_path, "w", encoding="utf-8") as handle:
+                    yaml.safe_dump(fixed, handle)
+                out[i + 1] = copy_path
+        elif in_ros and arg in ("-p", "--param") and i + 1 < len(out):
+            key, sep, text = out[i + 1].partition(":=")
+            if sep:
+                fixed = _floats(load_yaml(text, f"-p {key}"))
+                if fixed is not None:
+                    out[i + 1] = f"{key}:={yaml.safe_dump(fixed, default_flow_style=True).strip()}"
+    return out
