@@ -14,6 +14,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
@@ -22,15 +23,16 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- The MCAP Python library (PyPI "mcap").  rosdistro has no key for it
-       (checked rosdep/python.yaml); this is the conventional pip key name,
-       to be defined in a local rosdep source or proposed to rosdistro. -->
-  <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <!-- The MCAP Python library (PyPI "mcap").  rosdistro's rosdep/python.yaml
+       has no key for "mcap" itself; its key mcap-ros2-support installs the
+       PyPI package of that name with pip, which depends on "mcap". -->
+  <exec_depend>mcap-ros2-support</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <!-- PyPI "rosbags", an independent bag reader for the tests; no rosdistro key
-       either (see python3-mcap-pip above). -->
+  <!-- PyPI "rosbags", an independent bag reader for the tests (a pip key of
+       rosdistro's rosdep/python.yaml). -->
   <test_depend>python3-rosbags-pip</test_depend>
 
   <export>

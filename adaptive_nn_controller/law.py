@@ -4,7 +4,7 @@ Each signal is one small function with its equation number; ``AdaptiveNNControll
 strings them together once per control period.  The controller's own states
 (s2, r1, r2, Ŵ) advance at the start of each sample over the actual stamp
 difference dt, with the inputs held from the sample before (zero-order hold,
-MODEL.md "Sampling"): the command filter exactly, r1, r2 and Ŵ by explicit
+docs/MODEL.md "Sampling"): the command filter exactly, r1, r2 and Ŵ by explicit
 Euler.  Per-joint signals are pairs of floats; the network is numpy.
 """
 
@@ -89,7 +89,7 @@ class CommandFilter:
 
 
 class RBFNetwork:
-    """S_j(Z) = exp(−‖Z − c_j·1‖² / b²), c_j = linspace(c_min, c_max, l) (MODEL.md NN).
+    """S_j(Z) = exp(−‖Z − c_j·1‖² / b²), c_j = linspace(c_min, c_max, l) (docs/MODEL.md NN).
 
     ‖Z − c_j·1‖² = Σ Z_k² − 2 c_j Σ Z_k + n c_j², so S needs two sums of Z and
     one exp over the l nodes.
@@ -115,7 +115,7 @@ class RBFNetwork:
 
 
 def nn_input(q, qdot, s2, s2_dot):
-    """Z = [q1, q2, q̇1, q̇2, s21, s22, ṡ21, ṡ22] (MODEL.md reading 7)."""
+    """Z = [q1, q2, q̇1, q̇2, s21, s22, ṡ21, ṡ22] (docs/MODEL.md reading 7)."""
     return (q[0], q[1], qdot[0], qdot[1], s2[0], s2[1], s2_dot[0], s2_dot[1])
 
 

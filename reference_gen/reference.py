@@ -1,4 +1,4 @@
-"""y_r(t) with ẏ_r and ÿ_r exact, assumption 1 and MODEL.md "Reference".
+"""y_r(t) with ẏ_r and ÿ_r exact, assumption 1 and docs/MODEL.md "Reference".
 
 y_r,i(t) = offset_i + amplitude_i sin(frequency_i t + phase_i); the paper's is
 y_r = [1.5 sin t, 1.5 cos t].  The sinusoid itself is the one the plant uses

@@ -2,7 +2,7 @@
 
 Each ``trajectory_msgs/JointTrajectory`` carries ``preview_points`` samples of
 the control grid, T_s apart: points[0] at header.stamp and the rest as a
-preview (INTERFACES.md).  The node keeps the published samples at least
+preview (docs/INTERFACES.md).  The node keeps the published samples at least
 ``lookahead`` of simulated time ahead of ``/clock``, so in lockstep the
 controller finds the sample for every tick already there and the reference
 is off the loop's critical path.

@@ -3,7 +3,7 @@
 The installed ``delayed-arm`` command as a subprocess, the child processes of
 a PID (to check that none outlives a run), and a bag read back with the
 independent reader (``rosbags``' ``AnyReader``).  The expected values are the
-hand-known ones of INTERFACES.md and MODEL.md: T_s = 0.2 ms, diagnostics on
+hand-known ones of docs/INTERFACES.md and docs/MODEL.md: T_s = 0.2 ms, diagnostics on
 every 5th sample.
 """
 
@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 DELAYED_ARM = REPO / ".venv" / "bin" / "delayed-arm"
 EXECUTABLES_DIR = REPO / ".venv" / "lib" / "delayed_arm_sim"
 
-#: T_s of the paper scenario (MODEL.md), in ns.
+#: T_s of the paper scenario (docs/MODEL.md), in ns.
 T_S_NS = 200_000
 #: The controller's default ``diagnostics_every``.
 DIAGNOSTICS_EVERY = 5

@@ -1,6 +1,6 @@
 """The paper's closed loop without ROS: plant core + reference core + controller core.
 
-The loop is the one MODEL.md "Sampling" describes, written out here: at
+The loop is the one docs/MODEL.md "Sampling" describes, written out here: at
 t_k = k T_s the controller reads q(t_k), q̇(t_k) and y_r(t_k), ẏ_r(t_k), computes
 u_k, and the plant holds u_k over [t_k, t_k + T_s).  The 20 s run at the default
 T_s = 0.2 ms takes a few seconds, so it runs once per module and the
@@ -92,7 +92,7 @@ def test_switch_and_adaptation_active(paper_run):
 
 
 def test_half_a_millisecond_diverges_within_a_second():
-    """MODEL.md: with the paper's gains T_s = 0.5 ms diverges; the guard must fire."""
+    """docs/MODEL.md: with the paper's gains T_s = 0.5 ms diverges; the guard must fire."""
     with pytest.raises(DivergenceError) as exc:
         run_loop(5e-4, 1.0)
     text = str(exc.value)
@@ -103,7 +103,7 @@ def test_half_a_millisecond_diverges_within_a_second():
 
 
 def test_four_tenths_of_a_millisecond_holds():
-    """MODEL.md: T_s = 0.4 ms held in the reference solution; 2 s here."""
+    """docs/MODEL.md: T_s = 0.4 ms held in the reference solution; 2 s here."""
     t, error, u, _, _ = run_loop(4e-4, 2.0)
     after = t >= 1.0
     assert np.isfinite(error).all()

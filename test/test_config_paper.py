@@ -1,4 +1,4 @@
-"""config/paper.yaml holds the paper's values (MODEL.md) and every parameter."""
+"""config/paper.yaml holds the paper's values (docs/MODEL.md) and every parameter."""
 
 import math
 from pathlib import Path
@@ -41,7 +41,7 @@ def test_every_parameter_is_written_out():
 
 def test_values_against_model_md(tree):
     plant, reference, controller = tree["plant"], tree["reference"], tree["controller"]
-    # MODEL.md "Plant": m_a = 1, m_b = 0.7; L_a = 0.36, L_b = 0.32; L_c = L/2;
+    # docs/MODEL.md "Plant": m_a = 1, m_b = 0.7; L_a = 0.36, L_b = 0.32; L_c = L/2;
     # I_a = 56.12e-3, I_b = 19.78e-3; g = 9.81; q(0) = q̇(0) = 0
     assert plant["link_mass"] == [1.0, 0.7]
     assert plant["link_length"] == [0.36, 0.32]
@@ -72,7 +72,7 @@ def test_values_against_model_md(tree):
     assert controller["nn"] == {"nodes": 20, "center_min": -2.0, "center_max": 2.0,
                                 "width": 2.0, "enabled": True}
     assert controller["singularity_tolerance"] == 0.0
-    # T_s = 0.2 ms (MODEL.md "Sampling")
+    # T_s = 0.2 ms (docs/MODEL.md "Sampling")
     assert tree["/**"]["control_period"] == 0.0002
 
 

@@ -1,4 +1,4 @@
-"""The variable transport delay q_d,i(t) = q_i(t − ϑ_i(t)) (MODEL.md, "Time-varying delays").
+"""The variable transport delay q_d,i(t) = q_i(t − ϑ_i(t)) (docs/MODEL.md, "Time-varying delays").
 
 Known signals are written into the delay line on its grid t_j = j·h and read
 back at t − ϑ(t); the expected value is the signal itself at t − ϑ (or q(0)

@@ -1,4 +1,4 @@
-"""M, C, G, J, T and the forward dynamics of eq. (67), against MODEL.md by hand.
+"""M, C, G, J, T and the forward dynamics of eq. (67), against docs/MODEL.md by hand.
 
 Every expected number is worked out from the paper's parameters
 (m_a = 1, m_b = 0.7, L_a = 0.36, L_b = 0.32, L_ca = 0.18, L_cb = 0.16,
@@ -81,7 +81,7 @@ def test_coriolis_at_q2_half_pi():
     # h = m_b L_a L_cb sin q2 = 0.7 · 0.36 · 0.16 · 1 = 0.04032;  q̇ = (2, −3):
     # C11 = −h q̇2 = −0.04032 · (−3) = 0.12096
     # C12 = −h (q̇1 + q̇2) = −0.04032 · (−1) = 0.04032
-    # C21 = h q̇1 = 0.04032 · 2 = 0.08064     (MODEL.md reading 3; the paper's
+    # C21 = h q̇1 = 0.04032 · 2 = 0.08064     (docs/MODEL.md reading 3; the paper's
     #       m_b L_a L_cb q̇2 sin q̇2 would give 0.04032 · (−3) sin(−3) = 0.01707...)
     # C22 = 0
     assert coriolis_matrix(ARM, HALF_PI, 2.0, -3.0) == (
@@ -110,7 +110,7 @@ def test_gravity_at_zero():
 
 def test_gravity_uses_m_a_L_ca():
     # q = (0, π/2): cos(q1 + q2) = 0, so G1 = (1 · 0.18 + 0.7 · 0.36) · 9.81 = 0.432 · 9.81
-    # = 4.23792 (MODEL.md reading 2; the paper's m_a L_cb would give 0.412 · 9.81 = 4.04172)
+    # = 4.23792 (docs/MODEL.md reading 2; the paper's m_a L_cb would give 0.412 · 9.81 = 4.04172)
     g1, g2 = gravity_vector(ARM, 0.0, HALF_PI)
     assert g1 == approx(4.23792)
     assert g2 == pytest.approx(0.0, abs=1e-15)
@@ -131,7 +131,7 @@ def test_jacobian_at_zero():
 
 
 def test_jacobian_J11_sign():
-    # q = (π/2, 0): J11 = −0.36 · 1 − 0.32 · 1 = −0.68 (MODEL.md reading 4; the
+    # q = (π/2, 0): J11 = −0.36 · 1 − 0.32 · 1 = −0.68 (docs/MODEL.md reading 4; the
     # paper's −L_a sin q1 + L_b sin(q1+q2) would give −0.04), J12 = −0.32,
     # J21 = 0.36 cos(π/2) + 0.32 cos(π/2) = 0, J22 = 0
     j11, j12, j21, j22 = jacobian(ARM, HALF_PI, 0.0)

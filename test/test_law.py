@@ -154,7 +154,7 @@ def test_rbf_matches_the_definition(Z, nodes, width):
 
 
 def test_nn_input_order():
-    # Z = [q1, q2, q̇1, q̇2, s21, s22, ṡ21, ṡ22] (MODEL.md reading 7)
+    # Z = [q1, q2, q̇1, q̇2, s21, s22, ṡ21, ṡ22] (docs/MODEL.md reading 7)
     assert nn_input((1, 2), (3, 4), (5, 6), (7, 8)) == (1, 2, 3, 4, 5, 6, 7, 8)
 
 

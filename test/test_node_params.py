@@ -2,7 +2,7 @@
 
 In-process, each node's constructor raises ``ParameterError`` for a bad ROS
 override; as an executable (``python -m ...``), ``main`` exits 2 with that one
-line on stderr and no traceback (INTERFACES.md "Parameters", issues 2 and 3).
+line on stderr and no traceback (docs/INTERFACES.md "Parameters", issues 2 and 3).
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """`ros2 run delayed_arm_sim NAME` resolves, in a colcon install and in the
-pip-installed virtual environment (INTERFACES.md, "ROS 2 package").
+pip-installed virtual environment (docs/INTERFACES.md, "ROS 2 package").
 
 There is no `ros2` CLI here, so ``ROS2_RUN`` below does what `ros2 run` does
 (ros2run.api.get_executable_path): ament_index_python's package prefix, then

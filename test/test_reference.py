@@ -1,4 +1,4 @@
-"""y_r, ẏ_r, ÿ_r (assumption 1, MODEL.md "Reference"): the paper's y_r = [1.5 sin t, 1.5 cos t].
+"""y_r, ẏ_r, ÿ_r (assumption 1, docs/MODEL.md "Reference"): the paper's y_r = [1.5 sin t, 1.5 cos t].
 
 Values at hand-picked times, and the derivatives against central finite
 differences of the value itself over random sinusoids.

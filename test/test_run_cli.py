@@ -112,7 +112,7 @@ def test_a_duration_shorter_than_one_control_period_is_refused(tmp_path):
 
 
 def test_divergence_is_one_line_and_keeps_the_bag(tmp_path):
-    """T_s = 0.5 ms diverges (MODEL.md): the run says so, and what it recorded stays."""
+    """T_s = 0.5 ms diverges (docs/MODEL.md): the run says so, and what it recorded stays."""
     cfg = write_config(tmp_path / "cfg.yaml", "/**:\n  ros__parameters:\n"
                                               "    control_period: 0.0005\n")
     out = tmp_path / "out"

@@ -1,9 +1,9 @@
-"""PlantSimulator: RK4 with the input held over each control period (MODEL.md "Sampling").
+"""PlantSimulator: RK4 with the input held over each control period (docs/MODEL.md "Sampling").
 
 What is checked, each against something the simulator does not compute itself:
 an exact solution (constant joint-1 acceleration at q2 = 0), the observed order
 of convergence, an independent transcription of eq. (67), conservation of
-kinetic energy (MODEL.md Notation 1: Ṁ − 2C skew-symmetric), the delayed
+kinetic energy (docs/MODEL.md Notation 1: Ṁ − 2C skew-symmetric), the delayed
 positions read from the recorded trajectory, the held/clamped effort, the
 divergence guard, and the integer-nanosecond clock.
 """
@@ -82,7 +82,7 @@ def test_delay_term_limits_the_order_to_two():
 
 
 def test_matches_an_independent_transcription_of_eq67():
-    """MODEL.md's plant typed out again here, integrated by the same textbook RK4 with u held."""
+    """docs/MODEL.md's plant typed out again here, integrated by the same textbook RK4 with u held."""
     mb, La, Lb, Lcb, g = 0.7, 0.36, 0.32, 0.16, 9.81
     ma_Lca = 1.0 * 0.18
 

@@ -1,6 +1,6 @@
 """The delayed arm as a model: state derivatives given input, time and history.
 
-The model (eq. (67) with the delays and the disturbance of MODEL.md) is kept
+The model (eq. (67) with the delays and the disturbance of docs/MODEL.md) is kept
 apart from what steps it (``simulator.PlantSimulator``), as python-control and
 Drake keep a system apart from its integrator.
 """
@@ -29,7 +29,7 @@ class DelayedArmModel:
         return cls(ArmParameters.from_config(c), delays, Sinusoid.from_config(c.disturbance))
 
     def delayed_positions(self, t, q1, q2, history: VariableDelayLine, delays=None):
-        """q_d = (q1(t − ϑ1(t)), q2(t − ϑ2(t))), MODEL.md "time-varying delays"."""
+        """q_d = (q1(t − ϑ1(t)), q2(t − ϑ2(t))), docs/MODEL.md "time-varying delays"."""
         th1, th2 = delays or self.delays.value(t)
         return history.read(0, t - th1, t, q1), history.read(1, t - th2, t, q2)
 

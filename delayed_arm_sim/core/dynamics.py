@@ -3,7 +3,7 @@
 Each term is a function named after the paper's symbol, in scalar ``math``
 arithmetic (it runs four times per RK4 step), returning its entries as a
 tuple.  ``matrix_form`` gives the same entries as numpy arrays for reading and
-testing.  Rows and signs follow MODEL.md (readings 2–5).
+testing.  Rows and signs follow docs/MODEL.md (readings 2–5).
 """
 
 from __future__ import annotations

@@ -667,3 +667,33 @@ def experiment_configs(tree: dict):
                              f"{plant.clock_period_ns / 1e9:g} s (plant.clock_rate), "
                              f"got {reference.lookahead_ns / 1e9:g} s")
     return tuple(out)
+
+
+# ---------------------------------------------------------------- documentation
+
+
+def _doc_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value) if len(repr(value)) <= 8 else f"{value:.6g}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_doc_value(v) for v in value) + "]"
+    return str(value)
+
+
+def parameter_table(section: str) -> str:
+    """The Markdown table of one section of the schema, as README.md and
+    docs/INTERFACES.md carry it (a test keeps them equal to this)."""
+    rows = ["| parameter | default | unit | allowed | at run time | meaning |",
+            "|---|---|---|---|---|---|"]
+    for p in SCHEMA[section]:
+        allowed = p.bounds_text() or (" or ".join(p.choices) if p.choices else "")
+        if p.kind == "pair" and allowed:
+            allowed = f"each {allowed}"
+        when = "rclpy's" if p.ros else "live" if p.live else "read-only"
+        origin = "" if p.paper or p.ros else " (project)"
+        rows.append(f"| `{p.name}` | {_doc_value(p.default)} | {p.unit} | "
+                    f"{allowed} | {when} | "
+                    f"{p.description.replace('|', '&#124;')}{origin} |")
+    return "\n".join(rows)

@@ -1,7 +1,7 @@
 """Sinusoids per joint: the reference y_r, the disturbance p(t) and the delays ϑ(t).
 
 All three are offset + amplitude · sin(frequency · t + phase) per joint
-(MODEL.md), so one small class serves them, with exact derivatives.
+(docs/MODEL.md), so one small class serves them, with exact derivatives.
 Scalar ``math`` arithmetic: these run every control period.
 """
 
@@ -42,7 +42,7 @@ class Sinusoid:
 
 
 class ClampedSinusoid(Sinusoid):
-    """ϑ_i(t) = clamp(offset + amplitude sin(frequency t + phase), 0, ϑ_max): MODEL.md reading 1."""
+    """ϑ_i(t) = clamp(offset + amplitude sin(frequency t + phase), 0, ϑ_max): docs/MODEL.md reading 1."""
 
     __slots__ = ("upper",)
 

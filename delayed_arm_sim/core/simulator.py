@@ -1,7 +1,7 @@
 """Steps the delayed arm: fixed-step RK4, input held over each control period.
 
 The controller's u_k is held constant on [t_k, t_k + T_s) (zero-order hold,
-MODEL.md "Sampling") while RK4 integrates with ``substeps`` steps of
+docs/MODEL.md "Sampling") while RK4 integrates with ``substeps`` steps of
 h = T_s / substeps.  Each step's end state is stored in the delay line, whose
 grid is therefore the integrator's.  Time is k · T_s from integer
 nanoseconds, so it never drifts.  Scalar arithmetic, no per-step allocation

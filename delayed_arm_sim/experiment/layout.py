@@ -1,7 +1,7 @@
 """What a run leaves in its output directory, and preparing that directory.
 
 DIR is itself the rosbag2 bag (``metadata.yaml`` and one ``*.mcap``, as
-INTERFACES.md pins), with the run's ``params.yaml``, ``metrics.json`` and
+docs/INTERFACES.md pins), with the run's ``params.yaml``, ``metrics.json`` and
 figures beside them.
 """
 

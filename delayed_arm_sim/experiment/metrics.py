@@ -1,6 +1,6 @@
 """The numbers of a run, from its ``Recording``: what ``metrics.json`` holds.
 
-Definitions (INTERFACES.md names the keys):
+Definitions (docs/INTERFACES.md names the keys):
 
 - tracking error e_k = ‖q(t_k) − y_r(t_k)‖ (Euclidean over both joints, rad)
   at the joint-state samples of the second half of the run, t_k ≥ t_end / 2

@@ -1,6 +1,6 @@
 """What every node of the loop shares: topic names, types, QoS, stamps.
 
-The contract is ``INTERFACES.md``; this module is its single copy in code.
+The contract is ``docs/INTERFACES.md``; this module is its single copy in code.
 """
 
 from rclpy.qos import (
