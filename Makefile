@@ -7,6 +7,7 @@
 #   make install   create/refresh .venv (quick when nothing changed)
 #   make run       the paper's experiment into runs/paper
 #   make test      the test suite
+#   make lint      ruff (lint; format check on FORMATTED) and mypy on the cores and the law
 #   make bench     the speed benchmark
 #   make clean     remove .venv and build leftovers (keeps runs/)
 #
@@ -27,7 +28,16 @@ SOURCES := $(shell find $(PACKAGES) \( -name __pycache__ -prune \) -o \( -name '
 	$(wildcard config/*.yaml) resource/delayed_arm_sim
 PACKAGING := setup.py setup.cfg pyproject.toml package.xml
 
-.PHONY: install run test bench clean
+.PHONY: install run test lint bench clean
+
+# `ruff format --check` covers these files for now (the rest of the tree is
+# being reworked in parallel; add files here as they are formatted).
+FORMATTED := delayed_arm_sim/core/params.py delayed_arm_sim/ros/parameters.py \
+	delayed_arm_sim/ros/gate.py delayed_arm_sim/ros/main.py delayed_arm_sim/ros/executor.py \
+	test/test_ros_citizen.py test/test_docs.py test/test_progress.py test/test_params.py \
+	test/test_node_params.py test/test_config_paper.py
+# mypy: the ROS-free cores and the law
+TYPED := delayed_arm_sim/core adaptive_nn_controller/law.py reference_gen/reference.py
 
 install: $(VENV)/.installed
 
@@ -57,6 +67,11 @@ run: install
 
 test: install
 	$(PY) -m pytest -q -p no:cacheprovider test
+
+lint: $(VENV)/.deps
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check $(FORMATTED)
+	$(VENV)/bin/mypy $(TYPED)
 
 bench: install
 	$(VENV)/bin/delayed-arm bench

@@ -138,7 +138,8 @@ setup(
     # it.  The standalone route installs them from requirements-ros.txt.
     install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm'],
     extras_require={
-        'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions'],
+        'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions',
+                 'ruff', 'mypy', 'types-PyYAML'],
     },
     zip_safe=False,
     maintainer='delayed_arm_sim maintainers',

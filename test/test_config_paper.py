@@ -50,15 +50,28 @@ def test_values_against_model_md(tree):
     assert plant["gravity"] == 9.81
     assert plant["initial_position"] == [0.0, 0.0] and plant["initial_velocity"] == [0.0, 0.0]
     # ϑ1 = 1.5 sin(0.8 t), ϑ2 = 0.7 cos(1.2 t) = 0.7 sin(1.2 t + π/2), ϑ_max = 1.5
-    assert plant["delay"] == {"amplitude": [1.5, 0.7], "frequency": [0.8, 1.2],
-                              "phase": [0.0, math.pi / 2], "offset": [0.0, 0.0], "max": 1.5}
+    assert plant["delay"] == {
+        "amplitude": [1.5, 0.7],
+        "frequency": [0.8, 1.2],
+        "phase": [0.0, math.pi / 2],
+        "offset": [0.0, 0.0],
+        "max": 1.5,
+    }
     # p = [0.5 sin t + 1.5, 1.5 cos t + 0.5]
-    assert plant["disturbance"] == {"amplitude": [0.5, 1.5], "frequency": [1.0, 1.0],
-                                    "phase": [0.0, math.pi / 2], "offset": [1.5, 0.5]}
+    assert plant["disturbance"] == {
+        "amplitude": [0.5, 1.5],
+        "frequency": [1.0, 1.0],
+        "phase": [0.0, math.pi / 2],
+        "offset": [1.5, 0.5],
+    }
     assert plant["delay_term"] == "paper"
     # y_r = [1.5 sin t, 1.5 cos t]
     assert [reference[k] for k in ("amplitude", "frequency", "phase", "offset")] == [
-        [1.5, 1.5], [1.0, 1.0], [0.0, math.pi / 2], [0.0, 0.0]]
+        [1.5, 1.5],
+        [1.0, 1.0],
+        [0.0, math.pi / 2],
+        [0.0, 0.0],
+    ]
     # k1 = diag{19, 19}, k2 = k3 = diag{37, 37}, η = diag{0.01, 0.02}, ϱ = 0.02,
     # σ = [0.005, 0.001], β = 10, γ = [0.5, 0.3], a = ω = c = 0.001, l = 20
     assert controller["k1"] == [19.0, 19.0]
@@ -69,8 +82,13 @@ def test_values_against_model_md(tree):
     assert controller["beta"] == 10.0
     assert controller["gamma"] == [0.5, 0.3]
     assert controller["filter"] == {"a": 0.001, "omega": 0.001, "c": 0.001}
-    assert controller["nn"] == {"nodes": 20, "center_min": -2.0, "center_max": 2.0,
-                                "width": 2.0, "enabled": True}
+    assert controller["nn"] == {
+        "nodes": 20,
+        "center_min": -2.0,
+        "center_max": 2.0,
+        "width": 2.0,
+        "enabled": True,
+    }
     assert controller["singularity_tolerance"] == 0.0
     # T_s = 0.2 ms (docs/MODEL.md "Sampling")
     assert tree["/**"]["control_period"] == 0.0002
@@ -84,16 +102,19 @@ def test_ros_reads_the_file_as_the_nodes_declare_it():
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-    kinds = {bool: Parameter.Type.BOOL, int: Parameter.Type.INTEGER,
-             float: Parameter.Type.DOUBLE, str: Parameter.Type.STRING}
+    kinds = {
+        bool: Parameter.Type.BOOL,
+        int: Parameter.Type.INTEGER,
+        float: Parameter.Type.DOUBLE,
+        str: Parameter.Type.STRING,
+    }
     arrays = {float: Parameter.Type.DOUBLE_ARRAY, int: Parameter.Type.INTEGER_ARRAY}
 
     context = Context()
     rclpy.init(args=["--ros-args", "--params-file", str(PAPER_YAML)], context=context)
     try:
         for name in ("plant", "reference", "controller"):
-            node = Node(name, context=context,
-                        automatically_declare_parameters_from_overrides=True)
+            node = Node(name, context=context, automatically_declare_parameters_from_overrides=True)
             try:
                 expected = {**flatten(DEFAULTS["/**"]), **flatten(DEFAULTS[name])}
                 for key, value in expected.items():

@@ -26,8 +26,9 @@ DOCS = {"MODEL.md": REPO / "docs" / "MODEL.md", "INTERFACES.md": REPO / "docs" /
 
 def tracked_text_files():
     try:
-        names = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True,
-                               check=True).stdout.split()
+        names = subprocess.run(
+            ["git", "ls-files"], cwd=REPO, capture_output=True, text=True, check=True
+        ).stdout.split()
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
     names += [str(p.relative_to(REPO)) for p in DOCS.values()]
@@ -56,8 +57,9 @@ def test_no_path_outside_the_repository_and_the_documents_cited_by_their_place()
         for number, line in enumerate(text.splitlines(), 1):
             assert not outside.search(line), f"{name}:{number}: {line.strip()}"
             if not name.startswith("docs/"):
-                assert not bare.search(line), f"{name}:{number} cites {bare.search(line)[0]} " \
-                                              f"without docs/: {line.strip()}"
+                assert not bare.search(line), (
+                    f"{name}:{number} cites {bare.search(line)[0]} without docs/: {line.strip()}"
+                )
 
 
 def _blocks(text):
@@ -78,10 +80,24 @@ def test_the_parameter_tables_are_the_schemas(document):
 
 def test_interfaces_names_every_topic_command_and_second_wave_name():
     text = DOCS["INTERFACES.md"].read_text(encoding="utf-8")
-    names = [*LOOP_TOPICS, "delayed-arm run", "delayed-arm report", "delayed-arm play",
-             "delayed-arm bench", "--headless --no-bag", "delayed-arm sweep", "results.csv",
-             "feedback_delay", "command_delay", "controller.law", "pd_gravity",
-             "computed_torque", "--foxglove-port", "/viewer/", "use_sim_time"]
+    names = [
+        *LOOP_TOPICS,
+        "delayed-arm run",
+        "delayed-arm report",
+        "delayed-arm play",
+        "delayed-arm bench",
+        "--headless --no-bag",
+        "delayed-arm sweep",
+        "results.csv",
+        "feedback_delay",
+        "command_delay",
+        "controller.law",
+        "pd_gravity",
+        "computed_torque",
+        "--foxglove-port",
+        "/viewer/",
+        "use_sim_time",
+    ]
     for name in names:
         assert f"`{name}" in text or name in text, name
     for params in SCHEMA.values():
@@ -91,8 +107,7 @@ def test_interfaces_names_every_topic_command_and_second_wave_name():
 
 def test_model_has_every_equation_and_reading():
     text = DOCS["MODEL.md"].read_text(encoding="utf-8")
-    for eq in ("(5)", "(6)", "(8)", "(10)", "(15)", "(26)", "(30)", "(32)", "(67)", "(72)",
-               "(76)"):
+    for eq in ("(5)", "(6)", "(8)", "(10)", "(15)", "(26)", "(30)", "(32)", "(67)", "(72)", "(76)"):
         assert eq in text, eq
     readings = re.findall(r"^\| (\d) \|", text, flags=re.M)
     assert readings == [str(n) for n in range(1, 10)]
@@ -102,11 +117,26 @@ def test_model_has_every_equation_and_reading():
 #: (snapshot of 2026-08-22), and the ROS packages of Jazzy.  mcap-ros2-support
 #: is a pip key whose package depends on PyPI "mcap".
 ROSDISTRO_KEYS = {
-    "python3-numpy", "python3-yaml", "python3-matplotlib", "python3-tqdm", "python3-numba",
-    "mcap-ros2-support", "python3-pytest", "python3-hypothesis", "python3-rosbags-pip",
+    "python3-numpy",
+    "python3-yaml",
+    "python3-matplotlib",
+    "python3-tqdm",
+    "python3-numba",
+    "mcap-ros2-support",
+    "python3-pytest",
+    "python3-hypothesis",
+    "python3-rosbags-pip",
 }
-ROS_PACKAGES = {"rclpy", "ament_index_python", "builtin_interfaces", "rosgraph_msgs",
-                "sensor_msgs", "std_msgs", "trajectory_msgs", "rcl_interfaces"}
+ROS_PACKAGES = {
+    "rclpy",
+    "ament_index_python",
+    "builtin_interfaces",
+    "rosgraph_msgs",
+    "sensor_msgs",
+    "std_msgs",
+    "trajectory_msgs",
+    "rcl_interfaces",
+}
 
 
 def test_package_xml_names_only_keys_rosdep_resolves():

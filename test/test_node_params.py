@@ -41,7 +41,7 @@ BAD = [
     (PlantNode, "substeps", 0),
     (PlantNode, "substeps", 2.5),
     (PlantNode, "clock_rate", -1000.0),
-    (PlantNode, "command_timeout_limit", 0.5),   # below command_timeout (2.0)
+    (PlantNode, "command_timeout_limit", 0.5),  # below command_timeout (2.0)
     (ReferenceNode, "control_period", -1.0),
     (ReferenceNode, "amplitude", [1.5]),
     (ReferenceNode, "frequency", ["1.0", "1.0"]),
@@ -52,7 +52,7 @@ BAD = [
     (ControllerNode, "nn.nodes", 2.5),
     (ControllerNode, "nn.width", -2.0),
     (ControllerNode, "nn.enabled", "yes"),
-    (ControllerNode, "nn.center_max", -3.0),     # below nn.center_min (-2.0)
+    (ControllerNode, "nn.center_max", -3.0),  # below nn.center_min (-2.0)
     (ControllerNode, "k1", [19.0, 19.0, 19.0]),
     (ControllerNode, "k2", [37.0, -37.0]),
     (ControllerNode, "eta", [0.0, 0.02]),
@@ -70,8 +70,9 @@ def h(module_h):
     return module_h
 
 
-@pytest.mark.parametrize("node_class, name, value", BAD,
-                         ids=[f"{n.NODE_NAME}-{p}={v!r}" for n, p, v in BAD])
+@pytest.mark.parametrize(
+    "node_class, name, value", BAD, ids=[f"{n.NODE_NAME}-{p}={v!r}" for n, p, v in BAD]
+)
 def test_constructor_refuses_a_bad_override_naming_it(h, node_class, name, value):
     with pytest.raises(ParameterError) as caught:
         h.make(node_class, {name: value})
@@ -87,8 +88,9 @@ def test_the_defaults_are_accepted(h, node_class):
 
 
 def test_good_overrides_reach_the_config(h):
-    plant = h.make(PlantNode, {"link_mass": [2.0, 1.0], "gravity": 9, "delay.max": 0.5,
-                               "lockstep": False})
+    plant = h.make(
+        PlantNode, {"link_mass": [2.0, 1.0], "gravity": 9, "delay.max": 0.5, "lockstep": False}
+    )
     assert plant.config.link_mass == (2.0, 1.0)
     assert plant.config.gravity == 9.0 and plant.config.delay_max == 0.5
     assert plant.config.lockstep is False
@@ -116,12 +118,24 @@ EXECUTABLES = [
 
 
 def test_executables_exit_2_with_one_line_naming_the_parameter():
-    env = dict(os.environ)              # ROS_DOMAIN_ID and LOCALHOST from conftest
+    env = dict(os.environ)  # ROS_DOMAIN_ID and LOCALHOST from conftest
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
-    procs = [(module, node, name, subprocess.Popen(
-        [sys.executable, "-m", module, "--ros-args", "-p", f"{name}:={value}"],
-        cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
-        for module, node, name, value in EXECUTABLES]
+    procs = [
+        (
+            module,
+            node,
+            name,
+            subprocess.Popen(
+                [sys.executable, "-m", module, "--ros-args", "-p", f"{name}:={value}"],
+                cwd=REPO,
+                env=env,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            ),
+        )
+        for module, node, name, value in EXECUTABLES
+    ]
     for module, node, name, proc in procs:
         try:
             out, err = proc.communicate(timeout=20)
@@ -137,20 +151,35 @@ def test_executables_exit_2_with_one_line_naming_the_parameter():
         assert out == ""
 
 
-@pytest.mark.parametrize("content", [
-    "plant:\n  ros__parameters:\n    delay_term: caf\xe9\n".encode("latin-1"),
-    b"a: &a [1.0, 0.7]\nplant:\n  ros__parameters:\n    link_mass: *a\n",
-    b"plant:\n  ros__parameters:\n    gravity: 9.81\n    gravity: 1.0\n",
-], ids=["not-utf8", "alias", "duplicate-key"])
+@pytest.mark.parametrize(
+    "content",
+    [
+        "plant:\n  ros__parameters:\n    delay_term: caf\xe9\n".encode("latin-1"),
+        b"a: &a [1.0, 0.7]\nplant:\n  ros__parameters:\n    link_mass: *a\n",
+        b"plant:\n  ros__parameters:\n    gravity: 9.81\n    gravity: 1.0\n",
+    ],
+    ids=["not-utf8", "alias", "duplicate-key"],
+)
 def test_an_executable_refuses_a_bad_file_in_one_line(tmp_path, content):
     path = tmp_path / "bad.yaml"
     path.write_bytes(content)
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
     proc = subprocess.run(
-        [sys.executable, "-m", "delayed_arm_sim.nodes.plant_node", "--ros-args",
-         "--params-file", str(path)], cwd=REPO, env=env, capture_output=True, text=True,
-        timeout=30)
+        [
+            sys.executable,
+            "-m",
+            "delayed_arm_sim.nodes.plant_node",
+            "--ros-args",
+            "--params-file",
+            str(path),
+        ],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and lines[0].startswith(f"plant: bad parameter: {path}: "), lines

@@ -26,8 +26,10 @@ PAPER_YAML = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
 def configs(**sections):
     """(plant, reference, controller) configs with the given ros__parameters per section;
     pass the shared section as shared={...}."""
-    overrides = {("/**" if name == "shared" else name): {"ros__parameters": body}
-                 for name, body in sections.items()}
+    overrides = {
+        ("/**" if name == "shared" else name): {"ros__parameters": body}
+        for name, body in sections.items()
+    }
     return experiment_configs(parameter_tree(overrides))
 
 
@@ -57,15 +59,26 @@ def test_defaults_are_the_paper():
     assert plant.effort_limit == (0.0, 0.0) and plant.substeps == 1
     assert reference.signal.amplitude == (1.5, 1.5)
     assert reference.signal.phase == (0.0, math.pi / 2)
-    assert (controller.k1, controller.k2, controller.k3) == ((19.0, 19.0), (37.0, 37.0),
-                                                            (37.0, 37.0))
+    assert (controller.k1, controller.k2, controller.k3) == (
+        (19.0, 19.0),
+        (37.0, 37.0),
+        (37.0, 37.0),
+    )
     assert controller.eta == (0.01, 0.02) and controller.rho == 0.02
     assert controller.sigma == (0.005, 0.001) and controller.beta == 10.0
     assert controller.gamma == (0.5, 0.3)
     assert (controller.filter_a, controller.filter_omega, controller.filter_c) == (
-        0.001, 0.001, 0.001)
-    assert (controller.nn_nodes, controller.nn_center_min, controller.nn_center_max,
-            controller.nn_width, controller.nn_enabled) == (20, -2.0, 2.0, 2.0, True)
+        0.001,
+        0.001,
+        0.001,
+    )
+    assert (
+        controller.nn_nodes,
+        controller.nn_center_min,
+        controller.nn_center_max,
+        controller.nn_width,
+        controller.nn_enabled,
+    ) == (20, -2.0, 2.0, 2.0, True)
     assert controller.singularity_tolerance == 0.0
 
 
@@ -78,9 +91,15 @@ def test_paper_yaml_loads_and_validates():
 def test_valid_overrides_are_taken():
     plant, _, controller = configs(
         shared={"control_period": 0.0004},
-        plant={"delay": {"max": 0.0}, "effort_limit": [0.0, 5.0], "link_mass": [2, 0.5],
-               "delay_term": "none", "substeps": 4},
-        controller={"nn": {"nodes": 3, "enabled": False}, "eta": [0.5, 0.25]})
+        plant={
+            "delay": {"max": 0.0},
+            "effort_limit": [0.0, 5.0],
+            "link_mass": [2, 0.5],
+            "delay_term": "none",
+            "substeps": 4,
+        },
+        controller={"nn": {"nodes": 3, "enabled": False}, "eta": [0.5, 0.25]},
+    )
     assert plant.control_period_ns == controller.control_period_ns == 400_000
     assert plant.delay_max == 0.0 and plant.effort_limit == (0.0, 5.0)
     assert plant.link_mass == (2.0, 0.5) and plant.delay_term is False
@@ -126,8 +145,8 @@ REFUSED = [
     ("link_inertia", {"plant": {"link_inertia": [0.05612, 0.0]}}),
     ("control_period", {"shared": {"control_period": 0.0}}),
     ("control_period", {"shared": {"control_period": -0.0002}}),
-    ("control_period", {"shared": {"control_period": 1.5e-10}}),      # not a whole ns
-    ("control_period", {"plant": {"control_period": 0.0004}}),        # nodes disagree
+    ("control_period", {"shared": {"control_period": 1.5e-10}}),  # not a whole ns
+    ("control_period", {"plant": {"control_period": 0.0004}}),  # nodes disagree
     ("max_speed", {"plant": {"max_speed": 0.0}}),
     ("substeps", {"plant": {"substeps": 0}}),
     # negative delay
@@ -166,8 +185,9 @@ REFUSED = [
 ]
 
 
-@pytest.mark.parametrize("name, sections", REFUSED,
-                         ids=[f"{n}-{i}" for i, (n, _) in enumerate(REFUSED)])
+@pytest.mark.parametrize(
+    "name, sections", REFUSED, ids=[f"{n}-{i}" for i, (n, _) in enumerate(REFUSED)]
+)
 def test_refused_in_one_line_naming_the_parameter(name, sections):
     refused(name, **sections)
 
@@ -181,14 +201,17 @@ def test_a_bool_is_not_a_number_even_in_python():
 # ------------------------------------------------------------------ YAML files
 
 
-@pytest.mark.parametrize("name, snippet", [
-    ("gravity", "plant:\n  ros__parameters:\n    gravity: .nan\n"),
-    ("link_mass", "plant:\n  ros__parameters:\n    link_mass: [.inf, 0.7]\n"),
-    ("rho", "controller:\n  ros__parameters:\n    rho: -.inf\n"),
-    ("filter.c", "controller:\n  ros__parameters:\n    filter:\n      c: .NaN\n"),
-    ("delay.max", "plant:\n  ros__parameters:\n    delay:\n      max: .inf\n"),
-    ("control_period", "/**:\n  ros__parameters:\n    control_period: .nan\n"),
-])
+@pytest.mark.parametrize(
+    "name, snippet",
+    [
+        ("gravity", "plant:\n  ros__parameters:\n    gravity: .nan\n"),
+        ("link_mass", "plant:\n  ros__parameters:\n    link_mass: [.inf, 0.7]\n"),
+        ("rho", "controller:\n  ros__parameters:\n    rho: -.inf\n"),
+        ("filter.c", "controller:\n  ros__parameters:\n    filter:\n      c: .NaN\n"),
+        ("delay.max", "plant:\n  ros__parameters:\n    delay:\n      max: .inf\n"),
+        ("control_period", "/**:\n  ros__parameters:\n    control_period: .nan\n"),
+    ],
+)
 def test_yaml_nan_and_inf_refused(tmp_path, name, snippet):
     path = tmp_path / "params.yaml"
     path.write_text(snippet)
@@ -214,13 +237,16 @@ def assert_one_line_naming_the_file(path):
     assert str(path) in message
 
 
-@pytest.mark.parametrize("text", [
-    "plant:\n  ros__parameters:\n    link_mass: [1.0, 0.7\n",     # unclosed list
-    "plant: {ros__parameters: {gravity: 9.81}\n",                  # unclosed mapping
-    "plant:\n\tros__parameters: {}\n",                             # tab indentation
-    "- plant\n- reference\n",                                      # not a mapping
-    "plant: 3\n",                                                  # no ros__parameters
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "plant:\n  ros__parameters:\n    link_mass: [1.0, 0.7\n",  # unclosed list
+        "plant: {ros__parameters: {gravity: 9.81}\n",  # unclosed mapping
+        "plant:\n\tros__parameters: {}\n",  # tab indentation
+        "- plant\n- reference\n",  # not a mapping
+        "plant: 3\n",  # no ros__parameters
+    ],
+)
 def test_bad_yaml_file_is_one_line_naming_the_file(tmp_path, text):
     path = tmp_path / "broken.yaml"
     path.write_text(text)
@@ -249,9 +275,13 @@ def _write(tmp_path, text):
 
 def test_scientific_floats_read_as_rcl_reads_them(tmp_path):
     # YAML 1.1 (PyYAML) reads 2e-4 as a string; rcl reads it as a double
-    tree = load_parameter_file(_write(
-        tmp_path, "/**: {ros__parameters: {control_period: 2e-4}}\n"
-                  "plant: {ros__parameters: {delay: {max: 1.5E0}, gravity: -9.81e+0}}\n"))
+    tree = load_parameter_file(
+        _write(
+            tmp_path,
+            "/**: {ros__parameters: {control_period: 2e-4}}\n"
+            "plant: {ros__parameters: {delay: {max: 1.5E0}, gravity: -9.81e+0}}\n",
+        )
+    )
     assert tree["/**"]["control_period"] == 0.0002
     assert tree["plant"]["delay"]["max"] == 1.5
     assert tree["plant"]["gravity"] == -9.81
@@ -265,10 +295,13 @@ def test_a_lookahead_inside_one_clock_period_is_refused():
     assert "reference.lookahead" in str(err.value) and "\n" not in str(err.value)
 
 
-@pytest.mark.parametrize("section, override, name", [
-    ("plant", {"delay": {"max": 1.0e9}}, "delay.max"),      # 5e12 samples of history
-    ("controller", {"nn": {"nodes": 100_000_000}}, "nn.nodes"),
-])
+@pytest.mark.parametrize(
+    "section, override, name",
+    [
+        ("plant", {"delay": {"max": 1.0e9}}, "delay.max"),  # 5e12 samples of history
+        ("controller", {"nn": {"nodes": 100_000_000}}, "nn.nodes"),
+    ],
+)
 def test_sizes_that_would_exhaust_memory_are_refused(section, override, name):
     tree = parameter_tree({section: {"ros__parameters": override}})
     with pytest.raises(ParameterError) as err:
@@ -279,15 +312,17 @@ def test_sizes_that_would_exhaust_memory_are_refused(section, override, name):
 # ------------------------------------------------ issue 13: bad input, one line
 
 
-@pytest.mark.parametrize("name, sections", [
-    ("control_period", {"shared": {"control_period": 1e300}}),
-    ("lookahead", {"reference": {"lookahead": 1e300}}),
-    ("duration", {"plant": {"duration": 1e300}}),
-    ("clock_rate", {"plant": {"clock_rate": 1e-300}}),
-    ("command_timeout", {"plant": {"command_timeout": 1e300,
-                                   "command_timeout_limit": 1e300}}),
-    ("preview_points", {"reference": {"preview_points": 10**12}}),
-])
+@pytest.mark.parametrize(
+    "name, sections",
+    [
+        ("control_period", {"shared": {"control_period": 1e300}}),
+        ("lookahead", {"reference": {"lookahead": 1e300}}),
+        ("duration", {"plant": {"duration": 1e300}}),
+        ("clock_rate", {"plant": {"clock_rate": 1e-300}}),
+        ("command_timeout", {"plant": {"command_timeout": 1e300, "command_timeout_limit": 1e300}}),
+        ("preview_points", {"reference": {"preview_points": 10**12}}),
+    ],
+)
 def test_huge_values_are_refused_not_overflowed(name, sections):
     refused(name, **sections)
 
@@ -317,11 +352,16 @@ def test_a_duplicate_key_is_refused_naming_it(tmp_path):
 
 
 def test_whole_numbers_of_float_parameters_are_floats_in_the_tree():
-    tree = parameter_tree({"plant": {"ros__parameters": {"link_mass": [1, 0.7], "gravity": 9,
-                                                         "delay": {"max": 1}}},
-                           "/**": {"ros__parameters": {"control_period": 0}}})
+    tree = parameter_tree(
+        {
+            "plant": {
+                "ros__parameters": {"link_mass": [1, 0.7], "gravity": 9, "delay": {"max": 1}}
+            },
+            "/**": {"ros__parameters": {"control_period": 0}},
+        }
+    )
     assert tree["plant"]["link_mass"] == [1.0, 0.7]
     assert [type(v) for v in tree["plant"]["link_mass"]] == [float, float]
     assert type(tree["plant"]["gravity"]) is float and type(tree["plant"]["delay"]["max"]) is float
     assert type(tree["/**"]["control_period"]) is float
-    assert type(tree["plant"]["substeps"]) is int      # an int parameter stays an int
+    assert type(tree["plant"]["substeps"]) is int  # an int parameter stays an int

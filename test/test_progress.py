@@ -37,11 +37,12 @@ def test_log_lines_are_printed_above_the_bar_not_into_it():
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
     env["RCUTILS_CONSOLE_OUTPUT_FORMAT"] = "[{severity}] [{name}]: {message}"
-    proc = subprocess.run([sys.executable, "-c", CHILD], cwd=REPO, env=env,
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-c", CHILD], cwd=REPO, env=env, capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 0, proc.stderr
     err = proc.stderr
-    assert "sim s" in err                        # the bar was drawn
+    assert "sim s" in err  # the bar was drawn
     segments = err.split("\n")
     logs = [s for s in segments if "LOGLINE" in s]
     assert len(logs) == 2, err

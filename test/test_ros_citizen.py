@@ -32,21 +32,29 @@ from test_controller_node import joint_state, reference
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "config" / "paper.yaml"
-MODULES = {"plant": "delayed_arm_sim.nodes.plant_node",
-           "reference": "reference_gen.reference_node",
-           "controller": "adaptive_nn_controller.controller_node"}
+MODULES = {
+    "plant": "delayed_arm_sim.nodes.plant_node",
+    "reference": "reference_gen.reference_node",
+    "controller": "adaptive_nn_controller.controller_node",
+}
 
 
 def _env():
-    env = dict(os.environ)              # ROS_DOMAIN_ID and LOCALHOST from conftest
+    env = dict(os.environ)  # ROS_DOMAIN_ID and LOCALHOST from conftest
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
     return env
 
 
 def _start(name, *ros_args):
-    return subprocess.Popen([sys.executable, "-m", MODULES[name], "--ros-args", *ros_args],
-                            cwd=REPO, env=_env(), stdin=subprocess.DEVNULL,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", MODULES[name], "--ros-args", *ros_args],
+        cwd=REPO,
+        env=_env(),
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def _stop(proc):
@@ -62,16 +70,26 @@ def _stop(proc):
 # ------------------------------------------------------------------ 1: sim time
 
 
-@pytest.mark.parametrize("sim_time", [("plant", "reference", "controller"),
-                                      ("reference", "controller")],
-                         ids=["all", "reference+controller"])
+@pytest.mark.parametrize(
+    "sim_time",
+    [("plant", "reference", "controller"), ("reference", "controller")],
+    ids=["all", "reference+controller"],
+)
 def test_the_three_executables_finish_a_run_on_sim_time(sim_time):
     procs = {}
     try:
         for name in ("controller", "reference", "plant"):
             extra = ["-p", "use_sim_time:=true"] if name in sim_time else []
-            procs[name] = _start(name, "--params-file", str(PAPER), *extra,
-                                 "-p", "duration:=0.2", "-p", "command_timeout_limit:=20.0")
+            procs[name] = _start(
+                name,
+                "--params-file",
+                str(PAPER),
+                *extra,
+                "-p",
+                "duration:=0.2",
+                "-p",
+                "command_timeout_limit:=20.0",
+            )
         try:
             code = procs["plant"].wait(90)
         except subprocess.TimeoutExpired:
@@ -88,8 +106,9 @@ def test_delayed_arm_run_accepts_use_sim_time(tmp_path):
     config = tmp_path / "sim.yaml"
     config.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n")
     assert load_parameter_file(config)["/**"]["use_sim_time"] is True
-    code = run(RunOptions(config=config, duration=0.05, out=tmp_path / "run",
-                          progress=False, report=False))
+    code = run(
+        RunOptions(config=config, duration=0.05, out=tmp_path / "run", progress=False, report=False)
+    )
     assert code == 0
     assert (tmp_path / "run" / "metadata.yaml").exists()
 
@@ -134,7 +153,7 @@ def test_describe_parameters_gives_each_its_own_name_description_range(h):
     assert [d.name for d in described] == names
     assert all(d.description for d in described)
     assert "kg" in by_name["link_mass"].description
-    assert all(d.read_only for d in described)                 # the plant has no live one
+    assert all(d.read_only for d in described)  # the plant has no live one
     substeps = by_name["substeps"].integer_range[0]
     assert (substeps.from_value, substeps.to_value) == (1, SPECS["plant"]["substeps"].high)
     period = by_name["control_period"].floating_point_range[0]
@@ -184,8 +203,9 @@ def test_a_live_gain_takes_effect_in_the_law(h):
 
 def test_a_p_after_the_params_file_wins(h):
     seen = h.subscribe(JointState, JOINT_STATES)
-    proc = _start("plant", "--params-file", str(PAPER), "-p", "duration:=0.01",
-                  "-p", "lockstep:=false")
+    proc = _start(
+        "plant", "--params-file", str(PAPER), "-p", "duration:=0.01", "-p", "lockstep:=false"
+    )
     try:
         deadline = time.monotonic() + 60
         while proc.poll() is None and time.monotonic() < deadline:
@@ -198,9 +218,20 @@ def test_a_p_after_the_params_file_wins(h):
 
 
 def test_command_line_overrides_take_the_last_and_this_nodes():
-    argv = ["plant", "--ros-args", "--params-file", "x.yaml", "-p", "duration:=1.0",
-            "-p", "controller:k1:=[1.0, 2.0]", "--param", "duration:=2",
-            "-p", "plant:substeps:=3"]
+    argv = [
+        "plant",
+        "--ros-args",
+        "--params-file",
+        "x.yaml",
+        "-p",
+        "duration:=1.0",
+        "-p",
+        "controller:k1:=[1.0, 2.0]",
+        "--param",
+        "duration:=2",
+        "-p",
+        "plant:substeps:=3",
+    ]
     got = {p.name: p.value for p in command_line_overrides(argv, "plant")}
     assert got == {"duration": 2.0, "substeps": 3}
 
@@ -214,8 +245,14 @@ def test_a_mixed_list_reads_as_floats_in_every_mode(tmp_path, h):
     assert load_parameter_file(config)["plant"]["link_mass"] == [1.0, 0.7]
     assert all(isinstance(v, float) for v in load_parameter_file(config)["plant"]["link_mass"])
     # the in-process run hands the file to rcl (which refuses mixed lists)
-    assert run(RunOptions(config=config, duration=0.01, out=tmp_path / "run",
-                          progress=False, report=False)) == 0
+    assert (
+        run(
+            RunOptions(
+                config=config, duration=0.01, out=tmp_path / "run", progress=False, report=False
+            )
+        )
+        == 0
+    )
     # the executable, from a file and from -p
     seen = h.subscribe(JointState, JOINT_STATES)
     for args in (["--params-file", str(config)], ["-p", "link_mass:=[2, 0.5]"]):

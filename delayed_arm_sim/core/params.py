@@ -60,7 +60,7 @@ class Param:
     choices: tuple = ()
     live: bool = False
     ros: bool = False
-    paper: bool = False          # the paper's symbol (not a project addition)
+    paper: bool = False  # the paper's symbol (not a project addition)
 
     def bounds_text(self) -> str:
         """The allowed range in words, e.g. "> 0 and <= 1"."""
@@ -85,25 +85,56 @@ _GAIN = {"positive": True, "live": True, "paper": True}
 #: Every parameter, per section of the parameter file.
 SCHEMA: dict[str, tuple[Param, ...]] = {
     SHARED: (
-        _p("control_period", "float", 0.0002, "T_s, the control sample period (zero-order hold)",
-           "s", positive=True, high=1.0, paper=True),
-        _p("expected_recorders", "int", 0,
-           "recorders each publisher waits for before its first message", low=0, high=100),
-        _p("use_sim_time", "bool", False,
-           "rclpy's own: the node's ROS clock follows /clock", ros=True, live=True),
+        _p(
+            "control_period",
+            "float",
+            0.0002,
+            "T_s, the control sample period (zero-order hold)",
+            "s",
+            positive=True,
+            high=1.0,
+            paper=True,
+        ),
+        _p(
+            "expected_recorders",
+            "int",
+            0,
+            "recorders each publisher waits for before its first message",
+            low=0,
+            high=100,
+        ),
+        _p(
+            "use_sim_time",
+            "bool",
+            False,
+            "rclpy's own: the node's ROS clock follows /clock",
+            ros=True,
+            live=True,
+        ),
     ),
     "plant": (
         _p("link_mass", "pair", [1.0, 0.7], "m_a, m_b", "kg", paper=True, **_POS),
         _p("link_length", "pair", [0.36, 0.32], "L_a, L_b", "m", paper=True, **_POS),
-        _p("link_com", "pair", [0.18, 0.16], "L_ca, L_cb, joint to centre of mass", "m",
-           paper=True, **_POS),
-        _p("link_inertia", "pair", [0.05612, 0.01978], "I_a, I_b", "kg m^2", paper=True,
-           **_POS),
+        _p(
+            "link_com",
+            "pair",
+            [0.18, 0.16],
+            "L_ca, L_cb, joint to centre of mass",
+            "m",
+            paper=True,
+            **_POS,
+        ),
+        _p("link_inertia", "pair", [0.05612, 0.01978], "I_a, I_b", "kg m^2", paper=True, **_POS),
         _p("gravity", "float", 9.81, "g in G(q)", "m/s^2", paper=True),
         _p("initial_position", "pair", [0.0, 0.0], "q(0)", "rad", paper=True),
         _p("initial_velocity", "pair", [0.0, 0.0], "q̇(0)", "rad/s", paper=True),
-        _p("delay_term", "str", "paper", "paper: T(q_d) of eq. (72); none: T = 0",
-           choices=("paper", "none")),
+        _p(
+            "delay_term",
+            "str",
+            "paper",
+            "paper: T(q_d) of eq. (72); none: T = 0",
+            choices=("paper", "none"),
+        ),
         _p("delay.amplitude", "pair", [1.5, 0.7], "ϑ_i amplitude", "s", paper=True),
         _p("delay.frequency", "pair", [0.8, 1.2], "ϑ_i frequency", "rad/s", paper=True),
         _p("delay.phase", "pair", [0.0, HALF_PI], "ϑ_i phase", "rad", paper=True),
@@ -115,54 +146,114 @@ SCHEMA: dict[str, tuple[Param, ...]] = {
         _p("disturbance.offset", "pair", [1.5, 0.5], "p_i offset", "N m", paper=True),
         _p("lockstep", "bool", True, "step only on the command stamped t_k"),
         _p("substeps", "int", 1, "RK4 steps per control period", low=1, high=1000),
-        _p("duration", "float", 0.0, "simulated time, then stop; 0: until stopped", "s",
-           low=0.0, high=1e7),
-        _p("effort_limit", "pair", [0.0, 0.0], "|u_i| clamp; 0: none (the paper's)", "N m",
-           **_NONNEG),
+        _p(
+            "duration",
+            "float",
+            0.0,
+            "simulated time, then stop; 0: until stopped",
+            "s",
+            low=0.0,
+            high=1e7,
+        ),
+        _p(
+            "effort_limit",
+            "pair",
+            [0.0, 0.0],
+            "|u_i| clamp; 0: none (the paper's)",
+            "N m",
+            **_NONNEG,
+        ),
         _p("max_speed", "float", 500.0, "divergence guard on |q̇_i|", "rad/s", **_POS),
-        _p("clock_rate", "float", 1000.0, "/clock messages per simulated second", "Hz",
-           low=1.0, high=1e9),
-        _p("command_timeout", "float", 2.0, "wall time without the awaited command: warn",
-           "s", positive=True, high=1e6),
-        _p("command_timeout_limit", "float", 30.0,
-           "wall time without it: stop with an error", "s", positive=True, high=1e6),
+        _p(
+            "clock_rate",
+            "float",
+            1000.0,
+            "/clock messages per simulated second",
+            "Hz",
+            low=1.0,
+            high=1e9,
+        ),
+        _p(
+            "command_timeout",
+            "float",
+            2.0,
+            "wall time without the awaited command: warn",
+            "s",
+            positive=True,
+            high=1e6,
+        ),
+        _p(
+            "command_timeout_limit",
+            "float",
+            30.0,
+            "wall time without it: stop with an error",
+            "s",
+            positive=True,
+            high=1e6,
+        ),
     ),
     "reference": (
         _p("amplitude", "pair", [1.5, 1.5], "y_r,i amplitude", "rad", paper=True),
         _p("frequency", "pair", [1.0, 1.0], "y_r,i frequency", "rad/s", paper=True),
         _p("phase", "pair", [0.0, HALF_PI], "y_r,i phase", "rad", paper=True),
         _p("offset", "pair", [0.0, 0.0], "y_r,i offset", "rad", paper=True),
-        _p("preview_points", "int", 100, "points per /reference message, T_s apart",
-           low=1, high=10_000),
-        _p("lookahead", "float", 0.05, "simulated time published ahead of /clock", "s",
-           positive=True, high=2.0),
+        _p(
+            "preview_points",
+            "int",
+            100,
+            "points per /reference message, T_s apart",
+            low=1,
+            high=10_000,
+        ),
+        _p(
+            "lookahead",
+            "float",
+            0.05,
+            "simulated time published ahead of /clock",
+            "s",
+            positive=True,
+            high=2.0,
+        ),
     ),
     "controller": (
         _p("k1", "pair", [19.0, 19.0], "k_1, virtual control s_2^0, eq. (10)", **_GAIN),
-        _p("k2", "pair", [37.0, 37.0], "k_2, compensating signal r_2, eq. (15) (reading 6)",
-           **_GAIN),
+        _p(
+            "k2",
+            "pair",
+            [37.0, 37.0],
+            "k_2, compensating signal r_2, eq. (15) (reading 6)",
+            **_GAIN,
+        ),
         _p("k3", "pair", [37.0, 37.0], "k_3, control u, eq. (30)", **_GAIN),
         _p("eta", "pair", [0.01, 0.02], "η, control u, eq. (30)", **_GAIN),
         _p("rho", "float", 0.02, "ϱ, control u, eq. (30)", **_GAIN),
-        _p("sigma", "pair", [0.005, 0.001], "σ_i, leakage of the adaptation, eq. (32)",
-           **_GAIN),
+        _p("sigma", "pair", [0.005, 0.001], "σ_i, leakage of the adaptation, eq. (32)", **_GAIN),
         _p("beta", "float", 10.0, "β, adaptation, eq. (32)", **_GAIN),
         _p("gamma", "pair", [0.5, 0.3], "γ_i in Γ_i = γ_i I, adaptation, eq. (32)", **_GAIN),
-        _p("filter.a", "float", 0.001, "a in F(t) = a e^(-ω t) + c, eq. (76)", paper=True,
-           **_POS),
+        _p("filter.a", "float", 0.001, "a in F(t) = a e^(-ω t) + c, eq. (76)", paper=True, **_POS),
         _p("filter.omega", "float", 0.001, "ω in F(t), eq. (76)", "1/s", paper=True, **_POS),
         _p("filter.c", "float", 0.001, "c in F(t), eq. (76)", paper=True, **_POS),
-        _p("nn.nodes", "int", 20, "l, RBF nodes per joint", low=1, high=MAX_NN_NODES,
-           paper=True),
+        _p("nn.nodes", "int", 20, "l, RBF nodes per joint", low=1, high=MAX_NN_NODES, paper=True),
         _p("nn.center_min", "float", -2.0, "first RBF centre (reading 7)"),
         _p("nn.center_max", "float", 2.0, "last RBF centre (reading 7)"),
         _p("nn.width", "float", 2.0, "b, RBF width (reading 7)", **_POS),
         _p("nn.enabled", "bool", True, "false drops Ŵ^T S(Z) (an ablation)"),
-        _p("singularity_tolerance", "float", 0.0,
-           "ε_Y of the switch Y(z̃_2), eq. (26); the paper's is an exact zero",
-           low=0.0, live=True),
-        _p("diagnostics_every", "int", 5, "/controller/diagnostics on every N-th sample",
-           low=1, high=1_000_000),
+        _p(
+            "singularity_tolerance",
+            "float",
+            0.0,
+            "ε_Y of the switch Y(z̃_2), eq. (26); the paper's is an exact zero",
+            low=0.0,
+            live=True,
+        ),
+        _p(
+            "diagnostics_every",
+            "int",
+            5,
+            "/controller/diagnostics on every N-th sample",
+            low=1,
+            high=1_000_000,
+        ),
     ),
 }
 
@@ -192,12 +283,14 @@ def flatten(tree: dict, prefix: str = "") -> dict:
 
 #: The schema by section and name.
 SPECS: dict[str, dict[str, Param]] = {
-    section: {p.name: p for p in params} for section, params in SCHEMA.items()}
+    section: {p.name: p for p in params} for section, params in SCHEMA.items()
+}
 
 #: Every parameter's default, as a tree (the paper's values, docs/MODEL.md).
 DEFAULTS: dict[str, dict] = {
     section: unflatten({p.name: copy.deepcopy(p.default) for p in params})
-    for section, params in SCHEMA.items()}
+    for section, params in SCHEMA.items()
+}
 
 
 def node_specs(node: str) -> dict[str, Param]:
@@ -222,8 +315,7 @@ def coerce(spec: Param | None, value):
     if spec.kind == "float" and isinstance(value, int):
         return float(value)
     if spec.kind == "pair" and isinstance(value, (list, tuple)):
-        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-                for v in value]
+        return [float(v) if isinstance(v, int) and not isinstance(v, bool) else v for v in value]
     return value
 
 
@@ -256,8 +348,10 @@ class _ParamLoader(yaml.SafeLoader):
     def compose_node(self, parent, index):
         if self.check_event(yaml.AliasEvent):
             event = self.peek_event()
-            raise _Refused(f"line {event.start_mark.line + 1}: aliases (*{event.anchor}) "
-                           f"are not allowed in a parameter file")
+            raise _Refused(
+                f"line {event.start_mark.line + 1}: aliases (*{event.anchor}) "
+                f"are not allowed in a parameter file"
+            )
         return super().compose_node(parent, index)
 
     def construct_mapping(self, node, deep=False):
@@ -273,7 +367,8 @@ class _ParamLoader(yaml.SafeLoader):
 _ParamLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float",
     re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"))
+    list("-+0123456789"),
+)
 
 
 def load_yaml(text: str, what: str):
@@ -303,8 +398,9 @@ def _merge(base: dict, override: dict, where: str, section: str, prefix: str = "
             raise ParameterError(f"{where}{prefix}{key}: unknown parameter")
         if isinstance(base[key], dict):
             if not isinstance(value, dict):
-                raise ParameterError(f"{where}{prefix}{key}: must be a mapping of "
-                                     f"{', '.join(base[key])}")
+                raise ParameterError(
+                    f"{where}{prefix}{key}: must be a mapping of {', '.join(base[key])}"
+                )
             _merge(base[key], value, where, section, f"{prefix}{key}.")
         else:
             base[key] = coerce(spec_of(prefix + key, section), value)
@@ -316,8 +412,7 @@ def parameter_tree(overrides: dict | None = None) -> dict:
     for section, body in (overrides or {}).items():
         name = section.lstrip("/") if section != SHARED else SHARED
         if name not in tree:
-            raise ParameterError(f"{section}: unknown node (expected /**, "
-                                 f"{', '.join(NODE_NAMES)})")
+            raise ParameterError(f"{section}: unknown node (expected /**, {', '.join(NODE_NAMES)})")
         params = body.get("ros__parameters") if isinstance(body, dict) else None
         if not isinstance(params, dict):
             raise ParameterError(f"{section}: must hold a 'ros__parameters' mapping")
@@ -332,8 +427,9 @@ def parameter_tree(overrides: dict | None = None) -> dict:
         else:
             own = {k: v for k, v in params.items() if k not in tree[SHARED]}
             # a shared key in a node's own section overrides /** for that node
-            tree[name].update({k: coerce(SPECS[SHARED][k], v)
-                               for k, v in params.items() if k in tree[SHARED]})
+            tree[name].update(
+                {k: coerce(SPECS[SHARED][k], v) for k, v in params.items() if k in tree[SHARED]}
+            )
             _merge(tree[name], own, f"{name}.", name)
     return tree
 
@@ -398,21 +494,21 @@ def _pair(name, value, spec: Param) -> tuple[float, float]:
     """A per-joint list [joint 1, joint 2] of numbers."""
     kind = f"numbers {spec.bounds_text()} " if spec.bounds_text() else "finite numbers "
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ParameterError(f"{name}: must be a list of 2 {kind}[joint 1, joint 2], "
-                             f"got {_show(value)}")
+        raise ParameterError(
+            f"{name}: must be a list of 2 {kind}[joint 1, joint 2], got {_show(value)}"
+        )
     try:
         first, second = (_number(name, v, spec) for v in value)
     except ParameterError:
-        raise ParameterError(f"{name}: must be a list of 2 {kind}[joint 1, joint 2], "
-                             f"got {_show(list(value))}") from None
+        raise ParameterError(
+            f"{name}: must be a list of 2 {kind}[joint 1, joint 2], got {_show(list(value))}"
+        ) from None
     return first, second
 
 
 def _integer(name, value, spec: Param) -> int:
-    if (isinstance(value, bool) or not isinstance(value, int)
-            or not _in_bounds(spec, value)):
-        raise ParameterError(f"{name}: must be an integer {spec.bounds_text()}, "
-                             f"got {_show(value)}")
+    if isinstance(value, bool) or not isinstance(value, int) or not _in_bounds(spec, value):
+        raise ParameterError(f"{name}: must be an integer {spec.bounds_text()}, got {_show(value)}")
     return value
 
 
@@ -443,19 +539,24 @@ def _value(section: str, p: dict, name: str):
     for depth, group in enumerate(groups):
         node = node[group]
         if not isinstance(node, dict):
-            keys = [s.name.split(".", 1)[1] for s in SCHEMA[section]
-                    if s.name.startswith(group + ".")]
-            raise ParameterError(f"{'.'.join(groups[:depth + 1])}: must be a mapping of "
-                                 f"{', '.join(keys)}")
-    return check(spec_of(name, section), node[leaf])
+            keys = [
+                s.name.split(".", 1)[1] for s in SCHEMA[section] if s.name.startswith(group + ".")
+            ]
+            raise ParameterError(
+                f"{'.'.join(groups[: depth + 1])}: must be a mapping of {', '.join(keys)}"
+            )
+    spec = spec_of(name, section)
+    assert spec is not None, name  # the configs ask only for the schema's names
+    return check(spec, node[leaf])
 
 
 def _period_ns(name, value) -> int:
     period = check(SPECS[SHARED]["control_period"], value, name)
     ns = seconds_to_ns(period)
     if ns <= 0 or abs(ns - period * 1e9) > 1e-3:
-        raise ParameterError(f"{name}: must be a positive whole number of "
-                             f"nanoseconds, got {value!r}")
+        raise ParameterError(
+            f"{name}: must be a positive whole number of nanoseconds, got {value!r}"
+        )
     return ns
 
 
@@ -470,8 +571,12 @@ class Sinusoidal:
 
 
 def _sinusoidal(section, p, prefix="") -> Sinusoidal:
-    return Sinusoidal(*(_value(section, p, f"{prefix}{key}")
-                        for key in ("amplitude", "frequency", "phase", "offset")))
+    return Sinusoidal(
+        *(
+            _value(section, p, f"{prefix}{key}")
+            for key in ("amplitude", "frequency", "phase", "offset")
+        )
+    )
 
 
 def _delay_max(p, period_ns) -> float:
@@ -480,8 +585,10 @@ def _delay_max(p, period_ns) -> float:
     substeps = p["substeps"]
     h = period_ns / 1e9 / max(1, substeps if isinstance(substeps, int) else 1)
     if delay_max / h > MAX_DELAY_SAMPLES:
-        raise ParameterError(f"delay.max: at most {MAX_DELAY_SAMPLES * h:g} s at this "
-                             f"control_period and substeps, got {delay_max!r}")
+        raise ParameterError(
+            f"delay.max: at most {MAX_DELAY_SAMPLES * h:g} s at this "
+            f"control_period and substeps, got {delay_max!r}"
+        )
     return delay_max
 
 
@@ -530,14 +637,15 @@ def plant_config(params: dict) -> PlantConfig:
     period_ns = _period_ns("control_period", p["control_period"])
     delay_term = v("delay_term")
     for group in ("delay", "disturbance"):
-        v(f"{group}.amplitude")                  # a mapping, or a one-line refusal
+        v(f"{group}.amplitude")  # a mapping, or a one-line refusal
     clock_rate = v("clock_rate")
     clock_every = max(1, round(1e9 / clock_rate / period_ns))
     timeout = v("command_timeout")
     limit = v("command_timeout_limit")
     if limit < timeout:
-        raise ParameterError(f"command_timeout_limit: must be at least command_timeout "
-                             f"({timeout}), got {limit}")
+        raise ParameterError(
+            f"command_timeout_limit: must be at least command_timeout ({timeout}), got {limit}"
+        )
     return PlantConfig(
         control_period_ns=period_ns,
         link_mass=v("link_mass"),
@@ -643,30 +751,37 @@ def controller_config(params: dict) -> ControllerConfig:
     )
 
 
-CONFIGS = {"plant": plant_config, "reference": reference_config,
-           "controller": controller_config}
+CONFIGS = {"plant": plant_config, "reference": reference_config, "controller": controller_config}
 
 
-def experiment_configs(tree: dict):
+def experiment_configs(tree: dict) -> tuple[PlantConfig, ReferenceConfig, ControllerConfig]:
     """(PlantConfig, ReferenceConfig, ControllerConfig) of a parameter tree,
     each error prefixed with its node's name."""
-    out = []
-    for node in NODE_NAMES:
+
+    def config(node, make):
         try:
-            out.append(CONFIGS[node](node_parameters(tree, node)))
+            return make(node_parameters(tree, node))
         except ParameterError as exc:
             raise ParameterError(f"{node}.{exc}") from None
+
+    plant = config("plant", plant_config)
+    reference = config("reference", reference_config)
+    controller = config("controller", controller_config)
+    out = (plant, reference, controller)
     periods = {c.control_period_ns for c in out}
     if len(periods) > 1:
-        raise ParameterError("control_period: plant, reference and controller must share "
-                             "one value (set it under /**)")
-    plant, reference, _ = out
+        raise ParameterError(
+            "control_period: plant, reference and controller must share "
+            "one value (set it under /**)"
+        )
     if reference.lookahead_ns <= plant.clock_period_ns:
         # the reference publishes up to /clock + lookahead: the loop would starve
-        raise ParameterError(f"reference.lookahead: must exceed the /clock period "
-                             f"{plant.clock_period_ns / 1e9:g} s (plant.clock_rate), "
-                             f"got {reference.lookahead_ns / 1e9:g} s")
-    return tuple(out)
+        raise ParameterError(
+            f"reference.lookahead: must exceed the /clock period "
+            f"{plant.clock_period_ns / 1e9:g} s (plant.clock_rate), "
+            f"got {reference.lookahead_ns / 1e9:g} s"
+        )
+    return out
 
 
 # ---------------------------------------------------------------- documentation
@@ -685,15 +800,19 @@ def _doc_value(value) -> str:
 def parameter_table(section: str) -> str:
     """The Markdown table of one section of the schema, as README.md and
     docs/INTERFACES.md carry it (a test keeps them equal to this)."""
-    rows = ["| parameter | default | unit | allowed | at run time | meaning |",
-            "|---|---|---|---|---|---|"]
+    rows = [
+        "| parameter | default | unit | allowed | at run time | meaning |",
+        "|---|---|---|---|---|---|",
+    ]
     for p in SCHEMA[section]:
         allowed = p.bounds_text() or (" or ".join(p.choices) if p.choices else "")
         if p.kind == "pair" and allowed:
             allowed = f"each {allowed}"
         when = "rclpy's" if p.ros else "live" if p.live else "read-only"
         origin = "" if p.paper or p.ros else " (project)"
-        rows.append(f"| `{p.name}` | {_doc_value(p.default)} | {p.unit} | "
-                    f"{allowed} | {when} | "
-                    f"{p.description.replace('|', '&#124;')}{origin} |")
+        rows.append(
+            f"| `{p.name}` | {_doc_value(p.default)} | {p.unit} | "
+            f"{allowed} | {when} | "
+            f"{p.description.replace('|', '&#124;')}{origin} |"
+        )
     return "\n".join(rows)

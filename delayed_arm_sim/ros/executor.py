@@ -40,8 +40,9 @@ def make_executor(nodes=(), context=None):
     return executor
 
 
-def spin_until(executor, done, timeout_sec: float | None = None,
-               poll_period: float = POLL_PERIOD) -> bool:
+def spin_until(
+    executor, done, timeout_sec: float | None = None, poll_period: float = POLL_PERIOD
+) -> bool:
     """Spin until ``done()`` is true; False if ``timeout_sec`` passed first.
 
     Raises ExternalShutdownException if the context is shut down (a signal).
@@ -54,8 +55,7 @@ def spin_until(executor, done, timeout_sec: float | None = None,
     def poll():
         if finished.done():
             return
-        if (done() or not context.ok()
-                or (deadline is not None and time.monotonic() >= deadline)):
+        if done() or not context.ok() or (deadline is not None and time.monotonic() >= deadline):
             finished.set_result(True)
 
     timer = steady_timer(node, poll_period, poll)

@@ -25,15 +25,16 @@ class SubscriberGate:
 
     def check(self) -> bool:
         if not self.is_open:
-            self.is_open = all(pub.get_subscription_count() >= n
-                               for pub, n in self._requirements)
+            self.is_open = all(pub.get_subscription_count() >= n for pub, n in self._requirements)
         return self.is_open
 
     def missing(self) -> str:
         """What is still awaited, for a log line."""
-        return ", ".join(f"{pub.topic_name} ({pub.get_subscription_count()}/{n})"
-                         for pub, n in self._requirements
-                         if pub.get_subscription_count() < n)
+        return ", ".join(
+            f"{pub.topic_name} ({pub.get_subscription_count()}/{n})"
+            for pub, n in self._requirements
+            if pub.get_subscription_count() < n
+        )
 
     def then(self, node, on_open, poll_period: float = 0.005):
         """Call ``on_open()`` once the gate opens, polling on a steady-clock timer

@@ -42,8 +42,8 @@ def init(name: str, args=None):
             print(f"{name}: bad parameter: {exc}", file=sys.stderr)
             return None
         try:
-            rclpy.init(args=argv)     # rcl parses the parameter files here
-        except RCLError as exc:       # e.g. --params-file that is missing
+            rclpy.init(args=argv)  # rcl parses the parameter files here
+        except RCLError as exc:  # e.g. --params-file that is missing
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             print(f"{name}: cannot start: {reason}", file=sys.stderr)
             return None
@@ -72,7 +72,7 @@ def run_node(node_class, args=None) -> int:
         code = 0
     finally:
         if node is not None:
-            node.destroy_node()     # may still fail (a recorder finishing its file)
+            node.destroy_node()  # may still fail (a recorder finishing its file)
             code = code or node.exit_code or 0
         rclpy.try_shutdown()
     return code

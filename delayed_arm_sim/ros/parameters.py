@@ -72,11 +72,11 @@ def descriptor(spec: Param) -> ParameterDescriptor:
     if spec.low is not None or spec.positive:
         low = 0.0 if spec.positive else spec.low
         if spec.high is not None and spec.kind == "float":
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(low), to_value=float(spec.high), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(from_value=float(low), to_value=float(spec.high), step=0.0)
+            ]
         elif spec.high is not None and spec.kind == "int":
-            d.integer_range = [IntegerRange(
-                from_value=int(low), to_value=int(spec.high), step=0)]
+            d.integer_range = [IntegerRange(from_value=int(low), to_value=int(spec.high), step=0)]
     return d
 
 
@@ -92,8 +92,9 @@ def refuse_unknown(node, own: dict, node_name: str) -> None:
             continue
         owners = [n for n in NODE_NAMES if name in SPECS[n]]
         if owners:
-            node.get_logger().info(f"parameter {name} is {owners[0]}'s, not "
-                                   f"{node_name}'s: ignored here")
+            node.get_logger().info(
+                f"parameter {name} is {owners[0]}'s, not {node_name}'s: ignored here"
+            )
             continue
         raise ParameterError(f"{name}: unknown parameter of {node_name}")
 
@@ -112,7 +113,7 @@ def declare_and_check(node, name: str, on_live=None):
     for key, spec in specs.items():
         given = overrides[key].value if key in overrides else spec.default
         flat[key] = coerce(spec, _plain(given))
-    config = CONFIGS[name](unflatten(flat))         # every value checked first
+    config = CONFIGS[name](unflatten(flat))  # every value checked first
     for key, spec in specs.items():
         if on_live is None and spec.live:
             spec = dataclasses.replace(spec, live=False)
@@ -172,13 +173,15 @@ def command_line_overrides(argv, node_name: str) -> list[Parameter]:
         i += 1
     out = []
     for key, text in values.items():
-        value = coerce(spec_of(key, node_name if node_name in SPECS else None),
-                       load_yaml(text, f"-p {key}"))
+        value = coerce(
+            spec_of(key, node_name if node_name in SPECS else None), load_yaml(text, f"-p {key}")
+        )
         try:
             out.append(Parameter(key, value=value))
         except TypeError:
-            raise ParameterError(f"{key}: a list must hold values of one type "
-                                 f"(numbers as floats), got {text}") from None
+            raise ParameterError(
+                f"{key}: a list must hold values of one type (numbers as floats), got {text}"
+            ) from None
     return out
 
 
@@ -197,8 +200,11 @@ def _floats(value):
         return {k: value[k] if changed[k] is None else changed[k] for k in value}
     if isinstance(value, list):
         numbers = [v for v in value if isinstance(v, (int, float)) and not isinstance(v, bool)]
-        if (len(numbers) == len(value) and any(isinstance(v, float) for v in numbers)
-                and any(isinstance(v, int) for v in numbers)):
+        if (
+            len(numbers) == len(value)
+            and any(isinstance(v, float) for v in numbers)
+            and any(isinstance(v, int) for v in numbers)
+        ):
             return [float(v) for v in value]
     return None
 
