@@ -1,8 +1,10 @@
 """The ``player`` node and ``delayed-arm play`` (issue 6).
 
 A bag written here (stamps 20 ms apart) is replayed at rate 2 to a probe: the
-probe must get every message, in order, with the recorded spacing scaled by
-1/2 (loosely: total span within 30 %).
+probe must get every message, in order, and the player must publish none
+before its time (first publish + recorded offset / rate).  Lateness is only
+bounded loosely (its median), so that a loaded machine, which can only make
+messages late, does not fail the test.
 """
 
 from __future__ import annotations
@@ -54,9 +56,23 @@ def bag(tmp_path):
     return tmp_path / "rec"
 
 
+def _timed(publisher, times):
+    """The real publish, with the wall time of each call noted."""
+    publish = publisher.publish
+
+    def timed_publish(data):
+        times.append(time.monotonic())
+        publish(data)
+
+    return timed_publish
+
+
 def test_replays_in_order_with_scaled_spacing(h, bag):
     rate = 2.0
     player = h.add(Player(bag=str(bag), rate=rate, wait_for_subscribers=1, context=h.context))
+    published = []
+    for publisher in player._publishers_by_topic.values():
+        publisher.publish = _timed(publisher, published)
     thread = threading.Thread(target=player.run)
     thread.start()                          # it waits for the probe's two subscriptions
     arrivals, clocks = [], []
@@ -72,9 +88,14 @@ def test_replays_in_order_with_scaled_spacing(h, bag):
     assert [stamp_to_ns(m.header.stamp) for _, m in arrivals] == [
         2_000_000_000 + k * STEP for k in range(N)]
     assert [stamp_to_ns(c.clock) for c in clocks] == [2_000_000_000 + k * STEP for k in range(N)]
-    span = arrivals[-1][0] - arrivals[0][0]
-    expected = (N - 1) * STEP / 1e9 / rate  # 0.25 s
-    assert 0.7 * expected <= span <= 1.3 * expected, f"span {span:.3f} s, not {expected:.3f} s"
+    # messages go out in log-time order (/clock, /joint_states of one stamp alike)
+    assert len(published) == 2 * N
+    due = [published[0] + (i // 2) * STEP / 1e9 / rate for i in range(2 * N)]
+    early = [round(d - t, 4) for t, d in zip(published, due) if t < d - 0.001]
+    assert not early, f"published before their time by {early} s"
+    lateness = sorted(t - d for t, d in zip(published, due))
+    # at rate 1 instead of 2 the median message would be 0.125 s late
+    assert lateness[len(lateness) // 2] < 0.06, f"median lateness {lateness[N]:.3f} s"
 
 
 def test_topic_selection_and_loop_until_shutdown(bag):

@@ -128,6 +128,31 @@ def _recorder_process(out: Path, extra=()):
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
+def _wait_idle(pid: int, timeout: float = 20.0, quiet: float = 0.3):
+    """Wait until process ``pid`` is not running and has used no CPU for
+    ``quiet`` s (its queue is drained), instead of a fixed sleep that a loaded
+    machine can outlast; Linux /proc, else a plain sleep of ``quiet``."""
+    stat = Path(f"/proc/{pid}/stat")
+    if not stat.exists():
+        time.sleep(quiet)
+        return
+
+    def sample():
+        fields = stat.read_text().rsplit(")", 1)[1].split()
+        return fields[0], int(fields[11]) + int(fields[12])    # state, utime + stime
+
+    deadline = time.monotonic() + timeout
+    last, since = sample(), time.monotonic()
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        now = sample()
+        if now[0] == "R" or now[1] != last[1]:
+            last, since = now, time.monotonic()
+        elif time.monotonic() - since >= quiet:
+            return
+    raise AssertionError(f"process {pid} did not go idle within {timeout} s")
+
+
 def test_sigterm_finishes_the_bag(h, tmp_path):
     out = tmp_path / "proc"
     config = tmp_path / "params.yaml"
@@ -140,7 +165,7 @@ def test_sigterm_finishes_the_bag(h, tmp_path):
         for k in range(n):
             states.publish(joint_state(k * T_S, k))
         assert states.wait_for_all_acked(Duration(seconds=10))   # in the recorder's queue
-        time.sleep(0.5)                     # and through its callback (microseconds each)
+        _wait_idle(proc.pid)                # and through its callbacks (microseconds each)
         proc.send_signal(signal.SIGTERM)
         output, _ = proc.communicate(timeout=20)
     finally:
