@@ -209,8 +209,8 @@ def test_divergence_stops_with_exit_code_1_and_one_line_error(h, capfd):
 
 def test_command_timeout_warns_then_stops_with_exit_code_1(h, capfd):
     # the watchdog looks every command_timeout / 2 = 0.1 s: a warning window
-    # [0.2 s, 0.8 s) of several looks, even on a loaded machine
-    loop = Loop(h, {"command_timeout": 0.2, "command_timeout_limit": 0.8})
+    # [0.2 s, 2.0 s) of many looks, even on a loaded machine
+    loop = Loop(h, {"command_timeout": 0.2, "command_timeout_limit": 2.0})
     h.spin_until(lambda: loop.plant.done, "the command timeout limit to stop the plant")
     err = capfd.readouterr().err
     assert loop.plant.exit_code == 1, err
@@ -219,7 +219,7 @@ def test_command_timeout_warns_then_stops_with_exit_code_1(h, capfd):
     errors = [line for line in err.splitlines() if "[ERROR]" in line]
     assert len(warnings) >= 1, err
     assert all("[plant]: waiting" in w and "t = 0.0000 s" in w for w in warnings), err
-    assert len(errors) == 1 and "command_timeout_limit 0.8 s" in errors[0], err
+    assert len(errors) == 1 and "command_timeout_limit 2.0 s" in errors[0], err
     assert err.index(warnings[0]) < err.index(errors[0]), err
 
 

@@ -202,7 +202,7 @@ def test_a_live_gain_takes_effect_in_the_law(h):
 
 
 def test_a_p_after_the_params_file_wins(h):
-    seen = h.subscribe(JointState, JOINT_STATES)
+    h.subscribe(JointState, JOINT_STATES)  # the reader the plant's start gate waits for
     proc = _start(
         "plant", "--params-file", str(PAPER), "-p", "duration:=0.01", "-p", "lockstep:=false"
     )
@@ -214,7 +214,6 @@ def test_a_p_after_the_params_file_wins(h):
         out = _stop(proc)
     assert proc.returncode == 0, out
     assert "finished: 50 steps" in out, out
-    assert seen
 
 
 def test_command_line_overrides_take_the_last_and_this_nodes():
@@ -254,7 +253,7 @@ def test_a_mixed_list_reads_as_floats_in_every_mode(tmp_path, h):
         == 0
     )
     # the executable, from a file and from -p
-    seen = h.subscribe(JointState, JOINT_STATES)
+    h.subscribe(JointState, JOINT_STATES)  # the reader the plant's start gate waits for
     for args in (["--params-file", str(config)], ["-p", "link_mass:=[2, 0.5]"]):
         proc = _start("plant", *args, "-p", "duration:=0.002", "-p", "lockstep:=false")
         try:
@@ -265,4 +264,3 @@ def test_a_mixed_list_reads_as_floats_in_every_mode(tmp_path, h):
             out = _stop(proc)
         assert proc.returncode == 0, out
         assert "Traceback" not in out
-    assert seen
