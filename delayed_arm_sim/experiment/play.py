@@ -22,6 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--loop", action="store_true", help="start over when done")
     parser.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                         help="before the first message, wait for N subscribers on every topic")
+    from delayed_arm_sim.viewer.options import add_foxglove_arguments
+    add_foxglove_arguments(parser)      # --foxglove: served to Foxglove instead of DDS
 
 
 def play(bag, rate: float = 1.0, topics=None, loop: bool = False,
@@ -54,6 +56,9 @@ def play(bag, rate: float = 1.0, topics=None, loop: bool = False,
 
 def main_from_args(args: argparse.Namespace) -> int:
     """Run ``play`` from parsed arguments; exit status 0, or 2 with one line on stderr."""
+    if getattr(args, "foxglove", False):
+        from delayed_arm_sim.viewer.bag_play import main_from_args as serve
+        return serve(args)
     try:
         play(args.bag, rate=args.rate, topics=args.topics, loop=args.loop,
              wait_for_subscribers=getattr(args, "wait_for_subscribers", 0))

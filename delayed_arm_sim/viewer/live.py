@@ -1,0 +1,179 @@
+"""The Foxglove live server: the loop topics and the viewing topics, off the loop.
+
+``LiveView`` serves the Foxglove WebSocket protocol (``foxglove-sdk``, bound to
+127.0.0.1) with one channel per loop topic (schema encoding ``ros2msg``, the
+bag's full definitions; message encoding ``cdr``: the loop's own bytes) and the
+viewing topics of ``scene``.
+
+What the loop does for it is ``tap(topic, data, t_ns)`` per message: keep the
+bytes as that topic's latest (one assignment) and, only while a client is
+subscribed to that loop topic, append them to a bounded queue that drops its
+oldest entry when full.  A thread of its own, ``RATE_HZ`` times a wall second,
+drains that queue into the server and builds the viewing topics from the
+latest messages.  Nothing in the loop waits for the viewer, and the viewer
+never changes what the loop computes.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+
+import foxglove
+from foxglove import Channel, Schema
+from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
+
+from delayed_arm_sim.bag.msgdefs import DefinitionError, full_definition
+from delayed_arm_sim.viewer.scene import (
+    SCENE_TOPIC,
+    SERIES_SCHEMA,
+    SERIES_TOPIC,
+    TF_TOPIC,
+    ArmGeometry,
+    ViewState,
+    frame_transforms,
+    scene_update,
+    series,
+)
+
+HOST = "127.0.0.1"
+DEFAULT_PORT = 8765
+#: Viewing topics per wall second (the issue's 50–100 Hz).
+RATE_HZ = 60.0
+#: Loop messages queued for subscribed clients before the oldest is dropped
+#: (~0.4 s of the 5 kHz /joint_states).
+QUEUE_DEPTH = 2048
+
+
+class ViewerError(RuntimeError):
+    """The viewer cannot start; the text is one line."""
+
+
+class _Subscriptions:
+    """``foxglove.websocket.ServerListener``: which topics have a client."""
+
+    def __init__(self):
+        self.counts = collections.Counter()
+        self.topics = frozenset()          # replaced whole: read without a lock
+
+    def on_subscribe(self, client, channel) -> None:
+        self.counts[channel.topic] += 1
+        self.topics = frozenset(t for t, n in self.counts.items() if n > 0)
+
+    def on_unsubscribe(self, client, channel) -> None:
+        self.counts[channel.topic] -= 1
+        self.topics = frozenset(t for t, n in self.counts.items() if n > 0)
+
+
+def ros_schema(type_name: str) -> Schema:
+    """A loop topic's schema as rosbag2 and Foxglove know it: ``ros2msg``."""
+    return Schema(name=type_name, encoding="ros2msg",
+                  data=full_definition(type_name).encode("utf-8"))
+
+
+class LiveView:
+    """A Foxglove server fed by ``tap``; ``close()`` stops it."""
+
+    def __init__(self, ros_topics: dict, geometry: ArmGeometry | None = None,
+                 port: int = DEFAULT_PORT, rate_hz: float = RATE_HZ,
+                 name: str = "delayed_arm_sim"):
+        self.geometry = geometry or ArmGeometry.paper()
+        self._context = foxglove.Context()
+        self._subscriptions = _Subscriptions()
+        try:
+            self._ros = {topic: Channel(topic, schema=ros_schema(type_name),
+                                        message_encoding="cdr", context=self._context)
+                         for topic, type_name in ros_topics.items()}
+        except DefinitionError as exc:
+            raise ViewerError(f"foxglove: {exc}") from None
+        self._tf = FrameTransformsChannel(TF_TOPIC, context=self._context)
+        self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
+        self._series = Channel(SERIES_TOPIC, schema=SERIES_SCHEMA, context=self._context)
+        try:
+            self.server = foxglove.start_server(
+                name=name, host=HOST, port=int(port), context=self._context,
+                server_listener=self._subscriptions)
+        except (RuntimeError, OverflowError, ValueError) as exc:
+            reason = str(exc).split(": ", 1)[-1]
+            raise ViewerError(f"--foxglove-port {port}: cannot serve on {HOST}:{port}: "
+                              f"{reason}") from None
+        self.port = self.server.port
+        self.state = ViewState(self.geometry)
+        self._queue = collections.deque(maxlen=QUEUE_DEPTH)
+        self._period = 1.0 / rate_hz
+        self._stop = threading.Event()
+        self._shown = None
+        self._thread = threading.Thread(target=self._feed, name="foxglove-view", daemon=True)
+        self._thread.start()
+
+    # --- the loop's side ------------------------------------------------------------
+
+    def tap(self, topic: str, data: bytes, t_ns: int) -> None:
+        """One loop message: remember it; queue it if a client subscribed to it."""
+        self.state.update(topic, data, t_ns)
+        if topic in self._subscriptions.topics:
+            self._queue.append((topic, data, t_ns))
+
+    # --- the viewer's side ----------------------------------------------------------
+
+    @property
+    def url(self) -> str:
+        return f"ws://{HOST}:{self.port}"
+
+    def announce(self, out=None) -> None:
+        """Print where to connect (one line, on stderr unless ``out``)."""
+        import sys
+        print(f"foxglove: serving on {self.url} (Foxglove: Open connection > "
+              f"Foxglove WebSocket)", file=out or sys.stderr, flush=True)
+
+    def clients_subscribed(self) -> frozenset:
+        return self._subscriptions.topics
+
+    def flush(self) -> None:
+        """Send what is queued and the viewing topics of the latest sample."""
+        queue, channels = self._queue, self._ros
+        while queue:
+            try:
+                topic, data, t_ns = queue.popleft()
+            except IndexError:
+                break
+            channels[topic].log(data, log_time=t_ns)
+        sample = self.state.sample()
+        if sample is None or sample.t_ns == self._shown:
+            return
+        self._shown = sample.t_ns
+        self._tf.log(frame_transforms(sample, self.geometry), log_time=sample.t_ns)
+        self._scene.log(scene_update(sample, self.geometry), log_time=sample.t_ns)
+        self._series.log(series(sample), log_time=sample.t_ns)
+
+    def clear(self) -> None:
+        """Tell clients to drop what they hold (time restarts: ``play --loop``)."""
+        self._queue.clear()
+        self._shown = None
+        self.server.clear_session()
+
+    def _feed(self) -> None:
+        while not self._stop.wait(self._period):
+            try:
+                self.flush()
+            except Exception as exc:     # the viewer must never take the run down
+                import sys
+                print(f"foxglove: viewer stopped: {exc}", file=sys.stderr)
+                return
+
+    def close(self) -> None:
+        """Flush once more and stop the server; idempotent."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        try:
+            self.flush()
+        finally:
+            self.server.stop()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

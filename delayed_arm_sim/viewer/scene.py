@@ -1,0 +1,276 @@
+"""The viewing topics, built from the loop's messages (no ROS import).
+
+``ViewState`` keeps the latest value of each loop topic it is fed (the CDR
+bytes, decoded lazily) and turns them into one ``Sample`` of what a viewer
+shows at a time t: q, y_r, u, the tracking error, ϑ(t), p(t), ‖Ŵ1‖, ‖Ŵ2‖.
+``frame_transforms``, ``scene_update`` and ``series`` turn a sample into the
+messages of the three viewing topics:
+
+- ``/viewer/tf`` (``foxglove.FrameTransforms``): world → base (the arm's
+  plane upright: base x, y = world x, z, gravity along −y of the base as in
+  MODEL.md's G), base → link1 (rotation q1 about z), link1 → link2 (L_a along
+  x, rotation q2), link2 → end_point (L_b along x): so the origin of link2 is
+  the elbow p_1 and end_point is p_2 of ``core.kinematics``;
+- ``/viewer/scene`` (``foxglove.SceneUpdate``): both links drawn in the base
+  frame, and the arm at y_r with its end point as a translucent ghost;
+- ``/viewer/series`` (JSON, schema ``SERIES_SCHEMA``): the scalar series.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from dataclasses import dataclass
+
+from foxglove.schemas import (
+    Color,
+    FrameTransform,
+    FrameTransforms,
+    LinePrimitive,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    SpherePrimitive,
+    Timestamp,
+    Vector3,
+)
+
+from delayed_arm_sim.core.kinematics import forward_kinematics
+from delayed_arm_sim.core.signals import ClampedSinusoid, Sinusoid
+from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.ros.cdr import read_joint_state, read_joint_trajectory
+
+# The loop topics, by name (INTERFACES.md), without importing rclpy.
+CLOCK = "/clock"
+JOINT_STATES = "/joint_states"
+REFERENCE = "/reference"
+EFFORT_COMMAND = "/effort_command"
+DIAGNOSTICS = "/controller/diagnostics"
+
+TF_TOPIC = "/viewer/tf"
+SCENE_TOPIC = "/viewer/scene"
+SERIES_TOPIC = "/viewer/series"
+VIEWER_TOPICS = (TF_TOPIC, SCENE_TOPIC, SERIES_TOPIC)
+
+WORLD, BASE, LINK1, LINK2, END_POINT = "world", "base", "link1", "link2", "end_point"
+
+#: The series fields, in the order ``series`` writes them.
+SERIES_FIELDS = ("t", "q1", "q2", "y_r1", "y_r2", "u1", "u2", "e1", "e2", "e_norm",
+                 "theta1", "theta2", "p1", "p2", "W1_norm", "W2_norm")
+SERIES_SCHEMA = {
+    "title": "delayed_arm_sim.ViewerSeries",
+    "type": "object",
+    "description": "What the loop's messages hide, at a viewer's rate: t (simulated s), "
+                   "q, y_r (rad), u (N m), e = q - y_r and its norm (rad), the delays "
+                   "theta(t) (s), the disturbance p(t), the weight norms.",
+    "properties": {name: {"type": "number"} for name in SERIES_FIELDS},
+}
+
+#: 90° about x: the base's x-y plane (the arm's) upright in the world's x-z.
+_UPRIGHT = Quaternion(x=math.sqrt(0.5), y=0.0, z=0.0, w=math.sqrt(0.5))
+_ARM_COLOR = Color(r=0.15, g=0.45, b=0.85, a=1.0)
+_JOINT_COLOR = Color(r=0.1, g=0.1, b=0.1, a=1.0)
+_GHOST_COLOR = Color(r=0.95, g=0.55, b=0.1, a=0.35)
+LINK_THICKNESS = 0.03          # m
+JOINT_DIAMETER = 0.05          # m
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """What the viewer needs of the plant: link lengths and the exogenous signals."""
+
+    L_a: float
+    L_b: float
+    delays: ClampedSinusoid | None       # None: delay term off, ϑ = 0
+    disturbance: Sinusoid | None
+
+    @classmethod
+    def from_config(cls, c) -> "ArmGeometry":
+        """From a ``params.PlantConfig``."""
+        d = c.delay
+        delays = (ClampedSinusoid(d.amplitude, d.frequency, d.phase, d.offset, c.delay_max)
+                  if c.delay_term else None)
+        return cls(float(c.link_length[0]), float(c.link_length[1]), delays,
+                   Sinusoid.from_config(c.disturbance))
+
+    @classmethod
+    def from_config_text(cls, text: str) -> "ArmGeometry":
+        """From a run's parameter YAML (a bag's ``delayed_arm_sim/config``)."""
+        from delayed_arm_sim.core.params import experiment_configs, load_parameter_file
+        fd, path = tempfile.mkstemp(suffix=".yaml")
+        try:
+            with os.fdopen(fd, "w") as handle:
+                handle.write(text)
+            return cls.from_config(experiment_configs(load_parameter_file(path))[0])
+        finally:
+            os.unlink(path)
+
+    @classmethod
+    def paper(cls) -> "ArmGeometry":
+        from delayed_arm_sim.core.params import experiment_configs, parameter_tree
+        return cls.from_config(experiment_configs(parameter_tree())[0])
+
+    def exogenous(self, t: float):
+        """(ϑ1, ϑ2, p1, p2) at t: MODEL.md's delays (reading 1) and disturbance."""
+        th = self.delays.value(t) if self.delays is not None else (0.0, 0.0)
+        p = self.disturbance.value(t) if self.disturbance is not None else (0.0, 0.0)
+        return (*th, *p)
+
+
+@dataclass(frozen=True)
+class Sample:
+    t_ns: int
+    q: tuple
+    y_r: tuple | None
+    u: tuple | None
+    W_norm: tuple | None
+    exogenous: tuple             # ϑ1, ϑ2, p1, p2
+
+
+class ViewState:
+    """The latest message of each loop topic, and the sample they make."""
+
+    REFERENCE_KEEP = 16          # /reference chunks kept (the reference runs ahead)
+
+    def __init__(self, geometry: ArmGeometry):
+        self.geometry = geometry
+        self.joint_state = None          # (data, t_ns)
+        self.effort = None
+        self.diagnostics = None
+        self.references: list = []       # [(data, t_ns)], oldest first
+        self._decoded_refs: dict = {}    # t_ns -> (first_ns, [(offset_ns, y)])
+        self._w_index = None
+
+    def update(self, topic: str, data: bytes, t_ns: int) -> None:
+        """Keep ``data`` as the latest of ``topic`` (cheap: no decoding)."""
+        if topic == JOINT_STATES:
+            self.joint_state = (data, t_ns)
+        elif topic == EFFORT_COMMAND:
+            self.effort = (data, t_ns)
+        elif topic == DIAGNOSTICS:
+            self.diagnostics = (data, t_ns)
+        elif topic == REFERENCE:
+            refs = self.references
+            refs.append((data, t_ns))
+            if len(refs) > self.REFERENCE_KEEP:
+                del refs[0]
+
+    def _y_r(self, t_ns: int):
+        """y_r(t) from the /reference preview that holds t, if one is kept."""
+        for data, stamp in reversed(self.references[:]):
+            if stamp > t_ns:
+                continue
+            decoded = self._decoded_refs.get(stamp)
+            if decoded is None:
+                parsed = read_joint_trajectory(data)
+                if parsed is None:
+                    return None
+                decoded = {stamp + off: y for off, y, _ in parsed[2]}
+                cache = self._decoded_refs
+                cache[stamp] = decoded
+                if len(cache) > 2 * self.REFERENCE_KEEP:
+                    del cache[min(cache)]
+            return decoded.get(t_ns)
+        return None
+
+    def sample(self) -> Sample | None:
+        """The sample at the latest /joint_states stamp, or None before the first."""
+        if self.joint_state is None:
+            return None
+        parsed = read_joint_state(self.joint_state[0])
+        if parsed is None or len(parsed[2]) < 2:
+            return None
+        t_ns, _, position, _, _ = parsed
+        u = None
+        if self.effort is not None:
+            e = read_joint_state(self.effort[0])
+            if e is not None and len(e[4]) >= 2:
+                u = tuple(e[4][:2])
+        w = None
+        if self.diagnostics is not None:
+            d = read_joint_state(self.diagnostics[0])
+            if d is not None:
+                names = d[1]
+                if "W1_norm" in names and "W2_norm" in names:
+                    w = (d[2][names.index("W1_norm")], d[2][names.index("W2_norm")])
+        return Sample(t_ns, tuple(position[:2]), self._y_r(t_ns), u, w,
+                      self.geometry.exogenous(t_ns / NS_PER_S))
+
+
+def _stamp(t_ns: int) -> Timestamp:
+    sec, nsec = divmod(int(t_ns), NS_PER_S)
+    return Timestamp(sec, nsec)
+
+
+def _about_z(angle: float) -> Quaternion:
+    return Quaternion(x=0.0, y=0.0, z=math.sin(angle / 2), w=math.cos(angle / 2))
+
+
+def frame_transforms(sample: Sample, geometry: ArmGeometry) -> FrameTransforms:
+    """world → base → link1 → link2 → end_point at the sample's q."""
+    ts = _stamp(sample.t_ns)
+    q1, q2 = sample.q
+    none = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+    zero = Vector3(x=0.0, y=0.0, z=0.0)
+    return FrameTransforms(transforms=[
+        FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=BASE,
+                       translation=zero, rotation=_UPRIGHT),
+        FrameTransform(timestamp=ts, parent_frame_id=BASE, child_frame_id=LINK1,
+                       translation=zero, rotation=_about_z(q1)),
+        FrameTransform(timestamp=ts, parent_frame_id=LINK1, child_frame_id=LINK2,
+                       translation=Vector3(x=geometry.L_a, y=0.0, z=0.0),
+                       rotation=_about_z(q2)),
+        FrameTransform(timestamp=ts, parent_frame_id=LINK2, child_frame_id=END_POINT,
+                       translation=Vector3(x=geometry.L_b, y=0.0, z=0.0), rotation=none),
+    ])
+
+
+def _arm_entity(entity_id, ts, q, geometry, color, joint_color, end_size):
+    x1, y1, x2, y2 = forward_kinematics(q[0], q[1], geometry.L_a, geometry.L_b)
+    points = [Point3(x=0.0, y=0.0, z=0.0), Point3(x=x1, y=y1, z=0.0),
+              Point3(x=x2, y=y2, z=0.0)]
+    identity = Pose(position=Vector3(x=0.0, y=0.0, z=0.0),
+                    orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
+
+    def sphere(x, y, size, c):
+        return SpherePrimitive(pose=Pose(position=Vector3(x=x, y=y, z=0.0),
+                                         orientation=Quaternion(w=1.0)),
+                               size=Vector3(x=size, y=size, z=size), color=c)
+
+    return SceneEntity(
+        timestamp=ts, frame_id=BASE, id=entity_id,
+        lines=[LinePrimitive(pose=identity, thickness=LINK_THICKNESS, points=points,
+                             color=color)],
+        spheres=[sphere(0.0, 0.0, JOINT_DIAMETER, joint_color),
+                 sphere(x1, y1, JOINT_DIAMETER, joint_color),
+                 sphere(x2, y2, end_size, joint_color)])
+
+
+def scene_update(sample: Sample, geometry: ArmGeometry) -> SceneUpdate:
+    """The arm at q and, once y_r is known, the ghost arm at y_r."""
+    ts = _stamp(sample.t_ns)
+    entities = [_arm_entity("arm", ts, sample.q, geometry, _ARM_COLOR, _JOINT_COLOR,
+                            JOINT_DIAMETER)]
+    if sample.y_r is not None:
+        entities.append(_arm_entity("reference", ts, sample.y_r, geometry, _GHOST_COLOR,
+                                    _GHOST_COLOR, 1.6 * JOINT_DIAMETER))
+    return SceneUpdate(entities=entities)
+
+
+def series(sample: Sample) -> dict:
+    """The scalar series of one sample (fields not yet known are left out)."""
+    out = {"t": sample.t_ns / NS_PER_S, "q1": sample.q[0], "q2": sample.q[1]}
+    if sample.y_r is not None:
+        e1, e2 = sample.q[0] - sample.y_r[0], sample.q[1] - sample.y_r[1]
+        out.update(y_r1=sample.y_r[0], y_r2=sample.y_r[1], e1=e1, e2=e2,
+                   e_norm=math.hypot(e1, e2))
+    if sample.u is not None:
+        out.update(u1=sample.u[0], u2=sample.u[1])
+    th1, th2, p1, p2 = sample.exogenous
+    out.update(theta1=th1, theta2=th2, p1=p1, p2=p2)
+    if sample.W_norm is not None:
+        out.update(W1_norm=sample.W_norm[0], W2_norm=sample.W_norm[1])
+    return out
