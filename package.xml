@@ -26,12 +26,17 @@
        (checked rosdep/python.yaml); this is the conventional pip key name,
        to be defined in a local rosdep source or proposed to rosdistro. -->
   <exec_depend>python3-mcap-pip</exec_depend>
+  <!-- PyPI "foxglove-sdk" (the Foxglove live server); no rosdistro key either. -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <!-- PyPI "rosbags", an independent bag reader for the tests; no rosdistro key
        either (see python3-mcap-pip above). -->
   <test_depend>python3-rosbags-pip</test_depend>
+  <!-- PyPI "websockets" and "protobuf": the tests' own Foxglove client. -->
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-protobuf</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -124,6 +124,7 @@ setup(
         f'{package_name}.nodes',
         f'{package_name}.bag',
         f'{package_name}.experiment',
+        f'{package_name}.viewer',
         'reference_gen',
         'adaptive_nn_controller',
     ],
@@ -131,14 +132,17 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{package_name}']),
         (f'share/{package_name}', ['package.xml']),
         (f'share/{package_name}/config', sorted(glob('config/*.yaml'))),
+        (f'share/{package_name}/urdf', ['urdf/two_link_arm.urdf']),
+        (f'share/{package_name}/foxglove', ['docs/foxglove/layout.json']),
     ],
     python_requires='>=3.10',
     # The ROS 2 Python packages (rclpy, the message packages) are not listed:
     # a ROS install provides them, and naming them here would let pip shadow
     # it.  The standalone route installs them from requirements-ros.txt.
-    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm'],
+    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm', 'foxglove-sdk>=0.30,<0.31'],
     extras_require={
-        'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions'],
+        'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions',
+                 'websockets', 'protobuf'],
     },
     zip_safe=False,
     maintainer='delayed_arm_sim maintainers',

@@ -56,6 +56,8 @@ def _add_run(sub):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-report", action="store_true",
                    help="only the bag and params.yaml (`delayed-arm report DIR` makes the rest)")
+    from delayed_arm_sim.viewer.options import add_foxglove_arguments
+    add_foxglove_arguments(p, run=True)
     p.set_defaults(func=_run)
 
 
@@ -65,7 +67,9 @@ def _run(args) -> int:
                           processes=args.processes, headless=args.headless, force=args.force,
                           open_network=args.open_network,
                           progress=False if args.no_progress else None,
-                          report=not args.no_report))
+                          report=not args.no_report,
+                          foxglove_port=args.foxglove_port if args.foxglove else None,
+                          viewer_topics=args.viewer_topics))
 
 
 def _add_report(sub):
@@ -109,6 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_report(sub)
     _add_play(sub)
     _add_bench(sub)
+    from delayed_arm_sim.viewer.urdf import add_subcommand as _add_urdf
+    _add_urdf(sub)
     return parser
 
 

@@ -30,7 +30,7 @@ def recorded_all(recorder, steps: int, diagnostics_every: int) -> bool:
             and counts.get(DIAGNOSTICS, 0) >= -(-steps // diagnostics_every))
 
 
-def run_in_process(tree, out, params_path, env, progress, stop) -> LoopOutcome:
+def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> LoopOutcome:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
     if "ROS_STATIC_PEERS" not in env:
         os.environ.pop("ROS_STATIC_PEERS", None)
@@ -45,7 +45,7 @@ def run_in_process(tree, out, params_path, env, progress, stop) -> LoopOutcome:
     try:
         try:
             recorder = Recorder(output=str(out), config_text=params_path.read_text(),
-                                context=context)
+                                context=context, tap=view.tap if view else None)
         except ValueError as exc:
             raise RunError(str(exc)) from None
         nodes.append(recorder)

@@ -94,7 +94,7 @@ class Child:
         return lines[-1].strip() if lines else ""
 
 
-def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
+def run_processes(tree, out, params_path, env, progress, stop, view=None) -> LoopOutcome:
     env = environment_for_children(env)
     steps = planned_steps(tree)
     ros_args = ["--ros-args", "--params-file", str(params_path)]
@@ -103,6 +103,8 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
     children: dict[str, Child] = {}
     bar = Progress(progress, tree["plant"]["duration"])
     clock = _ClockWatch(env) if progress else None
+    from delayed_arm_sim.viewer.run_hooks import RosTap
+    tap = RosTap(env, view) if view is not None else None     # --foxglove
     with tempfile.TemporaryDirectory(prefix="delayed_arm_logs-") as logs:
         try:
             # a parameter file, not -p: rcl reads -p values as YAML, so an --out
@@ -125,6 +127,8 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
                 children["recorder"].stop()
             if clock is not None:
                 clock.close()
+            if tap is not None:
+                tap.close()
             bar.close()
 
 

@@ -17,6 +17,7 @@ parameters, metrics and figures beside it; metrics and figures are made by
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -54,6 +55,8 @@ class RunOptions:
     open_network: bool = False
     progress: bool | None = None       # None: when stderr is a terminal
     report: bool = True
+    foxglove_port: int | None = None   # --foxglove: serve live on this port
+    viewer_topics: bool = False        # --viewer-topics: write them into the bag
 
 
 INTERRUPTED = "interrupted; the bag holds what was recorded"
@@ -116,10 +119,21 @@ def experiment_tree(options: RunOptions) -> dict:
 
 def run(options: RunOptions) -> int:
     """Carry out a run; returns the exit status (0 success)."""
+    from delayed_arm_sim.viewer import run_hooks
     try:
         tree = experiment_tree(options)
+        view = run_hooks.open_view(options.foxglove_port, tree)
+    except (ParameterError, run_hooks.ViewerError) as exc:
+        print(f"delayed-arm run: {exc}", file=sys.stderr)
+        return 2
+    with view or contextlib.nullcontext():
+        return _run(options, tree, view)
+
+
+def _run(options: RunOptions, tree, view) -> int:
+    try:
         prepare_output(options.out, options.force)
-    except (ParameterError, OutputError) as exc:
+    except OutputError as exc:
         print(f"delayed-arm run: {exc}", file=sys.stderr)
         return 2
     progress = sys.stderr.isatty() if options.progress is None else options.progress
@@ -127,7 +141,9 @@ def run(options: RunOptions) -> int:
         params_path = Path(tmp) / PARAMS_FILE
         params_path.write_text(parameter_file_text(tree))
         try:
-            outcome = _drive(options, tree, params_path, progress)
+            outcome = _drive(options, tree, params_path, progress, view)
+            from delayed_arm_sim.viewer.run_hooks import add_viewer_topics
+            add_viewer_topics(options.out, options.viewer_topics)
             if options.out.is_dir():
                 install_file(params_path, options.out / PARAMS_FILE)
         except (RunError, OutputError) as exc:
@@ -147,11 +163,14 @@ def run(options: RunOptions) -> int:
     return outcome.exit_code
 
 
-def _drive(options, tree, params_path, progress) -> LoopOutcome:
+def _drive(options, tree, params_path, progress, view=None) -> LoopOutcome:
     with StopRequest() as stop:
         if options.headless:
             from delayed_arm_sim.experiment.headless import run_headless
-            return run_headless(tree, options.out, params_path, progress, stop)
+            from delayed_arm_sim.viewer.run_hooks import serve_recorded
+            outcome = run_headless(tree, options.out, params_path, progress, stop)
+            serve_recorded(view, options.out, stop)    # --foxglove: at real time
+            return outcome
         try:
             claim = claim_domain_id()
         except (OSError, RuntimeError) as exc:
@@ -160,9 +179,11 @@ def _drive(options, tree, params_path, progress) -> LoopOutcome:
             env = ros_environment(claim.domain_id, options.open_network)
             if options.processes:
                 from delayed_arm_sim.experiment.processes import run_processes
-                return run_processes(tree, options.out, params_path, env, progress, stop)
+                return run_processes(tree, options.out, params_path, env, progress, stop,
+                                     view=view)
             from delayed_arm_sim.experiment.in_process import run_in_process
-            return run_in_process(tree, options.out, params_path, env, progress, stop)
+            return run_in_process(tree, options.out, params_path, env, progress, stop,
+                                  view=view)
 
 
 def planned_steps(tree) -> int:

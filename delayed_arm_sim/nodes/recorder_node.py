@@ -74,7 +74,9 @@ class Recorder(Node):
     NODE_NAME = "recorder"
 
     def __init__(self, output: str | None = None, topics=None, config_text: str | None = None,
-                 config_file: str | None = None, **kwargs):
+                 config_file: str | None = None, tap=None, **kwargs):
+        # tap(topic, data, t_ns): also given every recorded message (the live viewer)
+        self._tap = tap
         overrides = list(kwargs.pop("parameter_overrides", []))
         given = {"output": output, "topics": topics, "config_text": config_text,
                  "config_file": config_file}
@@ -167,6 +169,7 @@ class Recorder(Node):
     def _callback(self, topic: str):
         """A lean per-topic callback: parse the stamp, append the bytes."""
         lock, write, clock, stamp = self._lock, self._writer.write, time.monotonic, cdr_stamp_ns
+        tap = self._tap
 
         def record(data: bytes) -> None:
             t_ns = stamp(data)
@@ -181,6 +184,8 @@ class Recorder(Node):
                     write(topic, data, t_ns)
                 except OSError as err:
                     self._fail(err)
+            if tap is not None:
+                tap(topic, data, t_ns)
 
         return record
 

@@ -47,28 +47,37 @@ def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = 8765,
             view.announce()
         if on_start is not None:
             on_start(view)
-        scale = 1.0 / (float(rate) * 1e9)
         first_pass = True
         while first_pass or loop:
             if not first_pass:
                 view.clear()
             first_pass = False
-            first = start = None
-            for message in bag.messages(selected):
-                if first is None:
-                    first, start = message.log_time_ns, time.monotonic()
-                due = start + (message.log_time_ns - first) * scale
-                while True:
-                    if stop():
-                        return fed
-                    left = due - time.monotonic()
-                    if left <= 0.0005:
-                        break
-                    time.sleep(min(left, MAX_SLEEP))
-                view.tap(message.topic, message.data, message.log_time_ns)
-                fed += 1
-            if first is None:                    # an empty bag: nothing to loop over
+            count = feed_paced(view, bag, selected, rate, stop)
+            fed += abs(count)
+            if count <= 0:                     # stopped, or an empty bag
                 break
+    return fed
+
+
+def feed_paced(view, bag, topics, rate: float, stop) -> int:
+    """One pass over ``bag``, each message fed at its stamp's wall time over
+    ``rate``; the messages fed, negated if ``stop()`` cut the pass short."""
+    scale = 1.0 / (float(rate) * 1e9)
+    first = start = None
+    fed = 0
+    for message in bag.messages(topics):
+        if first is None:
+            first, start = message.log_time_ns, time.monotonic()
+        due = start + (message.log_time_ns - first) * scale
+        while True:
+            if stop():
+                return -fed
+            left = due - time.monotonic()
+            if left <= 0.0005:
+                break
+            time.sleep(min(left, MAX_SLEEP))
+        view.tap(message.topic, message.data, message.log_time_ns)
+        fed += 1
     return fed
 
 

@@ -18,9 +18,13 @@ def port_number(text: str) -> int:
     return value
 
 
-def add_foxglove_arguments(parser: argparse.ArgumentParser) -> None:
+def add_foxglove_arguments(parser: argparse.ArgumentParser, run: bool = False) -> None:
     parser.add_argument("--foxglove", action="store_true",
                         help="serve the topics live to Foxglove (WebSocket on 127.0.0.1)")
     parser.add_argument("--foxglove-port", type=port_number, default=DEFAULT_PORT,
                         metavar="PORT",
                         help=f"the Foxglove server's port (default {DEFAULT_PORT}; 0: any free)")
+    if run:
+        parser.add_argument("--viewer-topics", action="store_true",
+                            help="also write the viewing topics (/viewer/...) into the bag, "
+                                 "so Foxglove shows the 3D arm from the bag")

@@ -23,7 +23,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 
-from foxglove.schemas import (
+from foxglove.messages import (
     Color,
     FrameTransform,
     FrameTransforms,
