@@ -4,5 +4,5 @@ The viewing topics (``/viewer/...``) are built from the loop's own messages
 at a viewer's rate, off the loop's critical path; ``scene`` builds them,
 ``live`` serves them with the loop topics over the Foxglove WebSocket
 protocol (``foxglove-sdk``, no ROS), ``bag_play`` serves a recorded bag,
-``bag_topics`` writes them into a bag, ``urdf`` describes the arm for RViz.
+``bag_topics`` writes them beside a bag (``viewer.mcap``), ``urdf`` describes the arm for RViz.
 """

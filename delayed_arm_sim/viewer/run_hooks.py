@@ -10,7 +10,7 @@
 - ``--headless`` runs compute the whole run at once, so the bag it wrote is
   served afterwards, paced at real time (``serve_recorded``), as
   ``play BAG --foxglove`` would serve it;
-- ``--viewer-topics``: the viewing topics written into the finished bag
+- ``--viewer-topics``: the viewing topics written beside the finished bag
   (``bag_topics.add_viewer_topics``).
 """
 
