@@ -13,6 +13,8 @@ invocation, so comparisons between them are fair:
   reference sample) and the rest of an in-process step (messaging, recording);
 - ``step_over_pingpong``: the three-process step time over the cross-process
   round trip;
+- ``foxglove``: the in-process RTF served to one Foxglove client against
+  without the server (``viewer/bench.py``);
 - ``peak_rss_mib``: peak resident memory of a whole in-process run, short and
   five times longer (nothing may grow with run length).
 """
@@ -241,6 +243,8 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
                                    "in_process_step": in_step}
         result["step_over_pingpong"] = (lockstep["processes"]["us_per_step"]
                                         / result["pingpong_us"]["cross_process"])
+        from delayed_arm_sim.viewer.bench import foxglove_cost
+        result["foxglove"] = foxglove_cost(duration, repeat, tmp)
         if memory_durations:
             short, long = memory_durations
             rss = {f"{short:g}s": peak_rss_mib(short, tmp / "mem_short"),
