@@ -314,3 +314,27 @@ def test_layout_uses_only_served_topics():
     assert wanted <= {p.rsplit(".", 1)[1] for p in paths}
     three_d = [c for k, c in layout["configById"].items() if k.startswith("3D!")]
     assert three_d and set(three_d[0]["topics"]) == {"/viewer/scene", "/viewer/tf"}
+
+
+@pytest.mark.parametrize("mode", ["--processes", "--headless"])
+def test_other_modes_served_and_recorded_whole(tmp_path, mode):
+    """--processes: the viewer's node is one more subscriber, and the recorder still
+    gets every step; --headless: its bag served afterwards, frames at the FK of q."""
+    out = tmp_path / "run"
+    proc = start_cli("run", mode, "--duration", "1", "--out", out, "--no-progress",
+                     "--no-report", "--foxglove", "--foxglove-port", "0")
+    try:
+        lines = Lines(proc)
+        client = watch(lines.port(), ["/viewer/tf"], lambda c: False)   # until the end
+        proc.wait(timeout=120)
+    finally:
+        kill_all(proc)
+    assert proc.returncode == 0, "".join(lines.lines)
+    recorded = by_stamp(read_with_rosbags(out)["/joint_states"][1])
+    assert len(recorded) == 5000
+    tf_class = protobuf_class(client.channels["/viewer/tf"])
+    frames = client.received("/viewer/tf")
+    assert frames
+    for _, payload in frames:
+        stamp, tf = decode_tf(tf_class, payload)
+        assert_frames_are_fk(tf, recorded[stamp].position)

@@ -122,7 +122,7 @@ def run(options: RunOptions) -> int:
     from delayed_arm_sim.viewer import run_hooks
     try:
         tree = experiment_tree(options)
-        view = run_hooks.open_view(options.foxglove_port, tree)
+        view = run_hooks.open_view(options.foxglove_port, tree, options.processes)
     except (ParameterError, run_hooks.ViewerError) as exc:
         print(f"delayed-arm run: {exc}", file=sys.stderr)
         return 2

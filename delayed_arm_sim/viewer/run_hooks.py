@@ -33,11 +33,18 @@ LOOP_TYPES = {
 }
 
 
-def open_view(port: int | None, tree) -> LiveView | None:
-    """The live server of a run (None without ``--foxglove``); raises ViewerError."""
+def open_view(port: int | None, tree, processes: bool = False) -> LiveView | None:
+    """The live server of a run (None without ``--foxglove``); raises ViewerError.
+
+    With ``processes`` the viewer's node (``RosTap``) is one more subscriber
+    of every loop topic: ``expected_recorders`` is raised by one in ``tree``,
+    so that no publisher takes it for the recorder and starts without it.
+    """
     if port is None:
         return None
-    from delayed_arm_sim.core.params import experiment_configs
+    from delayed_arm_sim.core.params import SHARED, experiment_configs
+    if processes:
+        tree[SHARED]["expected_recorders"] += 1
     view = LiveView(LOOP_TYPES, ArmGeometry.from_config(experiment_configs(tree)[0]),
                     port=port)
     view.announce()
