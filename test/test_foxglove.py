@@ -338,3 +338,38 @@ def test_other_modes_served_and_recorded_whole(tmp_path, mode):
     for _, payload in frames:
         stamp, tf = decode_tf(tf_class, payload)
         assert_frames_are_fk(tf, recorded[stamp].position)
+
+
+def test_play_loop_starts_over_in_a_new_session(tmp_path):
+    """--loop: at the end the clients are told to clear (a new serverInfo, new
+    sessionId) and the stamps start again from the bag's first."""
+    from delayed_arm_sim.viewer.bag_play import serve_bag
+    bag = tmp_path / "short"
+    done = run_cli("run", "--headless", "--duration", "0.2", "--out", bag, "--no-progress",
+                   "--no-report")
+    assert done.returncode == 0, done.stderr
+    started, stop = {}, threading.Event()
+    server = threading.Thread(target=serve_bag, kwargs=dict(
+        path=bag, rate=1.0, loop=True, port=0, stop=stop.is_set, announce=False,
+        on_start=lambda view: started.setdefault("port", view.port)))
+    server.start()
+    sessions = []
+    try:
+        deadline = time.monotonic() + 30
+        while "port" not in started and time.monotonic() < deadline:
+            time.sleep(0.01)
+
+        def restarted(c):
+            if c.server_info and (not sessions or sessions[-1] != c.server_info["sessionId"]):
+                sessions.append(c.server_info["sessionId"])
+            stamps = [t for t, _ in c.received("/joint_states")]
+            return len(sessions) >= 3 and any(b < a for a, b in zip(stamps, stamps[1:]))
+
+        client = watch(started["port"], ["/joint_states"], restarted, timeout=30)
+    finally:
+        stop.set()
+        server.join(timeout=10)
+    stamps = [t for t, _ in client.received("/joint_states")]
+    drops = [i for i in range(1, len(stamps)) if stamps[i] < stamps[i - 1]]
+    assert drops and all(stamps[i] == 0 for i in drops)      # back to the bag's first stamp
+    assert len(set(sessions)) >= 3
