@@ -103,10 +103,12 @@ def run_processes(tree, out, params_path, env, progress, stop, view=None) -> Loo
     children: dict[str, Child] = {}
     bar = Progress(progress, tree["plant"]["duration"])
     clock = _ClockWatch(env) if progress else None
-    from delayed_arm_sim.viewer.run_hooks import RosTap
-    tap = RosTap(env, view) if view is not None else None     # --foxglove
+    tap = None
     with tempfile.TemporaryDirectory(prefix="delayed_arm_logs-") as logs:
         try:
+            if view is not None:                                  # --foxglove
+                from delayed_arm_sim.viewer.run_hooks import RosTap
+                tap = RosTap(env, view)
             # a parameter file, not -p: rcl reads -p values as YAML, so an --out
             # named 42 or true would reach the recorder as a number or a bool
             recorder_params = Path(logs) / "recorder.yaml"

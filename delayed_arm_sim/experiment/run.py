@@ -56,7 +56,7 @@ class RunOptions:
     progress: bool | None = None       # None: when stderr is a terminal
     report: bool = True
     foxglove_port: int | None = None   # --foxglove: serve live on this port
-    viewer_topics: bool = False        # --viewer-topics: write them into the bag
+    viewer_topics: bool = False        # --viewer-topics: viewer.mcap beside the bag
 
 
 INTERRUPTED = "interrupted; the bag holds what was recorded"

@@ -62,9 +62,16 @@ def serve_recorded(view: LiveView | None, bag_dir, stop) -> None:
 
 
 def add_viewer_topics(bag_dir, enabled: bool) -> None:
+    """``--viewer-topics``: viewer.mcap beside a bag; a failure is one line on
+    stderr (the bag itself is untouched)."""
     if enabled and (bag_dir / "metadata.yaml").exists():
+        import sys
+
         from delayed_arm_sim.viewer.bag_topics import add_viewer_topics as add
-        add(bag_dir)
+        try:
+            add(bag_dir)
+        except (OSError, ValueError) as exc:          # BagError is a ValueError
+            print(f"delayed-arm run: --viewer-topics: {exc}", file=sys.stderr)
 
 
 class RosTap:
