@@ -40,7 +40,8 @@ def _run(duration: float, out: Path, port: int | None) -> float:
 
 
 def foxglove_cost(duration: float, repeat: int, tmp: Path) -> dict:
-    """{real_time_factor: {without, with_client}, ratio, messages_received}."""
+    """Medians {real_time_factor: {without, with_client}}, their ratio, every run's
+    RTF (the machine's load shows there) and the client's message counts."""
     try:
         import websockets  # noqa: F401  (a test extra; the client needs it)
     except ImportError:
@@ -61,6 +62,7 @@ def foxglove_cost(duration: float, repeat: int, tmp: Path) -> dict:
                 client.wait()
     a, b = statistics.median(without), statistics.median(served)
     return {"real_time_factor": {"without": a, "with_client": b}, "ratio": b / a,
+            "runs": {"without": without, "with_client": served},
             "client_topics": list(CLIENT_TOPICS), "messages_received": received}
 
 
