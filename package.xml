@@ -28,12 +28,18 @@
        has no key for "mcap" itself; its key mcap-ros2-support installs the
        PyPI package of that name with pip, which depends on "mcap". -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- PyPI "foxglove-sdk" serves `--foxglove`; rosdistro has no key for it, so
+       it is not declared here: in a ROS workspace, `pip install foxglove-sdk`
+       (the pip install of this package brings it). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <!-- PyPI "rosbags", an independent bag reader for the tests (a pip key of
        rosdistro's rosdep/python.yaml). -->
   <test_depend>python3-rosbags-pip</test_depend>
+  <!-- PyPI "websockets" and "protobuf": the tests' own Foxglove client. -->
+  <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-protobuf</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -54,6 +54,7 @@ setup(
         f'{package_name}.nodes',
         f'{package_name}.bag',
         f'{package_name}.experiment',
+        f'{package_name}.viewer',
         'reference_gen',
         'adaptive_nn_controller',
     ],
@@ -62,15 +63,17 @@ setup(
         (f'share/{package_name}', ['package.xml']),
         (f'share/{package_name}/config', sorted(glob('config/*.yaml'))),
         *LAUNCHERS,
+        (f'share/{package_name}/urdf', ['urdf/two_link_arm.urdf']),
+        (f'share/{package_name}/foxglove', ['docs/foxglove/layout.json']),
     ],
     python_requires='>=3.10',
     # The ROS 2 Python packages (rclpy, the message packages) are not listed:
     # a ROS install provides them, and naming them here would let pip shadow
     # it.  The standalone route installs them from requirements-ros.txt.
-    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm'],
+    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm', 'foxglove-sdk>=0.30,<0.31'],
     extras_require={
         'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions',
-                 'ruff', 'mypy', 'types-PyYAML'],
+                 'ruff', 'mypy', 'types-PyYAML', 'websockets', 'protobuf'],
     },
     zip_safe=False,
     maintainer='delayed_arm_sim maintainers',

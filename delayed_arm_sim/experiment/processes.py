@@ -94,7 +94,7 @@ class Child:
         return lines[-1].strip() if lines else ""
 
 
-def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
+def run_processes(tree, out, params_path, env, progress, stop, view=None) -> LoopOutcome:
     env = environment_for_children(env)
     steps = planned_steps(tree)
     ros_args = ["--ros-args", "--params-file", str(params_path)]
@@ -103,8 +103,12 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
     children: dict[str, Child] = {}
     bar = Progress(progress, tree["plant"]["duration"])
     clock = _ClockWatch(env) if progress else None
+    tap = None
     with tempfile.TemporaryDirectory(prefix="delayed_arm_logs-") as logs:
         try:
+            if view is not None:                                  # --foxglove
+                from delayed_arm_sim.viewer.run_hooks import RosTap
+                tap = RosTap(env, view)
             # a parameter file, not -p: rcl reads -p values as YAML, so an --out
             # named 42 or true would reach the recorder as a number or a bool
             recorder_params = Path(logs) / "recorder.yaml"
@@ -125,6 +129,8 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
                 children["recorder"].stop()
             if clock is not None:
                 clock.close()
+            if tap is not None:
+                tap.close()
             bar.close()
 
 
