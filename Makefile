@@ -24,7 +24,7 @@ PIP := $(PY) -m pip --disable-pip-version-check
 PACKAGES := delayed_arm_sim reference_gen adaptive_nn_controller
 # every module, and the directories (a removed module changes its directory)
 SOURCES := $(shell find $(PACKAGES) \( -name __pycache__ -prune \) -o \( -name '*.py' -o -type d \) -print) \
-	$(wildcard config/*.yaml) resource/delayed_arm_sim
+	$(wildcard config/*.yaml config/sweeps/*.yaml) resource/delayed_arm_sim
 PACKAGING := setup.py setup.cfg pyproject.toml package.xml
 
 .PHONY: install run test bench clean

@@ -124,6 +124,7 @@ setup(
         f'{package_name}.nodes',
         f'{package_name}.bag',
         f'{package_name}.experiment',
+        f'{package_name}.sweep',
         'reference_gen',
         'adaptive_nn_controller',
     ],
@@ -131,12 +132,16 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{package_name}']),
         (f'share/{package_name}', ['package.xml']),
         (f'share/{package_name}/config', sorted(glob('config/*.yaml'))),
+        (f'share/{package_name}/config/sweeps', sorted(glob('config/sweeps/*.yaml'))),
     ],
     python_requires='>=3.10',
     # The ROS 2 Python packages (rclpy, the message packages) are not listed:
     # a ROS install provides them, and naming them here would let pip shadow
     # it.  The standalone route installs them from requirements-ros.txt.
-    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm'],
+    # dask + distributed run sweeps (`delayed-arm sweep`); neither pulls in ROS,
+    # so a Dask worker needs only this package.
+    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm',
+                      'dask>=2024.1', 'distributed>=2024.1'],
     extras_require={
         'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions'],
     },

@@ -4,6 +4,7 @@
     delayed-arm report BAG [--out DIR]
     delayed-arm play BAG [--rate R] [--topics T ...] [--loop]
     delayed-arm bench [--repeat N] [--duration S]
+    delayed-arm sweep SPEC [--out DIR] [--workers N | --scheduler ADDRESS] [--resume | --force]
 
 Subcommands import their modules only when chosen, so ``--help`` is quick.
 """
@@ -99,6 +100,18 @@ def _bench(args) -> int:
     return main_from_args(args)
 
 
+def _add_sweep(sub):
+    p = sub.add_parser("sweep", help="many headless runs from a sweep spec, on Dask workers")
+    p.set_defaults(func=_sweep)
+    from delayed_arm_sim.sweep.runner import add_arguments
+    add_arguments(p)
+
+
+def _sweep(args) -> int:
+    from delayed_arm_sim.sweep.runner import main_from_args
+    return main_from_args(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="delayed-arm",
@@ -109,6 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_report(sub)
     _add_play(sub)
     _add_bench(sub)
+    _add_sweep(sub)
     return parser
 
 

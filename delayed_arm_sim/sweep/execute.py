@@ -1,0 +1,133 @@
+"""Where the points run: Dask workers, of an embedded cluster or an existing one.
+
+``open_client(workers=N)`` starts a ``distributed.LocalCluster`` on the
+loopback interface: N worker processes (default one per core), each with one
+thread, since a point is one single-threaded loop; no dashboard, Dask's
+logging at ERROR.  ``open_client(scheduler="tcp://HOST:8786")`` connects to a
+running scheduler instead; its workers need this package installed (they
+need no ROS).  ``run_points`` submits the points and hands each result back
+as it completes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import sys
+import time
+
+from delayed_arm_sim.sweep.point import one_line, run_point
+
+#: Seconds to wait for a scheduler to answer, and for its first worker.
+CONNECT_TIMEOUT = 30.0
+
+
+class ClusterError(RuntimeError):
+    """The Dask cluster cannot be reached or used; one line."""
+
+
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:            # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+def _quiet():
+    for name in ("distributed", "tornado", "bokeh"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+
+
+@contextlib.contextmanager
+def open_client(workers: int | None = None, scheduler: str | None = None):
+    """A connected ``distributed.Client``, torn down (with its cluster) on exit."""
+    _quiet()
+    import dask
+    from distributed import Client, LocalCluster
+
+    with dask.config.set({"distributed.admin.system-monitor.gil.enabled": False,
+                          "logging.distributed": "error"}):
+        if scheduler:
+            try:
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError) as exc:
+                raise ClusterError(f"--scheduler {scheduler}: cannot connect "
+                                   f"({one_line(exc)})") from None
+            with client:
+                _check_workers(client, scheduler)
+                yield client
+            return
+        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
+                               processes=True, host="127.0.0.1", dashboard_address=None,
+                               silence_logs=logging.ERROR)
+        with cluster, Client(cluster) as client:
+            yield client
+
+
+def _check_workers(client, scheduler) -> None:
+    """Refuse a cluster without workers, or whose workers lack this package."""
+    from importlib.metadata import version
+    try:
+        client.wait_for_workers(1, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError):
+        raise ClusterError(f"--scheduler {scheduler}: no worker joined within "
+                           f"{CONNECT_TIMEOUT:g} s") from None
+    try:
+        client.run(version, "delayed_arm_sim")
+    except Exception as exc:          # raised on a worker, re-raised here
+        raise ClusterError(f"--scheduler {scheduler}: a worker cannot use delayed_arm_sim "
+                           f"({one_line(exc)}); install the package on every worker") from None
+
+
+def worker_threads(client) -> int:
+    return sum(client.nthreads().values())
+
+
+def run_points(client, jobs, on_result, progress=None):
+    """Run ``jobs`` (``(index, tree, duration, bag)``) on the cluster; call
+    ``on_result(index, result)`` in this process as each completes.
+
+    A point whose task fails (its worker died, say) gets ``status: error``
+    with the reason; the others go on.  Losing the scheduler ends the sweep
+    with ``ClusterError`` (the rows written so far stay).
+    """
+    from distributed import as_completed
+    from distributed.client import FutureCancelledError
+
+    futures = {}
+    for index, tree, duration, bag in jobs:
+        future = client.submit(run_point, tree, duration, bag, pure=False,
+                               key=f"delayed-arm-point-{index}-{os.getpid()}-{time.time_ns()}")
+        futures[future] = index
+    pending = as_completed(list(futures))
+    while not pending.is_empty():
+        for future in pending.next_batch(block=True):
+            index = futures.pop(future)
+            if future.status == "finished":
+                result = future.result()
+            elif future.status == "cancelled":
+                raise ClusterError("the Dask scheduler cancelled the sweep's tasks "
+                                   "(scheduler lost?); rerun with --resume")
+            else:
+                try:
+                    exc = future.exception()
+                except FutureCancelledError:
+                    raise ClusterError("the Dask scheduler was lost; rerun with --resume") \
+                        from None
+                result = {"status": "error", "error": f"worker: {one_line(exc)}"}
+            future.release()
+            on_result(index, result)
+        if progress is not None:
+            progress(running=_running(client, len(futures)))
+
+
+def _running(client, left) -> int:
+    try:
+        return min(left, sum(len(keys) for keys in client.processing().values()))
+    except Exception:                 # a progress figure is not worth failing the sweep
+        return min(left, worker_threads(client))
+
+
+def stderr_is_terminal() -> bool:
+    return sys.stderr.isatty()

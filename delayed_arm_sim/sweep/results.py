@@ -1,0 +1,133 @@
+"""``results.csv``: one row per point, appended as points complete, sorted at the end.
+
+Columns: ``point``, one per swept key (its value as JSON text, a string as
+itself), ``status``, ``error``, then the metrics of ``point.METRIC_KEYS``
+(empty when there is none, e.g. for a point that failed before running).
+Rows are appended and flushed one by one, so a sweep that is killed loses
+only the points in flight; a resumed sweep reads what is there (a last line
+cut short by the kill is dropped) and runs only the points missing.  When
+every point has its row the file is rewritten in spec order.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from pathlib import Path
+
+from delayed_arm_sim.sweep.point import METRIC_KEYS
+
+RESULTS_FILE = "results.csv"
+STATUSES = ("ok", "diverged", "error")
+
+
+class ResultsError(ValueError):
+    """An existing results.csv that does not belong to this spec; one line."""
+
+
+def columns(keys) -> list[str]:
+    return ["point", *keys, "status", "error", *METRIC_KEYS]
+
+
+def value_text(value) -> str:
+    """A swept value as its CSV cell: JSON text (a list as ``[0.5, 0.2]``)."""
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def _metric_text(value) -> str:
+    if value is None or isinstance(value, bool):
+        return ""
+    if isinstance(value, int):
+        return str(value)
+    value = float(value)
+    return repr(value) if math.isfinite(value) else ""
+
+
+def row_for(point, keys, result: dict) -> dict:
+    """The CSV row (all text) of a point and its run's result."""
+    row = {"point": str(point.index)}
+    row.update({k: value_text(point.values[k]) for k in keys})
+    row["status"] = result.get("status", "error")
+    row["error"] = " ".join(str(result.get("error") or "").split())
+    row.update({k: _metric_text(result.get(k)) for k in METRIC_KEYS})
+    return row
+
+
+def parse_row(row: dict) -> dict:
+    """A CSV row read back: ``point`` an int, the metrics numbers (None if empty)."""
+    out = dict(row)
+    out["point"] = int(row["point"])
+    for key in METRIC_KEYS:
+        text = row.get(key) or ""
+        out[key] = None if text == "" else (int(text) if key == "steps" else float(text))
+    return out
+
+
+def read_rows(path: Path, keys) -> dict[int, dict]:
+    """The complete rows of an existing results.csv, by point index (text cells).
+
+    A last line without its newline (the writer was killed mid-row) and rows
+    that do not parse are left out: their points run again.
+    """
+    text = Path(path).read_text(encoding="utf-8")
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    expected = columns(keys)
+    if text and reader.fieldnames != expected:
+        raise ResultsError(f"{path}: its columns are not this spec's "
+                           f"({', '.join(reader.fieldnames or [])})")
+    rows = {}
+    for row in reader:
+        try:
+            index = int(row["point"])
+        except (TypeError, ValueError):
+            continue
+        if row.get("status") in STATUSES and None not in row.values():
+            rows.setdefault(index, row)
+    return rows
+
+
+class ResultsWriter:
+    """Appends rows to results.csv as they come, each flushed to the file."""
+
+    def __init__(self, path: Path, keys):
+        self.path = Path(path)
+        self.fields = columns(keys)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self._file = open(self.path, "a", newline="", encoding="utf-8")
+        self._csv = csv.DictWriter(self._file, fieldnames=self.fields, lineterminator="\n")
+        if new:
+            self._csv.writeheader()
+            self._flush()
+
+    def write(self, row: dict) -> None:
+        self._csv.writerow(row)
+        self._flush()
+
+    def _flush(self):
+        self._file.flush()          # in the OS's hands: a killed process loses nothing
+
+    def close(self):
+        self._file.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def write_sorted(path: Path, keys, rows: dict[int, dict]) -> None:
+    """Rewrite results.csv with these rows in point order (atomically)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=columns(keys), lineterminator="\n")
+        writer.writeheader()
+        for index in sorted(rows):
+            writer.writerow(rows[index])
+    os.replace(tmp, path)

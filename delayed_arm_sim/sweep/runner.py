@@ -1,0 +1,236 @@
+"""``delayed-arm sweep SPEC``: check the spec, run its points on Dask, write DIR.
+
+DIR receives ``spec.yaml`` (the spec as run) with ``base.yaml`` (the base
+parameters it names, so that ``delayed-arm sweep DIR/spec.yaml`` reruns the
+same sweep anywhere), ``results.csv`` and the figures.  An existing DIR is
+refused unless ``--force`` (which replaces what a sweep left there) or
+``--resume`` (which runs only the points missing from its results.csv, and
+only when its spec.yaml is this spec).
+"""
+
+from __future__ import annotations
+
+import shutil
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from delayed_arm_sim.experiment.layout import parameter_file_text
+from delayed_arm_sim.sweep.results import (
+    RESULTS_FILE,
+    ResultsError,
+    ResultsWriter,
+    read_rows,
+    row_for,
+    write_sorted,
+)
+from delayed_arm_sim.sweep.spec import SpecError, load_spec
+
+PROG = "delayed-arm sweep"
+SPEC_FILE = "spec.yaml"
+BASE_FILE = "base.yaml"
+BAGS_DIR = "bags"
+#: What a sweep writes into DIR; --force removes only these.
+SWEEP_FILES = (SPEC_FILE, BASE_FILE, RESULTS_FILE, f".{RESULTS_FILE}.tmp", "sweep_*.png",
+               BAGS_DIR)
+
+
+@dataclass
+class SweepOptions:
+    spec: Path
+    out: Path | None = None
+    workers: int | None = None
+    scheduler: str | None = None
+    resume: bool = False
+    force: bool = False
+    progress: bool | None = None       # None: when stderr is a terminal
+
+
+class SweepError(RuntimeError):
+    """A sweep that cannot be carried out; one line."""
+
+
+def default_out(spec_path: Path) -> Path:
+    return Path("runs") / "sweeps" / Path(spec_path).stem
+
+
+def spec_as_run_text(spec) -> str:
+    doc = {"base": BASE_FILE, **spec.as_run()}
+    return ("# the sweep as run by delayed-arm sweep; base.yaml holds its base parameters\n"
+            + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
+
+
+def _same_sweep(spec, previous) -> bool:
+    return spec.as_run() == previous.as_run() and spec.base_tree == previous.base_tree
+
+
+def prepare_dir(out: Path, spec, resume: bool, force: bool) -> dict[int, dict]:
+    """Make DIR ready; the rows kept from an earlier run of this sweep (resume)."""
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"{out}: exists and is not a directory")
+    present = list(out.iterdir()) if out.is_dir() else []
+    if present and resume:
+        if not (out / SPEC_FILE).is_file():
+            raise SweepError(f"{out}: holds no {SPEC_FILE}, so there is no sweep to resume")
+        try:
+            previous = load_spec(out / SPEC_FILE)
+        except SpecError as exc:
+            raise SweepError(f"cannot resume: {exc}") from None
+        if not _same_sweep(spec, previous):
+            raise SweepError(f"{out}: holds another sweep ({SPEC_FILE} differs from "
+                             f"{spec.path}); pass --force to replace it")
+        results = out / RESULTS_FILE
+        try:
+            return read_rows(results, spec.keys) if results.exists() else {}
+        except ResultsError as exc:
+            raise SweepError(str(exc)) from None
+    if present:
+        ours = {p for pattern in SWEEP_FILES for p in out.glob(pattern)}
+        foreign = [p.name for p in present if p not in ours]
+        if foreign:
+            raise SweepError(f"{out}: holds files that are not a sweep's "
+                             f"({', '.join(sorted(foreign)[:3])}); choose an empty or new --out")
+        if not force:
+            raise SweepError(f"{out}: already holds a sweep; pass --resume to complete it "
+                             f"or --force to replace it")
+        for p in ours:
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SweepError(f"{out}: cannot create ({exc.strerror})") from None
+    return {}
+
+
+class _Bar:
+    """Points done (the bar), running and failed (its postfix); silent when off."""
+
+    def __init__(self, enabled: bool, total: int, done: int):
+        self.failed = 0
+        self._bar = None
+        if enabled:
+            from tqdm import tqdm
+            self._bar = tqdm(total=total, initial=done, unit="point", file=sys.stderr)
+
+    def point(self, status: str):
+        self.failed += status != "ok"
+        if self._bar is not None:
+            self._bar.update(1)
+
+    def __call__(self, running: int):
+        if self._bar is not None:
+            self._bar.set_postfix_str(f"running {running}, failed {self.failed}")
+
+    def close(self):
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _terminate_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def sweep(options: SweepOptions) -> int:
+    """Carry out a sweep; the exit status (0: every point has its row and none
+    is ``error``; diverged points are results, not failures)."""
+    from delayed_arm_sim.sweep.execute import ClusterError
+    try:
+        spec = load_spec(options.spec)
+        out = Path(options.out) if options.out else default_out(options.spec)
+        kept = prepare_dir(out, spec, options.resume, options.force)
+    except (SpecError, SweepError) as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 2
+    (out / BASE_FILE).write_text(parameter_file_text(spec.base_tree))
+    (out / SPEC_FILE).write_text(spec_as_run_text(spec))
+    points = spec.points()
+    keys = spec.keys
+    rows = {i: r for i, r in kept.items() if i < len(points)}
+    write_sorted(out / RESULTS_FILE, keys, rows)      # drops a row cut short by a kill
+    todo = [p for p in points if p.index not in rows]
+    if options.resume and rows:
+        print(f"{PROG}: resuming: {len(rows)} of {len(points)} points already in "
+              f"{out / RESULTS_FILE}, {len(todo)} to run", file=sys.stderr)
+    progress = sys.stderr.isatty() if options.progress is None else options.progress
+    started = time.monotonic()
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    try:
+        if todo:
+            _run(spec, out, todo, rows, keys, options, progress)
+    except ClusterError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; {len(rows)} of {len(points)} points are in "
+              f"{out / RESULTS_FILE} (--resume runs the rest)", file=sys.stderr)
+        return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    write_sorted(out / RESULTS_FILE, keys, rows)
+    from delayed_arm_sim.sweep.figures import write_figures
+    figures = write_figures(spec, points, rows, out)
+    counts = {s: sum(r["status"] == s for r in rows.values()) for s in ("ok", "diverged", "error")}
+    print(f"sweep of {len(points)} points ({counts['ok']} ok, {counts['diverged']} diverged, "
+          f"{counts['error']} error) in {time.monotonic() - started:.1f} s -> "
+          f"{out / RESULTS_FILE}" + "".join(f", {f.name}" for f in figures))
+    if counts["error"]:
+        first = next(r for r in rows.values() if r["status"] == "error")
+        print(f"{PROG}: {counts['error']} points failed; point {first['point']}: "
+              f"{first['error']}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _run(spec, out, todo, rows, keys, options, progress) -> None:
+    from delayed_arm_sim.sweep.execute import open_client, run_points
+    by_index = {p.index: p for p in todo}
+    bags = (out / BAGS_DIR).resolve() if spec.bags else None
+    jobs = [(p.index, p.tree, spec.duration,
+             str(bags / f"point-{p.index:05d}") if bags else None) for p in todo]
+    bar = _Bar(progress, len(rows) + len(todo), len(rows))
+    try:
+        with ResultsWriter(out / RESULTS_FILE, keys) as writer:
+            def on_result(index, result):
+                row = row_for(by_index[index], keys, result)
+                writer.write(row)
+                rows[index] = row
+                bar.point(row["status"])
+
+            with open_client(options.workers, options.scheduler) as client:
+                run_points(client, jobs, on_result, bar)
+    finally:
+        bar.close()
+
+
+# ---------------------------------------------------------------- command line
+
+
+def add_arguments(parser) -> None:
+    from delayed_arm_sim.cli import positive_int
+    parser.add_argument("spec", type=Path, metavar="SPEC", help="sweep spec (YAML)")
+    parser.add_argument("--out", type=Path, metavar="DIR",
+                        help="output directory (default runs/sweeps/<SPEC name>)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=positive_int, metavar="N",
+                       help="worker processes of the embedded Dask cluster (default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="use a running Dask scheduler, e.g. tcp://HOST:8786")
+    again = parser.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="run only the points missing from DIR/results.csv")
+    again.add_argument("--force", action="store_true", help="replace a sweep already in DIR")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def main_from_args(args) -> int:
+    return sweep(SweepOptions(spec=args.spec, out=args.out, workers=args.workers,
+                              scheduler=args.scheduler, resume=args.resume, force=args.force,
+                              progress=False if args.no_progress else None))

@@ -1,0 +1,310 @@
+"""The sweep spec: YAML in, checked, expanded into points in spec order.
+
+    base: ../paper.yaml        # parameter file, relative to the spec (default: the paper's)
+    duration: 10.0             # simulated s per point (default 20)
+    bags: false                # true: record each point, DIR/bags/point-NNNNN (on the worker)
+    grid:                      # every combination, itertools.product order of the keys as written
+      plant.delay.amplitude: [[0.5, 0.2], [1.5, 0.7]]
+      /**.control_period: [0.0001, 0.0002]
+    random:                    # count points drawn with seed, crossed with the grid
+      count: 0
+      seed: 1
+      uniform:                 # per key [low, high], elementwise for lists
+        controller.k3: [[20.0, 20.0], [40.0, 40.0]]
+
+A key is ``<section>.<dotted parameter>``, ``/**`` the global section.  The
+points are the grid's combinations, each crossed with the random draws (grid
+outer, draws inner); the draws come from ``numpy.random.default_rng(seed)``,
+one ``uniform(low, high)`` per key in the order written, draw after draw, so
+they are the same whatever runs them.  Everything is checked before anything
+runs (every point's tree through ``experiment_configs``); a mistake is a
+``SpecError`` whose text is one line naming it.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from delayed_arm_sim.core.params import (
+    SHARED,
+    ParameterError,
+    experiment_configs,
+    load_parameter_file,
+    parameter_tree,
+)
+
+SPEC_KEYS = ("base", "duration", "bags", "grid", "random")
+RANDOM_KEYS = ("count", "seed", "uniform")
+DEFAULT_DURATION = 20.0
+#: A spec beyond this many points is surely a typo (and would not fit a table).
+MAX_POINTS = 1_000_000
+
+
+class SpecError(ValueError):
+    """A sweep spec that cannot be run; its text is one line naming the mistake."""
+
+
+@dataclass(frozen=True)
+class Point:
+    index: int
+    values: dict                      # swept key -> value, in column order
+    tree: dict                        # the parameter tree it runs
+
+
+@dataclass
+class SweepSpec:
+    path: Path | None
+    base_path: Path | None            # None: the paper's values
+    base_tree: dict
+    duration: float
+    bags: bool
+    grid: dict                        # key -> list of values, as written
+    random_count: int = 0
+    random_seed: int = 0
+    uniform: dict = field(default_factory=dict)    # key -> (low, high)
+
+    @property
+    def keys(self) -> list[str]:
+        """The swept keys, grid's first: the columns of results.csv."""
+        return [*self.grid, *self.uniform]
+
+    def points(self) -> list[Point]:
+        draws = self._draws()
+        combos = itertools.product(*self.grid.values())
+        points = []
+        for combo in combos:
+            for draw in draws:
+                values = {**dict(zip(self.grid, combo)), **draw}
+                tree = copy.deepcopy(self.base_tree)
+                for key, value in values.items():
+                    set_value(tree, key, value)
+                points.append(Point(len(points), values, tree))
+        return points
+
+    def _draws(self) -> list[dict]:
+        if not self.uniform:
+            return [{}]
+        rng = np.random.default_rng(self.random_seed)
+        draws = []
+        for _ in range(self.random_count):
+            draw = {}
+            for key, (low, high) in self.uniform.items():
+                value = rng.uniform(np.asarray(low, float), np.asarray(high, float))
+                draw[key] = value.tolist()
+            draws.append(draw)
+        return draws
+
+    def as_run(self) -> dict:
+        """The spec as run (``DIR/spec.yaml``), its base named by ``base``."""
+        doc = {"duration": self.duration, "bags": self.bags,
+               "grid": {k: list(v) for k, v in self.grid.items()}}
+        if self.uniform:
+            doc["random"] = {"count": self.random_count, "seed": self.random_seed,
+                             "uniform": {k: [low, high] for k, (low, high) in self.uniform.items()}}
+        return doc
+
+
+# ---------------------------------------------------------------- keys in the tree
+
+
+def _split(key) -> tuple[str, list[str]]:
+    if not isinstance(key, str) or "." not in key:
+        raise SpecError(f"{key!r}: a key is <section>.<parameter>, e.g. controller.k3 "
+                        f"or /**.control_period")
+    if key.startswith(SHARED + "."):
+        return SHARED, key[len(SHARED) + 1:].split(".")
+    section, *path = key.split(".")
+    return section, path
+
+
+def check_key(tree: dict, key) -> None:
+    """Refuse a key that does not name one parameter of the tree."""
+    section, path = _split(key)
+    if section not in tree:
+        names = ", ".join(tree)
+        raise SpecError(f"{key}: unknown section {section!r} (expected one of {names})")
+    if section != SHARED and path[0] in tree[SHARED]:
+        raise SpecError(f"{key}: {path[0]} is a global parameter; sweep it as "
+                        f"{SHARED}.{'.'.join(path)}")
+    node = tree[section]
+    for depth, part in enumerate(path):
+        if not isinstance(node, dict) or part not in node:
+            where = ".".join([section, *path[:depth + 1]])
+            raise SpecError(f"{key}: unknown parameter {where}")
+        node = node[part]
+    if isinstance(node, dict):
+        raise SpecError(f"{key}: a group of parameters; sweep one of "
+                        f"{', '.join(f'{key}.{k}' for k in node)}")
+
+
+def get_value(tree: dict, key: str):
+    section, path = _split(key)
+    node = tree[section]
+    for part in path:
+        node = node[part]
+    return node
+
+
+def set_value(tree: dict, key: str, value) -> None:
+    section, path = _split(key)
+    node = tree[section]
+    for part in path[:-1]:
+        node = node[part]
+    node[path[-1]] = copy.deepcopy(value)
+
+
+# ---------------------------------------------------------------- loading
+
+
+def _read_yaml(path: Path):
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read sweep spec ({exc.strerror})") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark else ""
+        raise SpecError(f"{path}: not valid YAML{line}") from None
+
+
+def _number(name, value, *, positive=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+            not math.isfinite(value) or (positive and value <= 0):
+        kind = "a number > 0" if positive else "a finite number"
+        raise SpecError(f"{name}: must be {kind}, got {value!r}")
+    return float(value)
+
+
+def _integer(name, value, minimum=0) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise SpecError(f"{name}: must be a whole number >= {minimum}, got {value!r}")
+    return value
+
+
+def _numbers_like(name, value, shape_of):
+    """A number, or a list of numbers shaped like the parameter's value."""
+    if isinstance(shape_of, list):
+        if not isinstance(value, list) or len(value) != len(shape_of):
+            raise SpecError(f"{name}: must be a list of {len(shape_of)} numbers, "
+                            f"like the parameter, got {value!r}")
+        return [_number(name, v) for v in value]
+    return _number(name, value)
+
+
+def load_spec(path) -> SweepSpec:
+    """Read and check a spec file (the base included); raises SpecError."""
+    path = Path(path)
+    doc = _read_yaml(path)
+    if not isinstance(doc, dict):
+        raise SpecError(f"{path}: a sweep spec is a mapping with {', '.join(SPEC_KEYS)}")
+    try:
+        return parse_spec(doc, path.parent, path)
+    except SpecError as exc:
+        raise SpecError(f"{path}: {exc}") from None
+
+
+def parse_spec(doc: dict, root: Path, path: Path | None = None) -> SweepSpec:
+    """A spec from its YAML mapping; ``base`` is relative to ``root``."""
+    unknown = [k for k in doc if k not in SPEC_KEYS]
+    if unknown:
+        raise SpecError(f"{unknown[0]}: unknown key (expected {', '.join(SPEC_KEYS)})")
+    base = doc.get("base")
+    if base is None:
+        base_path, tree = None, parameter_tree()
+    else:
+        if not isinstance(base, str) or not base:
+            raise SpecError(f"base: must be the path of a parameter file, got {base!r}")
+        base_path = (root / base).resolve()
+        try:
+            tree = load_parameter_file(base_path)
+        except ParameterError as exc:
+            raise SpecError(f"base: {exc}") from None
+    duration = _number("duration", doc.get("duration", DEFAULT_DURATION), positive=True)
+    bags = doc.get("bags", False)
+    if not isinstance(bags, bool):
+        raise SpecError(f"bags: must be true or false, got {bags!r}")
+
+    grid = doc.get("grid") or {}
+    if not isinstance(grid, dict):
+        raise SpecError("grid: must map keys to lists of values")
+    for key, values in grid.items():
+        check_key(tree, key)
+        if not isinstance(values, list):
+            raise SpecError(f"grid.{key}: must be a list of values, got {values!r}")
+        if not values:
+            raise SpecError(f"grid.{key}: has no values, so the sweep has no points")
+
+    spec = SweepSpec(path, base_path, tree, duration, bags, dict(grid))
+    _parse_random(spec, doc.get("random"), tree)
+    if not spec.keys:
+        raise SpecError("no points: give a grid, or random with a count and uniform keys")
+    n = math.prod(len(v) for v in grid.values()) * (spec.random_count if spec.uniform else 1)
+    if n == 0:
+        raise SpecError("no points: random.count is 0 and there is no grid")
+    if n > MAX_POINTS:
+        raise SpecError(f"{n} points: at most {MAX_POINTS}")
+    _check_points(spec, tree)
+    return spec
+
+
+def _parse_random(spec: SweepSpec, random, tree) -> None:
+    if random is None:
+        return
+    if not isinstance(random, dict):
+        raise SpecError(f"random: must be a mapping of {', '.join(RANDOM_KEYS)}")
+    unknown = [k for k in random if k not in RANDOM_KEYS]
+    if unknown:
+        raise SpecError(f"random.{unknown[0]}: unknown key (expected {', '.join(RANDOM_KEYS)})")
+    spec.random_count = _integer("random.count", random.get("count", 0))
+    spec.random_seed = _integer("random.seed", random.get("seed", 0))
+    uniform = random.get("uniform") or {}
+    if not isinstance(uniform, dict):
+        raise SpecError("random.uniform: must map keys to [low, high]")
+    for key, bounds in uniform.items():
+        check_key(tree, key)
+        if key in spec.grid:
+            raise SpecError(f"{key}: both in grid and in random.uniform")
+        name = f"random.uniform.{key}"
+        if not isinstance(bounds, list) or len(bounds) != 2:
+            raise SpecError(f"{name}: must be [low, high], got {bounds!r}")
+        shape_of = get_value(tree, key)
+        if isinstance(shape_of, bool) or not isinstance(shape_of, (int, float, list)):
+            raise SpecError(f"{name}: {key} is not numeric; sweep it in the grid")
+        low, high = (_numbers_like(name, b, shape_of) for b in bounds)
+        if np.any(np.asarray(low) > np.asarray(high)):
+            raise SpecError(f"{name}: low must not exceed high, got {bounds!r}")
+        spec.uniform[key] = (low, high)
+    if spec.random_count and not spec.uniform:
+        raise SpecError("random.uniform: random.count is given but no key to draw")
+
+
+def _check_points(spec: SweepSpec, tree) -> None:
+    """Every value alone, then every point, through the parameter checks."""
+    def check(values, what):
+        t = copy.deepcopy(tree)
+        for key, value in values.items():
+            set_value(t, key, value)
+        t["plant"]["duration"] = spec.duration
+        try:
+            plant = experiment_configs(t)[0]
+        except ParameterError as exc:
+            raise SpecError(f"{what}: {exc}") from None
+        if spec.duration * 1e9 < plant.control_period_ns:
+            raise SpecError(f"{what}: duration {spec.duration} is shorter than one "
+                            f"control period")
+
+    for key, values in spec.grid.items():
+        for value in values:
+            check({key: value}, f"grid.{key} = {value!r}")
+    for point in spec.points():
+        shown = ", ".join(f"{k}={v!r}" for k, v in point.values.items())
+        check(point.values, f"point {point.index} ({shown})")
