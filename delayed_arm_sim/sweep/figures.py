@@ -132,15 +132,16 @@ def _heatmap(spec, points, rows, path):
             values, diverged, errors = cells.get((r, c), ([], 0, 0))
             notes = []
             if values:
-                notes.append(f"{z[i, j]:.2g}")
+                notes.append(f"{z[i, j]:.3g}")
             if diverged:
                 ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="xx",
                                            edgecolor="red", linewidth=0))
                 notes.append("diverged" if not values else f"{diverged} diverged")
             if errors:
                 notes.append(f"{errors} error")
+            box = None if values else {"facecolor": "white", "edgecolor": "red", "pad": 2}
             ax.text(j, i, "\n".join(notes) or "-", ha="center", va="center", fontsize=8,
-                    color="white" if values else "red")
+                    color="white" if values else "red", bbox=box)
     ax.set_xticks(range(len(col_labels)), col_labels)
     ax.set_yticks(range(len(row_labels)), row_labels)
     ax.set_xlabel(col_key)

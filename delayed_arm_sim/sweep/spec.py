@@ -97,7 +97,7 @@ class SweepSpec:
             draw = {}
             for key, (low, high) in self.uniform.items():
                 value = rng.uniform(np.asarray(low, float), np.asarray(high, float))
-                draw[key] = value.tolist()
+                draw[key] = np.asarray(value).tolist()
             draws.append(draw)
         return draws
 
