@@ -92,6 +92,9 @@ def _add_bench(sub):
     p.add_argument("--quick", action="store_true", help="fewer, shorter measurements")
     p.add_argument("--memory", nargs=2, type=positive_float, metavar=("SHORT", "LONG"),
                    help="simulated s of the two memory runs (default 20 100; --quick: 4 20)")
+    p.add_argument("--sweep", action="store_true",
+                   help="only the sweep figures: throughput with 1 and 2 Dask workers, "
+                        "overhead per point")
     p.set_defaults(func=_bench)
 
 

@@ -269,3 +269,19 @@ def test_no_scheduler_there_is_one_line(tmp_path, capsys):
     assert code == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "cannot connect" in err, err
+
+
+def test_sweep_bench_figures_are_measured_and_consistent():
+    """No timing is judged here (the bench reports it); each figure is there and
+    follows from the others."""
+    from delayed_arm_sim.sweep.bench import sweep_bench
+    result = sweep_bench(duration=0.05, points_per_worker=1, workers=(1, 2))
+    for n in ("1", "2"):
+        fig = result["by_workers"][n]
+        assert fig["points"] == int(n)
+        assert fig["wall_s"] > 0 and fig["point_s"] > 0
+        assert fig["throughput"] == pytest.approx(fig["points"] * 0.05 / fig["wall_s"])
+        assert fig["overhead_of_10s_point"] == pytest.approx(
+            fig["overhead_per_point_s"] / (fig["point_s"] * 10 / 0.05))
+    assert result["speedup"] == pytest.approx(result["by_workers"]["2"]["throughput"]
+                                              / result["by_workers"]["1"]["throughput"])

@@ -251,6 +251,12 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
 
 
 def main_from_args(args) -> int:
+    if getattr(args, "sweep", False):
+        from delayed_arm_sim.sweep.bench import sweep_bench
+        figures = sweep_bench(1.0, 2) if args.quick else sweep_bench()
+        print(json.dumps({"machine": {"python": platform.python_version(),
+                                      "cpus": os.cpu_count()}, "sweep": figures}, indent=2))
+        return 0
     memory = tuple(args.memory) if args.memory else (4.0, 20.0) if args.quick else (20.0, 100.0)
     repeat = 1 if args.quick else args.repeat
     duration = min(args.duration, 1.0) if args.quick else args.duration

@@ -1,0 +1,69 @@
+"""The sweep's speed: throughput with 1 and 2 workers, and the overhead per point.
+
+``sweep_bench`` runs the paper scenario as identical points on an embedded
+``LocalCluster`` (the one ``delayed-arm sweep`` starts), once per worker
+count, after one short warm-up point per worker (imports, compilation):
+
+- ``throughput``: simulated seconds per wall second, points × duration over
+  the wall time from the first submission to the last result;
+- ``speedup``: throughput with the most workers over that with one;
+- ``overhead_per_point_s``: worker-seconds of the sweep not spent inside
+  ``run_point`` (scheduling, transfer, result collection, idle workers at
+  the end), per point: (wall × workers − Σ run_point time) / points;
+- ``overhead_of_10s_point``: that overhead over the cost of a 10 s point
+  (one point's median ``run_point`` time scaled to 10 simulated s).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+from delayed_arm_sim.core.params import parameter_tree
+
+WARMUP_DURATION = 0.01
+
+
+def _timed(client, tree, duration, count):
+    """Wall time of ``count`` points, and their results."""
+    from delayed_arm_sim.sweep.execute import run_points
+    results = []
+    started = time.perf_counter()
+    run_points(client, [(i, tree, duration, None) for i in range(count)],
+               lambda index, result: results.append(result))
+    return time.perf_counter() - started, results
+
+
+def sweep_bench(duration: float = 10.0, points_per_worker: int = 4,
+                workers=(1, 2)) -> dict:
+    """The figures above, one entry per worker count (``by_workers``)."""
+    from delayed_arm_sim.sweep.execute import open_client
+    tree = parameter_tree()
+    by_workers = {}
+    for n in workers:
+        with open_client(workers=n) as client:
+            client.wait_for_workers(n)
+            _timed(client, tree, WARMUP_DURATION, n)
+            count = n * points_per_worker
+            wall, results = _timed(client, tree, duration, count)
+        bad = [r for r in results if r.get("status") != "ok"]
+        if bad:
+            raise RuntimeError(f"sweep bench: a point failed: {bad[0].get('error')}")
+        inside = [r["task_seconds"] for r in results]
+        overhead = (wall * n - sum(inside)) / count
+        point_10s = statistics.median(inside) * 10.0 / duration
+        by_workers[str(n)] = {
+            "points": count,
+            "wall_s": wall,
+            "throughput": count * duration / wall,
+            "point_s": statistics.median(inside),
+            "overhead_per_point_s": overhead,
+            "overhead_of_10s_point": overhead / point_10s,
+        }
+    result = {"duration_s": duration, "points_per_worker": points_per_worker,
+              "by_workers": by_workers}
+    one, most = str(min(workers)), str(max(workers))
+    if one != most:
+        result["speedup"] = by_workers[most]["throughput"] / by_workers[one]["throughput"]
+    result["overhead_of_10s_point"] = by_workers[one]["overhead_of_10s_point"]
+    return result
