@@ -119,8 +119,10 @@ def test_rows_through_dask_equal_the_points_run_here(four_points):
 
 
 def test_same_table_whatever_the_number_of_workers(four_points, tmp_path):
+    """One worker, three points per Dask task: the table of two workers, one each."""
     spec, out, _ = four_points
-    done = run_cli("sweep", spec, "--out", tmp_path / "one", "--workers", 1, timeout=300)
+    done = run_cli("sweep", spec, "--out", tmp_path / "one", "--workers", 1, "--batch", 3,
+                   timeout=300)
     assert done.returncode == 0, done.stderr
     assert without_wall_time(read_table(tmp_path / "one")) == \
         without_wall_time(read_table(out))

@@ -187,7 +187,7 @@ def test_example_specs_load():
     counts = {}
     for path in sorted((REPO / "config" / "sweeps").glob("*.yaml")):
         counts[path.name] = len(load_spec(path).points())
-    assert counts == {"delay_vs_period.yaml": 16, "disturbance_monte_carlo.yaml": 100,
+    assert counts == {"delay_vs_period.yaml": 24, "disturbance_monte_carlo.yaml": 100,
                       "k3_vs_nn.yaml": 20}
 
 

@@ -8,4 +8,4 @@ base: ../paper.yaml
 duration: 10.0
 grid:
   plant.delay.amplitude: [[0.0, 0.0], [0.75, 0.35], [1.5, 0.7], [3.0, 1.4]]
-  /**.control_period: [0.0001, 0.0002, 0.0004, 0.0005]
+  /**.control_period: [0.0001, 0.0002, 0.0003, 0.0004, 0.00045, 0.0005]

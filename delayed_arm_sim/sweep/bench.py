@@ -2,7 +2,8 @@
 
 ``sweep_bench`` runs the paper scenario as identical points on an embedded
 ``LocalCluster`` (the one ``delayed-arm sweep`` starts), once per worker
-count, after one short warm-up point per worker (imports, compilation):
+count, after one short warm-up point per worker (imports, compilation),
+``batch`` points per Dask task (``delayed-arm sweep --batch``):
 
 - ``throughput``: simulated seconds per wall second, points × duration over
   the wall time from the first submission to the last result;
@@ -24,18 +25,18 @@ from delayed_arm_sim.core.params import parameter_tree
 WARMUP_DURATION = 0.01
 
 
-def _timed(client, tree, duration, count):
+def _timed(client, tree, duration, count, batch=1):
     """Wall time of ``count`` points, and their results."""
     from delayed_arm_sim.sweep.execute import run_points
     results = []
     started = time.perf_counter()
     run_points(client, [(i, tree, duration, None) for i in range(count)],
-               lambda index, result: results.append(result))
+               lambda index, result: results.append(result), batch=batch)
     return time.perf_counter() - started, results
 
 
 def sweep_bench(duration: float = 10.0, points_per_worker: int = 4,
-                workers=(1, 2)) -> dict:
+                workers=(1, 2), batch: int = 1) -> dict:
     """The figures above, one entry per worker count (``by_workers``)."""
     from delayed_arm_sim.sweep.execute import open_client
     tree = parameter_tree()
@@ -45,7 +46,7 @@ def sweep_bench(duration: float = 10.0, points_per_worker: int = 4,
             client.wait_for_workers(n)
             _timed(client, tree, WARMUP_DURATION, n)
             count = n * points_per_worker
-            wall, results = _timed(client, tree, duration, count)
+            wall, results = _timed(client, tree, duration, count, batch)
         bad = [r for r in results if r.get("status") != "ok"]
         if bad:
             raise RuntimeError(f"sweep bench: a point failed: {bad[0].get('error')}")
@@ -60,7 +61,7 @@ def sweep_bench(duration: float = 10.0, points_per_worker: int = 4,
             "overhead_per_point_s": overhead,
             "overhead_of_10s_point": overhead / point_10s,
         }
-    result = {"duration_s": duration, "points_per_worker": points_per_worker,
+    result = {"duration_s": duration, "points_per_worker": points_per_worker, "batch": batch,
               "by_workers": by_workers}
     one, most = str(min(workers)), str(max(workers))
     if one != most:

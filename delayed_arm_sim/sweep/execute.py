@@ -14,10 +14,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import sys
 import time
 
-from delayed_arm_sim.sweep.point import one_line, run_point
+from delayed_arm_sim.sweep.point import one_line, run_batch
 
 #: Seconds to wait for a scheduler to answer, and for its first worker.
 CONNECT_TIMEOUT = 30.0
@@ -84,9 +83,10 @@ def worker_threads(client) -> int:
     return sum(client.nthreads().values())
 
 
-def run_points(client, jobs, on_result, progress=None):
-    """Run ``jobs`` (``(index, tree, duration, bag)``) on the cluster; call
-    ``on_result(index, result)`` in this process as each completes.
+def run_points(client, jobs, on_result, progress=None, batch: int = 1):
+    """Run ``jobs`` (``(index, tree, duration, bag)``) on the cluster, ``batch``
+    points per Dask task; call ``on_result(index, result)`` in this process as
+    each task completes, in the order they complete.
 
     A point whose task fails (its worker died, say) gets ``status: error``
     with the reason; the others go on.  Losing the scheduler ends the sweep
@@ -95,17 +95,19 @@ def run_points(client, jobs, on_result, progress=None):
     from distributed import as_completed
     from distributed.client import FutureCancelledError
 
+    jobs = list(jobs)
     futures = {}
-    for index, tree, duration, bag in jobs:
-        future = client.submit(run_point, tree, duration, bag, pure=False,
-                               key=f"delayed-arm-point-{index}-{os.getpid()}-{time.time_ns()}")
-        futures[future] = index
+    for start in range(0, len(jobs), batch):
+        chunk = jobs[start:start + batch]
+        key = f"delayed-arm-point-{chunk[0][0]}-{os.getpid()}-{time.time_ns()}"
+        futures[client.submit(run_batch, chunk, pure=False, key=key)] = [j[0] for j in chunk]
+    left = len(jobs)
     pending = as_completed(list(futures))
     while not pending.is_empty():
         for future in pending.next_batch(block=True):
-            index = futures.pop(future)
+            indices = futures.pop(future)
             if future.status == "finished":
-                result = future.result()
+                results = future.result()
             elif future.status == "cancelled":
                 raise ClusterError("the Dask scheduler cancelled the sweep's tasks "
                                    "(scheduler lost?); rerun with --resume")
@@ -115,19 +117,22 @@ def run_points(client, jobs, on_result, progress=None):
                 except FutureCancelledError:
                     raise ClusterError("the Dask scheduler was lost; rerun with --resume") \
                         from None
-                result = {"status": "error", "error": f"worker: {one_line(exc)}"}
+                failed = {"status": "error", "error": f"worker: {one_line(exc)}"}
+                results = [(index, dict(failed)) for index in indices]
             future.release()
-            on_result(index, result)
+            for index, result in results:
+                on_result(index, result)
+            left -= len(indices)
         if progress is not None:
-            progress(running=_running(client, len(futures)))
+            progress(running=_running(client, left, batch))
 
 
-def _running(client, left) -> int:
+def _running(client, left, batch) -> int:
+    """Points on the workers now (tasks processing × points per task)."""
     try:
-        return min(left, sum(len(keys) for keys in client.processing().values()))
+        tasks = sum(len(keys) for keys in client.processing().values())
     except Exception:                 # a progress figure is not worth failing the sweep
-        return min(left, worker_threads(client))
-
-
+        tasks = worker_threads(client)
+    return min(left, tasks * batch)
 def stderr_is_terminal() -> bool:
     return sys.stderr.isatty()

@@ -3,7 +3,8 @@
 - 1-D grid: ``sweep_line.png``, the rms and max tracking error against the
   swept value (log scale), diverged points marked × at the top;
 - 2-D grid: ``sweep_heatmap.png``, ``rms_tracking_error`` per cell (log
-  colour scale), diverged cells hatched and labelled;
+  colour scale), diverged cells hatched and labelled with the time they
+  diverged at;
 - random points only (a Monte Carlo): ``sweep_histogram.png`` of the rms
   tracking error, with the count of diverged points.
 
@@ -47,6 +48,14 @@ def _cells(spec, points, rows):
         elif row[METRIC] is not None and math.isfinite(row[METRIC]):
             values.append(row[METRIC])
     return {k: (v, d[0], e[0]) for k, (v, d, e) in cells.items()}
+
+
+def _diverged_at(spec, points, rows, cell):
+    """The simulated time the one point of a cell diverged at (None if not one point)."""
+    found = [parse_row(rows[p.index])["sim_duration"] for p in points
+             if p.index in rows and rows[p.index]["status"] == "diverged"
+             and tuple(value_text(p.values[k]) for k in spec.grid) == cell]
+    return found[0] if len(found) == 1 and not spec.uniform else None
 
 
 def _median(values):
@@ -136,7 +145,9 @@ def _heatmap(spec, points, rows, path):
             if diverged:
                 ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="xx",
                                            edgecolor="red", linewidth=0))
-                notes.append("diverged" if not values else f"{diverged} diverged")
+                at = _diverged_at(spec, points, rows, (r, c))
+                notes.append(f"diverged\nat {at:.3g} s" if at is not None and not values
+                             else "diverged" if not values else f"{diverged} diverged")
             if errors:
                 notes.append(f"{errors} error")
             box = None if values else {"facecolor": "white", "edgecolor": "red", "pad": 2}

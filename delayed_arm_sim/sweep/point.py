@@ -36,6 +36,12 @@ def run_point(tree: dict, duration: float, bag: str | None = None) -> dict:
     return result
 
 
+def run_batch(jobs) -> list:
+    """Several points in one Dask task, ``[(index, tree, duration, bag), ...]``
+    in, ``[(index, result), ...]`` out: fewer round trips for short points."""
+    return [(index, run_point(tree, duration, bag)) for index, tree, duration, bag in jobs]
+
+
 def _evaluate(tree: dict, duration: float) -> dict:
     # replaced by headless.evaluate: once the compiled loop lands, this body is
     #     from delayed_arm_sim.experiment.headless import evaluate

@@ -49,6 +49,7 @@ class SweepOptions:
     resume: bool = False
     force: bool = False
     progress: bool | None = None       # None: when stderr is a terminal
+    batch: int = 1                     # points per Dask task
 
 
 class SweepError(RuntimeError):
@@ -205,7 +206,7 @@ def _run(spec, out, todo, rows, keys, options, progress) -> None:
                 bar.point(row["status"])
 
             with open_client(options.workers, options.scheduler) as client:
-                run_points(client, jobs, on_result, bar)
+                run_points(client, jobs, on_result, bar, options.batch)
     finally:
         bar.close()
 
@@ -227,10 +228,14 @@ def add_arguments(parser) -> None:
     again.add_argument("--resume", action="store_true",
                        help="run only the points missing from DIR/results.csv")
     again.add_argument("--force", action="store_true", help="replace a sweep already in DIR")
+    parser.add_argument("--batch", type=positive_int, default=1, metavar="N",
+                        help="points per Dask task (default 1); more amortizes Dask's "
+                             "per-task cost over very short points")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def main_from_args(args) -> int:
     return sweep(SweepOptions(spec=args.spec, out=args.out, workers=args.workers,
                               scheduler=args.scheduler, resume=args.resume, force=args.force,
-                              progress=False if args.no_progress else None))
+                              progress=False if args.no_progress else None,
+                              batch=args.batch))
