@@ -57,8 +57,13 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
                 _check_workers(client, scheduler)
                 yield client
             return
+        # no dashboard; the scheduler's own HTTP routes (health, metrics) on a
+        # free loopback port rather than its default 8787, which parallel
+        # sweeps would fight over
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
                                processes=True, host="127.0.0.1", dashboard_address=None,
+                               scheduler_kwargs={"dashboard": False,
+                                                 "dashboard_address": "127.0.0.1:0"},
                                silence_logs=logging.ERROR)
         with cluster, Client(cluster) as client:
             yield client
@@ -128,11 +133,13 @@ def run_points(client, jobs, on_result, progress=None, batch: int = 1):
 
 
 def _running(client, left, batch) -> int:
-    """Points on the workers now (tasks processing × points per task)."""
+    """Points running now: tasks the scheduler has handed to workers (some may
+    wait there for a thread), at most one per worker thread, × points per task."""
     try:
-        tasks = sum(len(keys) for keys in client.processing().values())
+        threads = worker_threads(client)
+        tasks = min(threads, sum(len(keys) for keys in client.processing().values()))
     except Exception:                 # a progress figure is not worth failing the sweep
-        tasks = worker_threads(client)
+        return 0
     return min(left, tasks * batch)
 def stderr_is_terminal() -> bool:
     return sys.stderr.isatty()

@@ -112,7 +112,7 @@ class _Bar:
     """Points done (the bar), running and failed (its postfix); silent when off."""
 
     def __init__(self, enabled: bool, total: int, done: int):
-        self.failed = 0
+        self.failed = self.diverged = 0
         self._bar = None
         if enabled:
             from tqdm import tqdm
@@ -120,12 +120,14 @@ class _Bar:
 
     def point(self, status: str):
         self.failed += status != "ok"
+        self.diverged += status == "diverged"
         if self._bar is not None:
             self._bar.update(1)
 
     def __call__(self, running: int):
         if self._bar is not None:
-            self._bar.set_postfix_str(f"running {running}, failed {self.failed}")
+            self._bar.set_postfix_str(f"running {running}, failed {self.failed} "
+                                      f"({self.diverged} diverged)")
 
     def close(self):
         if self._bar is not None:
@@ -196,7 +198,7 @@ def _run(spec, out, todo, rows, keys, options, progress) -> None:
     bags = (out / BAGS_DIR).resolve() if spec.bags else None
     jobs = [(p.index, p.tree, spec.duration,
              str(bags / f"point-{p.index:05d}") if bags else None) for p in todo]
-    bar = _Bar(progress, len(rows) + len(todo), len(rows))
+    bar = None
     try:
         with ResultsWriter(out / RESULTS_FILE, keys) as writer:
             def on_result(index, result):
@@ -206,9 +208,11 @@ def _run(spec, out, todo, rows, keys, options, progress) -> None:
                 bar.point(row["status"])
 
             with open_client(options.workers, options.scheduler) as client:
+                bar = _Bar(progress, len(rows) + len(todo), len(rows))
                 run_points(client, jobs, on_result, bar, options.batch)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
 
 
 # ---------------------------------------------------------------- command line
