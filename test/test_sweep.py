@@ -287,3 +287,24 @@ def test_sweep_bench_figures_are_measured_and_consistent():
             fig["overhead_per_point_s"] / (fig["point_s"] * 10 / 0.05))
     assert result["speedup"] == pytest.approx(result["by_workers"]["2"]["throughput"]
                                               / result["by_workers"]["1"]["throughput"])
+
+
+def test_bags_true_records_each_point_and_force_replaces_the_sweep(tmp_path):
+    from experiment_helpers import read_with_rosbags
+    spec = write_spec(tmp_path / "bags.yaml", {
+        "duration": 0.02, "bags": True, "grid": {"controller.beta": [5.0, 10.0]}})
+    out = tmp_path / "out"
+    for attempt in ("first", "forced"):
+        extra = ["--force"] if attempt == "forced" else []
+        done = run_cli("sweep", spec, "--out", out, "--workers", 1, *extra, timeout=300)
+        assert done.returncode == 0, done.stderr
+    rows = read_table(out)
+    bags = sorted(p.name for p in (out / "bags").iterdir())
+    assert bags == ["point-00000", "point-00001"]
+    for row, bag in zip(rows, bags):
+        topics = read_with_rosbags(out / "bags" / bag)               # the independent reader
+        commands = topics["/effort_command"][1]
+        assert int(row["steps"]) == len(commands) == 100             # 0.02 s / 0.2 ms
+        params = yaml.safe_load((out / "bags" / bag / "params.yaml").read_text())
+        assert params["controller"]["ros__parameters"]["beta"] == json.loads(
+            row["controller.beta"])

@@ -215,3 +215,47 @@ def test_results_rows_round_trip_and_a_cut_last_line_is_dropped(tmp_path):
     assert read_rows(path, keys) == rows
     path.write_text(path.read_text() + "2,\"[0.5, 0.2]\",paper,o")      # killed mid-row
     assert read_rows(path, keys) == rows
+
+
+# ---------------------------------------------------------------- figures, one point
+
+
+def test_the_figure_follows_the_shape_of_the_sweep(tmp_path):
+    from matplotlib.image import imread
+
+    from delayed_arm_sim.sweep.figures import write_figures
+    shapes = {
+        "line": {"grid": {"controller.beta": [5.0, 10.0]}},
+        "heatmap": {"grid": {"controller.beta": [5.0, 10.0], "controller.rho": [0.01, 0.02]}},
+        "histogram": {"random": {"count": 3, "seed": 1,
+                                 "uniform": {"controller.rho": [0.01, 0.03]}}},
+        "none": {"grid": {"controller.beta": [5.0], "controller.rho": [0.01],
+                          "controller.nn.width": [2.0]}},
+    }
+    for name, doc in shapes.items():
+        spec = load_spec(write_spec(tmp_path, doc, f"{name}.yaml"))
+        points = spec.points()
+        rows = {p.index: row_for(p, spec.keys, {"status": "ok", "rms_tracking_error": 1e-3 * (i + 1),
+                                                "max_tracking_error": 2e-3 * (i + 1)})
+                for i, p in enumerate(points)}
+        rows[0] = row_for(points[0], spec.keys, {"status": "diverged", "error": "plant diverged",
+                                                 "sim_duration": 0.009})
+        out = tmp_path / name
+        out.mkdir()
+        written = write_figures(spec, points, rows, out)
+        if name == "none":
+            assert written == []
+            continue
+        assert [p.name for p in written] == [f"sweep_{name}.png"]
+        assert imread(written[0]).ndim == 3
+
+
+def test_run_point_turns_any_failure_into_one_line():
+    from delayed_arm_sim.core.params import parameter_tree
+    from delayed_arm_sim.sweep.point import run_point
+    tree = parameter_tree()
+    del tree["controller"]
+    result = run_point(tree, 0.01)
+    assert result["status"] == "error"
+    assert result["error"] and "\n" not in result["error"]
+    assert result["task_seconds"] >= 0
