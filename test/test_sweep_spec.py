@@ -259,3 +259,24 @@ def test_run_point_turns_any_failure_into_one_line():
     assert result["status"] == "error"
     assert result["error"] and "\n" not in result["error"]
     assert result["task_seconds"] >= 0
+
+
+def _has_evaluate() -> bool:
+    from delayed_arm_sim.experiment import headless
+    return hasattr(headless, "evaluate")
+
+
+@pytest.mark.xfail(not _has_evaluate(), strict=True,
+                   reason="until headless.evaluate lands, a point runs the bag-writing "
+                          "loop, whose QoS profiles import rclpy")
+def test_a_point_runs_without_ros():
+    """What a Dask worker imports to run a point: no rclpy."""
+    import subprocess
+    import sys
+    code = ("import sys\n"
+            "from delayed_arm_sim.core.params import parameter_tree\n"
+            "from delayed_arm_sim.sweep.point import run_point\n"
+            "result = run_point(parameter_tree(), 0.01)\n"
+            "assert result['status'] == 'ok', result\n"
+            "assert 'rclpy' not in sys.modules, 'rclpy imported'\n")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)

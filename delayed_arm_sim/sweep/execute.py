@@ -2,8 +2,9 @@
 
 ``open_client(workers=N)`` starts a ``distributed.LocalCluster`` on the
 loopback interface: N worker processes (default one per core), each with one
-thread, since a point is one single-threaded loop; no dashboard, Dask's
-logging at ERROR.  ``open_client(scheduler="tcp://HOST:8786")`` connects to a
+thread, since a point is one single-threaded loop; no dashboard, Dask's own
+logging silenced (a point's failure is in its row; the connection noise of a
+cluster torn down mid-task is not worth a screen of tracebacks).  ``open_client(scheduler="tcp://HOST:8786")`` connects to a
 running scheduler instead; its workers need this package installed (they
 need no ROS).  ``run_points`` submits the points and hands each result back
 as it completes.
@@ -35,7 +36,7 @@ def default_workers() -> int:
 
 def _quiet():
     for name in ("distributed", "tornado", "bokeh"):
-        logging.getLogger(name).setLevel(logging.ERROR)
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 @contextlib.contextmanager
@@ -46,7 +47,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
     from distributed import Client, LocalCluster
 
     with dask.config.set({"distributed.admin.system-monitor.gil.enabled": False,
-                          "logging.distributed": "error"}):
+                          "logging.distributed": "critical"}):
         if scheduler:
             try:
                 client = Client(scheduler, timeout=CONNECT_TIMEOUT)
@@ -64,7 +65,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
                                processes=True, host="127.0.0.1", dashboard_address=None,
                                scheduler_kwargs={"dashboard": False,
                                                  "dashboard_address": "127.0.0.1:0"},
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.CRITICAL)
         with cluster, Client(cluster) as client:
             yield client
 
@@ -88,10 +89,20 @@ def worker_threads(client) -> int:
     return sum(client.nthreads().values())
 
 
-def run_points(client, jobs, on_result, progress=None, batch: int = 1):
+#: Seconds between looks at finished tasks (and at the stop flag).
+POLL_S = 0.01
+
+
+class Interrupted(Exception):
+    """The stop flag was set (Ctrl-C, SIGTERM): the sweep stops, rows so far kept."""
+
+
+def run_points(client, jobs, on_result, progress=None, batch: int = 1, stop=None):
     """Run ``jobs`` (``(index, tree, duration, bag)``) on the cluster, ``batch``
     points per Dask task; call ``on_result(index, result)`` in this process as
-    each task completes, in the order they complete.
+    each task completes, in the order they complete.  A true ``stop`` (a flag
+    like ``experiment.run.StopRequest``) raises ``Interrupted`` between results:
+    signals set a flag rather than raise inside Dask's own calls.
 
     A point whose task fails (its worker died, say) gets ``status: error``
     with the reason; the others go on.  Losing the scheduler ends the sweep
@@ -109,7 +120,13 @@ def run_points(client, jobs, on_result, progress=None, batch: int = 1):
     left = len(jobs)
     pending = as_completed(list(futures))
     while not pending.is_empty():
-        for future in pending.next_batch(block=True):
+        if stop:
+            raise Interrupted
+        done = pending.next_batch(block=False)
+        if not done:
+            time.sleep(POLL_S)
+            continue
+        for future in done:
             indices = futures.pop(future)
             if future.status == "finished":
                 results = future.result()

@@ -11,9 +11,7 @@ only when its spec.yaml is this spec).
 from __future__ import annotations
 
 import shutil
-import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -134,14 +132,11 @@ class _Bar:
             self._bar.close()
 
 
-def _terminate_as_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def sweep(options: SweepOptions) -> int:
     """Carry out a sweep; the exit status (0: every point has its row and none
     is ``error``; diverged points are results, not failures)."""
-    from delayed_arm_sim.sweep.execute import ClusterError
+    from delayed_arm_sim.experiment.run import StopRequest
+    from delayed_arm_sim.sweep.execute import ClusterError, Interrupted
     try:
         spec = load_spec(options.spec)
         out = Path(options.out) if options.out else default_out(options.spec)
@@ -161,22 +156,19 @@ def sweep(options: SweepOptions) -> int:
               f"{out / RESULTS_FILE}, {len(todo)} to run", file=sys.stderr)
     progress = sys.stderr.isatty() if options.progress is None else options.progress
     started = time.monotonic()
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
-        if todo:
-            _run(spec, out, todo, rows, keys, options, progress)
+        # Ctrl-C and SIGTERM set a flag, polled between results; the cluster is
+        # then torn down in order (raising inside Dask's calls would not be)
+        with StopRequest() as stop:
+            if todo:
+                _run(spec, out, todo, rows, keys, options, progress, stop)
     except ClusterError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except (Interrupted, KeyboardInterrupt):
         print(f"{PROG}: interrupted; {len(rows)} of {len(points)} points are in "
               f"{out / RESULTS_FILE} (--resume runs the rest)", file=sys.stderr)
         return 130
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
     write_sorted(out / RESULTS_FILE, keys, rows)
     from delayed_arm_sim.sweep.figures import write_figures
     figures = write_figures(spec, points, rows, out)
@@ -192,7 +184,7 @@ def sweep(options: SweepOptions) -> int:
     return 0
 
 
-def _run(spec, out, todo, rows, keys, options, progress) -> None:
+def _run(spec, out, todo, rows, keys, options, progress, stop) -> None:
     from delayed_arm_sim.sweep.execute import open_client, run_points
     by_index = {p.index: p for p in todo}
     bags = (out / BAGS_DIR).resolve() if spec.bags else None
@@ -209,7 +201,7 @@ def _run(spec, out, todo, rows, keys, options, progress) -> None:
 
             with open_client(options.workers, options.scheduler) as client:
                 bar = _Bar(progress, len(rows) + len(todo), len(rows))
-                run_points(client, jobs, on_result, bar, options.batch)
+                run_points(client, jobs, on_result, bar, options.batch, stop)
     finally:
         if bar is not None:
             bar.close()
