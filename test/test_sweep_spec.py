@@ -280,3 +280,16 @@ def test_a_point_runs_without_ros():
             "assert result['status'] == 'ok', result\n"
             "assert 'rclpy' not in sys.modules, 'rclpy imported'\n")
     subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)
+
+
+def test_the_spec_as_run_is_the_same_sweep(tmp_path):
+    """DIR/spec.yaml with DIR/base.yaml reloads to the same points (what --resume compares)."""
+    from delayed_arm_sim.experiment.layout import parameter_file_text
+    from delayed_arm_sim.sweep.runner import spec_as_run_text
+    spec = load_spec(REPO / "config" / "sweeps" / "disturbance_monte_carlo.yaml")
+    (tmp_path / "base.yaml").write_text(parameter_file_text(spec.base_tree))
+    (tmp_path / "spec.yaml").write_text(spec_as_run_text(spec))
+    again = load_spec(tmp_path / "spec.yaml")
+    assert again.as_run() == spec.as_run() and again.base_tree == spec.base_tree
+    assert [p.values for p in again.points()] == [p.values for p in spec.points()]
+    assert [p.tree for p in again.points()] == [p.tree for p in spec.points()]
