@@ -46,8 +46,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
     import dask
     from distributed import Client, LocalCluster
 
-    with dask.config.set({"distributed.admin.system-monitor.gil.enabled": False,
-                          "logging.distributed": "critical"}):
+    with dask.config.set({"logging.distributed": "critical"}):
         if scheduler:
             try:
                 client = Client(scheduler, timeout=CONNECT_TIMEOUT)
