@@ -55,6 +55,7 @@ setup(
         f'{package_name}.bag',
         f'{package_name}.experiment',
         f'{package_name}.viewer',
+        f'{package_name}.sweep',
         'reference_gen',
         'adaptive_nn_controller',
     ],
@@ -65,12 +66,16 @@ setup(
         *LAUNCHERS,
         (f'share/{package_name}/urdf', ['urdf/two_link_arm.urdf']),
         (f'share/{package_name}/foxglove', ['docs/foxglove/layout.json']),
+        (f'share/{package_name}/config/sweeps', sorted(glob('config/sweeps/*.yaml'))),
     ],
     python_requires='>=3.10',
     # The ROS 2 Python packages (rclpy, the message packages) are not listed:
     # a ROS install provides them, and naming them here would let pip shadow
     # it.  The standalone route installs them from requirements-ros.txt.
-    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm', 'foxglove-sdk>=0.30,<0.31'],
+    # dask + distributed run sweeps (`delayed-arm sweep`); neither pulls in ROS,
+    # so a Dask worker needs only this package.
+    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm',
+                      'dask>=2024.1', 'distributed>=2024.1', 'foxglove-sdk>=0.30,<0.31'],
     extras_require={
         'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions',
                  'ruff', 'mypy', 'types-PyYAML', 'websockets', 'protobuf'],
