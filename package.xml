@@ -22,6 +22,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <!-- The MCAP Python library (PyPI "mcap").  rosdistro has no key for it
        (checked rosdep/python.yaml); this is the conventional pip key name,
        to be defined in a local rosdep source or proposed to rosdistro. -->

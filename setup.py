@@ -44,6 +44,7 @@ NODES = {
     'player': 'delayed_arm_sim.nodes.player_node:main',
     'reference': 'reference_gen.reference_node:main',
     'controller': 'adaptive_nn_controller.controller_node:main',
+    'delay': 'delayed_arm_sim.nodes.delay_node:main',
 }
 #: The umbrella command, on PATH after `pip install`.
 CLI = {'delayed-arm': 'delayed_arm_sim.cli:main'}
@@ -136,7 +137,7 @@ setup(
     # The ROS 2 Python packages (rclpy, the message packages) are not listed:
     # a ROS install provides them, and naming them here would let pip shadow
     # it.  The standalone route installs them from requirements-ros.txt.
-    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm'],
+    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm', 'numba'],
     extras_require={
         'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions'],
     },

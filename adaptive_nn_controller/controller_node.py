@@ -20,7 +20,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, AdaptiveNNController
+from adaptive_nn_controller.baselines import make_law
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
@@ -47,7 +48,8 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
         self.config = c = declare_and_check(self, self.NODE_NAME)
-        self.law = AdaptiveNNController(c)
+        self.law = make_law(c)              # controller.law (issue 11)
+        self._baseline = c.law != "adaptive_nn"
         qos = loop_qos()
         self._effort_pub = self.create_publisher(JointState, EFFORT_COMMAND, qos)
         self._diag_pub = self.create_publisher(JointState, DIAGNOSTICS, qos)
@@ -55,7 +57,7 @@ class ControllerNode(Node):
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos, raw=True)
         self._gate = SubscriberGate([(self._effort_pub, 1 + c.expected_recorders),
                                      (self._diag_pub, c.expected_recorders)])
-        self.reference = {}                 # t_ns -> (y_r, ẏ_r)
+        self.reference = {}                 # t_ns -> (y_r, ẏ_r, ÿ_r)
         self.pending = deque()              # samples waiting for their reference / the gate
         self.dropped = Counter()
         self.last_stamp = None
@@ -88,10 +90,11 @@ class ControllerNode(Node):
                                    f"{list(joint_names)}", throttle_duration_sec=1.0)
             return
         i, j = order
-        for offset, y, yd in points:
+        for offset, y, yd, ydd in points:
             if len(y) != 2 or len(yd) != 2:
                 continue
-            self.reference[t0 + offset] = ((y[i], y[j]), (yd[i], yd[j]))
+            ydd = (ydd[i], ydd[j]) if len(ydd) == 2 else (0.0, 0.0)
+            self.reference[t0 + offset] = ((y[i], y[j]), (yd[i], yd[j]), ydd)
         if len(self.reference) > _MAX_REFERENCE_SAMPLES:
             for t in sorted(self.reference)[:len(self.reference) - _MAX_REFERENCE_SAMPLES]:
                 del self.reference[t]
@@ -150,9 +153,13 @@ class ControllerNode(Node):
             self.get_logger().warn(f"no /reference sample for t = {stamp / NS_PER_S:.4f} s yet")
 
     def _control(self, stamp: int, q, qdot, ref):
-        y_r, y_r_dot = ref
+        y_r, y_r_dot, y_r_ddot = ref
         report = self.steps % self._diag_every == 0
-        u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report)
+        if self._baseline:
+            u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report,
+                                           y_r_ddot)
+        else:
+            u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report)
         self.last_stamp = stamp
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
         if report:

@@ -83,3 +83,52 @@ controller:
       enabled: true                 # project: false drops the Ŵ^T S(Z) term (an ablation)
     singularity_tolerance: 0.0      # ε_Y of the switch Y(z̃_2), eq. (26); paper: exact zero
     diagnostics_every: 5            # project: /controller/diagnostics on every 5th sample (1 kHz)
+    # project (issue 11): the law, and the baselines' gains and nominal model
+    law: adaptive_nn                # adaptive_nn (the paper's) | pd_gravity | computed_torque
+    pd_gravity:                     # u = -K_p z_1 - K_d ż_1 + Ĝ(q); the poles of the paper's law
+      kp: [1890.5, 1415.5]          #   linearised at q = 0 without the NN: K_i k_1, N m/rad,
+      kd: [99.5, 74.5]              #   K_i = k_3 + 1/(2 η_i) + 1/(4 ϱ), N m s/rad
+    computed_torque:                # u = M̂(q)(ÿ_r - K_d ż_1 - K_p z_1) + Ĉ q̇ + Ĝ(q), same poles:
+      kp: [6353.0, 37546.0]         #   K_i k_1 / M_ii(0), 1/s^2
+      kd: [334.4, 1976.1]           #   K_i / M_ii(0), 1/s
+    nominal:                        # M̂, Ĉ, Ĝ of the baselines; a key left out of a file takes plant's value
+      link_mass: [1.0, 0.7]
+      link_length: [0.36, 0.32]
+      link_com: [0.18, 0.16]
+      link_inertia: [0.05612, 0.01978]
+      gravity: 9.81
+
+# project (issue 11): transport delays on the loop's topics, relay node `delay`;
+# model none: no relay.  A message stamped t_j reaches the receiver at t_j + d(t_j).
+feedback_delay:                     # /joint_states -> /feedback_delay/joint_states -> controller
+  ros__parameters:
+    model: none                     # none | constant | sinusoid | jitter
+    delay: 0.0                      # constant: d, s
+    amplitude: 0.0                  # sinusoid: clamp(offset + amplitude sin(frequency t + phase), 0, max), s
+    frequency: 0.0                  #   rad/s
+    phase: 0.0                      #   rad
+    offset: 0.0                     #   s
+    max: 0.1                        #   s
+    jitter:                         # jitter: uniform on [min, max), s, drawn from (seed, message index)
+      min: 0.0
+      max: 0.0
+      seed: 0
+    loss:                           # a lost message is never delivered; drawn from (seed, message index)
+      probability: 0.0
+      seed: 0
+command_delay:                      # /effort_command -> /command_delay/effort_command -> plant
+  ros__parameters:
+    model: none
+    delay: 0.0
+    amplitude: 0.0
+    frequency: 0.0
+    phase: 0.0
+    offset: 0.0
+    max: 0.1
+    jitter:
+      min: 0.0
+      max: 0.0
+      seed: 0
+    loss:
+      probability: 0.0
+      seed: 0

@@ -92,7 +92,7 @@ def test_joint_trajectory_both_ways():
     assert deserialize_message(ours, JointTrajectory) == m
     t, names, points = cdr.read_joint_trajectory(serialize_message(m))
     assert (t, names) == (10**9, NAMES)
-    assert points == [(o, y, yd) for (y, yd, _), o in zip(samples, offsets)]
+    assert points == [(o, y, yd, ydd) for (y, yd, ydd), o in zip(samples, offsets)]
 
 
 def test_big_endian_buffer_is_read():

@@ -27,6 +27,19 @@ HALF_PI = math.pi / 2
 NODE_NAMES = ("plant", "reference", "controller")
 SHARED = "/**"
 
+#: The delay model of a relay (``core.transport_delay``); ``model: none`` relays nothing.
+_TRANSPORT_DELAY = {
+    "model": "none",                   # none | constant | sinusoid | jitter
+    "delay": 0.0,                      # constant: d, s
+    "amplitude": 0.0,                  # sinusoid: offset + amplitude sin(frequency t + phase),
+    "frequency": 0.0,                  #   clamped to [0, max], s
+    "phase": 0.0,
+    "offset": 0.0,
+    "max": 0.1,
+    "jitter": {"min": 0.0, "max": 0.0, "seed": 0},   # jitter: uniform on [min, max), s
+    "loss": {"probability": 0.0, "seed": 0},         # a lost message is never delivered
+}
+
 #: Every parameter, with the paper's value (MODEL.md) or the project's default.
 DEFAULTS: dict[str, dict] = {
     SHARED: {
@@ -86,7 +99,29 @@ DEFAULTS: dict[str, dict] = {
                "width": 2.0, "enabled": True},
         "singularity_tolerance": 0.0,  # ε_Y of eq. (26)
         "diagnostics_every": 5,        # publish /controller/diagnostics every N-th sample
+        # issue 11: the law, and the gains and nominal model of the baselines
+        "law": "adaptive_nn",          # adaptive_nn | pd_gravity | computed_torque
+        # gains of the baselines: the closed-loop poles of the paper's law linearised
+        # at q = 0 without the NN, K_i (s + k1) with K_i = k3 + 1/(2η_i) + 1/(4ϱ)
+        "pd_gravity": {                # u = −K_p z1 − K_d ż1 + Ĝ(q)
+            "kp": [1890.5, 1415.5],    # K_i k1, N m/rad
+            "kd": [99.5, 74.5],        # K_i, N m s/rad
+        },
+        "computed_torque": {           # u = M̂(q)(ÿ_r − K_d ż1 − K_p z1) + Ĉ q̇ + Ĝ(q)
+            "kp": [6353.0, 37546.0],   # K_i k1 / M_ii(0), 1/s^2
+            "kd": [334.4, 1976.1],     # K_i / M_ii(0), 1/s
+        },
+        "nominal": {                   # M̂, Ĉ, Ĝ of the baselines; unset: the plant's values
+            "link_mass": [1.0, 0.7],
+            "link_length": [0.36, 0.32],
+            "link_com": [0.18, 0.16],
+            "link_inertia": [0.05612, 0.01978],
+            "gravity": 9.81,
+        },
     },
+    # issue 11: transport delays on the loop's topics (relay node ``delay``)
+    "feedback_delay": copy.deepcopy(_TRANSPORT_DELAY),   # /joint_states -> the controller
+    "command_delay": copy.deepcopy(_TRANSPORT_DELAY),    # /effort_command -> the plant
 }
 
 
@@ -177,7 +212,19 @@ def parameter_tree(overrides: dict | None = None) -> dict:
             # a shared key in a node's own section overrides /** for that node
             tree[name].update({k: v for k, v in params.items() if k in tree[SHARED]})
             _merge(tree[name], own, f"{name}.")
+    _nominal_from_plant(tree, overrides or {})
     return tree
+
+
+def _nominal_from_plant(tree: dict, overrides: dict) -> None:
+    """controller.nominal.* that the file does not set take the plant's values."""
+    body = overrides.get("controller") or overrides.get("/controller") or {}
+    params = body.get("ros__parameters") if isinstance(body, dict) else None
+    given = params.get("nominal", {}) if isinstance(params, dict) else {}
+    given = given if isinstance(given, dict) else {}
+    for key in tree["controller"]["nominal"]:
+        if key not in given:
+            tree["controller"]["nominal"][key] = copy.deepcopy(tree["plant"][key])
 
 
 def load_parameter_file(path) -> dict:
@@ -409,6 +456,30 @@ class ControllerConfig:
     singularity_tolerance: float
     diagnostics_every: int
     expected_recorders: int
+    law: str = "adaptive_nn"                       # issue 11: LAWS
+    pd_kp: tuple[float, float] = (1890.5, 1415.5)
+    pd_kd: tuple[float, float] = (99.5, 74.5)
+    ct_kp: tuple[float, float] = (6353.0, 37546.0)
+    ct_kd: tuple[float, float] = (334.4, 1976.1)
+    nominal: tuple = (1.0, 0.7, 0.36, 0.32, 0.18, 0.16, 0.05612, 0.01978, 9.81)
+    # M̂, Ĉ, Ĝ: m_a, m_b, L_a, L_b, L_ca, L_cb, I_a, I_b, g (dynamics.ArmParameters order)
+
+
+#: controller.law
+LAWS = ("adaptive_nn", "pd_gravity", "computed_torque")
+
+
+def _nominal(section) -> tuple:
+    """controller.nominal.* in ArmParameters' order."""
+    if not isinstance(section, dict):
+        raise ParameterError("nominal: must be a mapping of link_mass, link_length, "
+                             "link_com, link_inertia, gravity")
+    values = []
+    for key in ("link_mass", "link_length", "link_com", "link_inertia"):
+        values.append(_pair(f"nominal.{key}", section[key], positive=True))
+    m, length, com, inertia = values
+    return (m[0], m[1], length[0], length[1], com[0], com[1], inertia[0], inertia[1],
+            _number("nominal.gravity", section["gravity"]))
 
 
 def controller_config(params: dict) -> ControllerConfig:
@@ -445,11 +516,129 @@ def controller_config(params: dict) -> ControllerConfig:
                                       nonnegative=True),
         diagnostics_every=_integer("diagnostics_every", p["diagnostics_every"]),
         expected_recorders=_integer("expected_recorders", p["expected_recorders"], minimum=0),
+        law=_choice("law", p["law"], LAWS),
+        pd_kp=_pair("pd_gravity.kp", _section(p, "pd_gravity", ("kp", "kd"))["kp"],
+                    positive=True),
+        pd_kd=_pair("pd_gravity.kd", p["pd_gravity"]["kd"], positive=True),
+        ct_kp=_pair("computed_torque.kp", _section(p, "computed_torque", ("kp", "kd"))["kp"],
+                    positive=True),
+        ct_kd=_pair("computed_torque.kd", p["computed_torque"]["kd"], positive=True),
+        nominal=_nominal(p["nominal"]),
     )
 
 
+def _section(p, name, keys) -> dict:
+    if not isinstance(p[name], dict):
+        raise ParameterError(f"{name}: must be a mapping of {', '.join(keys)}")
+    return p[name]
+
+
+def _choice(name, value, allowed) -> str:
+    if value not in allowed:
+        raise ParameterError(f"{name}: must be one of {', '.join(allowed)}, got {value!r}")
+    return value
+
+
+#: The relay sections (issue 11), in the order the loop passes them.
+DELAY_NODES = ("feedback_delay", "command_delay")
+DELAY_MODELS = ("none", "constant", "sinusoid", "jitter")
+MAX_SEED = 2 ** 63 - 1
+
+
+@dataclass(frozen=True)
+class TransportDelayConfig:
+    """A relay's delay model (``core.transport_delay``) and initial value
+    (``first``: the sample of t_0, for feedback; ``zero``: zero torque, for commands)."""
+
+    control_period_ns: int
+    model: str
+    delay: float
+    amplitude: float
+    frequency: float
+    phase: float
+    offset: float
+    max: float
+    jitter_min: float
+    jitter_max: float
+    jitter_seed: int
+    loss_probability: float
+    loss_seed: int
+    initial: str
+    expected_recorders: int
+
+    @property
+    def active(self) -> bool:
+        return self.model != "none"
+
+
+def _seed(name, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
+        raise ParameterError(f"{name}: must be an integer in [0, 2^63 - 1], got {value!r}")
+    return value
+
+
+#: What a relay holds before its first message arrives, by section.
+DELAY_INITIAL = {"feedback_delay": "first", "command_delay": "zero"}
+
+
+def transport_delay_config(params: dict, initial: str = "first") -> TransportDelayConfig:
+    """Check a relay's parameters (feedback_delay, command_delay)."""
+    p = params
+    for group, keys in (("jitter", ("min", "max", "seed")), ("loss", ("probability", "seed"))):
+        if not isinstance(p[group], dict):
+            raise ParameterError(f"{group}: must be a mapping of {', '.join(keys)}")
+    j, loss = p["jitter"], p["loss"]
+    lo = _number("jitter.min", j["min"], nonnegative=True)
+    hi = _number("jitter.max", j["max"], nonnegative=True)
+    if hi < lo:
+        raise ParameterError(f"jitter.max: must be at least jitter.min ({lo}), got {hi}")
+    probability = _number("loss.probability", loss["probability"], nonnegative=True)
+    if probability > 1:
+        raise ParameterError(f"loss.probability: must be in [0, 1], got {probability}")
+    period_ns = _period_ns("control_period", p["control_period"])
+    config = TransportDelayConfig(
+        control_period_ns=period_ns,
+        model=_choice("model", p["model"], DELAY_MODELS),
+        delay=_number("delay", p["delay"], nonnegative=True),
+        amplitude=_number("amplitude", p["amplitude"]),
+        frequency=_number("frequency", p["frequency"]),
+        phase=_number("phase", p["phase"]),
+        offset=_number("offset", p["offset"]),
+        max=_number("max", p["max"], nonnegative=True),
+        jitter_min=lo,
+        jitter_max=hi,
+        jitter_seed=_seed("jitter.seed", j["seed"]),
+        loss_probability=probability,
+        loss_seed=_seed("loss.seed", loss["seed"]),
+        initial=initial,
+        expected_recorders=_integer("expected_recorders", p["expected_recorders"], minimum=0),
+    )
+    largest = {"constant": config.delay, "sinusoid": config.max,
+               "jitter": config.jitter_max}.get(config.model, 0.0)
+    if largest * 1e9 / period_ns > MAX_DELAY_SAMPLES:
+        raise ParameterError(f"delay: at most {MAX_DELAY_SAMPLES * period_ns / 1e9:g} s "
+                             f"at this control_period, got {largest}")
+    return config
+
+
 CONFIGS = {"plant": plant_config, "reference": reference_config,
-           "controller": controller_config}
+           "controller": controller_config,
+           "feedback_delay": lambda p: transport_delay_config(p, "first"),
+           "command_delay": lambda p: transport_delay_config(p, "zero")}
+
+
+def transport_delay_configs(tree: dict) -> dict:
+    """{name: TransportDelayConfig} of the relays a tree switches on (model ≠ none),
+    each error prefixed with its section's name."""
+    out = {}
+    for name in DELAY_NODES:
+        try:
+            config = CONFIGS[name](node_parameters(tree, name))
+        except ParameterError as exc:
+            raise ParameterError(f"{name}.{exc}") from None
+        if config.active:
+            out[name] = config
+    return out
 
 
 def experiment_configs(tree: dict):

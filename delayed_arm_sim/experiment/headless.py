@@ -10,17 +10,23 @@ from __future__ import annotations
 
 import time
 
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, AdaptiveNNController
+from adaptive_nn_controller.baselines import make_law
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
 from delayed_arm_sim.bag import RUN_METADATA, CONFIG_METADATA, BagWriteError, BagWriter
-from delayed_arm_sim.core.params import experiment_configs
+from delayed_arm_sim.core.params import experiment_configs, transport_delay_configs
+from delayed_arm_sim.core.transport_delay import TransportDelay
 from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, RunError
 from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
+    COMMAND_DELAYED,
+    DELAY_ROUTES,
+    DELAYED_TOPICS,
     DIAGNOSTICS,
     EFFORT_COMMAND,
+    FEEDBACK_DELAYED,
     JOINT_NAMES,
     JOINT_STATES,
     LOOP_TOPICS,
@@ -32,6 +38,7 @@ from reference_gen.reference import PreviewSchedule, ReferenceTrajectory
 
 def run_headless(tree, out, params_path, progress, stop) -> LoopOutcome:
     plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree)
+    relays = transport_delay_configs(tree)
     try:
         writer = BagWriter(out)
     except BagWriteError as exc:
@@ -39,11 +46,14 @@ def run_headless(tree, out, params_path, progress, stop) -> LoopOutcome:
     qos = loop_qos()
     for topic, type_name in LOOP_TOPICS.items():
         writer.add_topic(topic, type_name, qos=qos)
+    for name in relays:
+        delayed = DELAY_ROUTES[name][1]
+        writer.add_topic(delayed, DELAYED_TOPICS[delayed], qos=qos)
     writer.add_metadata(CONFIG_METADATA, {"path": "", "text": params_path.read_text()})
     bar = Progress(progress, plant_cfg.duration)
     started = time.monotonic()
     try:
-        error = _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop)
+        error = _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop, relays)
         code = 130 if error is INTERRUPTED else 1 if error else 0
     finally:
         wall = time.monotonic() - started
@@ -53,11 +63,21 @@ def run_headless(tree, out, params_path, progress, stop) -> LoopOutcome:
     return LoopOutcome(code, error)
 
 
-def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop) -> str | None:
-    """The lockstep order without messaging; the divergence message, if any."""
+def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop, relays=None) -> str | None:
+    """The lockstep order without messaging; the divergence message, if any.
+
+    With relays (issue 11) the controller sees the feedback relay's output
+    and the plant steps on the command relay's, as the node graph does."""
+    relays = relays or {}
     plant = PlantSimulator(plant_cfg)
     reference = ReferenceTrajectory(ref_cfg)
-    law = AdaptiveNNController(ctl_cfg)
+    law = make_law(ctl_cfg)
+    baseline = ctl_cfg.law != "adaptive_nn"
+    period = plant_cfg.control_period_ns
+    feedback = (TransportDelay(relays["feedback_delay"], period, 6)
+                if "feedback_delay" in relays else None)
+    command = (TransportDelay(relays["command_delay"], period, 2, initial=(0.0, 0.0))
+               if "command_delay" in relays else None)
     period_ns = plant_cfg.control_period_ns
     steps = plant_cfg.steps
     clock_every = plant_cfg.clock_every
@@ -89,13 +109,26 @@ def _loop(writer, plant_cfg, ref_cfg, ctl_cfg, bar, stop) -> str | None:
             if k % 5000 == 0:
                 bar.update(t_ns / NS_PER_S)
         q1, q2, v1, v2 = plant.state
-        write(JOINT_STATES, state_cdr.encode(t_ns, (q1, q2), (v1, v2), plant.effort), t_ns)
-        y_r, y_r_dot, _ = samples.pop(k)
+        effort = plant.effort
+        write(JOINT_STATES, state_cdr.encode(t_ns, (q1, q2), (v1, v2), effort), t_ns)
+        if feedback is not None:
+            q1, q2, v1, v2, e1, e2 = (float(x) for x in feedback.sample(
+                t_ns, (q1, q2, v1, v2, effort[0], effort[1])))
+            write(FEEDBACK_DELAYED, state_cdr.encode(t_ns, (q1, q2), (v1, v2), (e1, e2)), t_ns)
+        y_r, y_r_dot, y_r_ddot = samples.pop(k)
         report = k % diag_every == 0
-        u, diagnostics = law.step(t_ns / NS_PER_S, (q1, q2), (v1, v2), y_r, y_r_dot, report)
+        if baseline:
+            u, diagnostics = law.step(t_ns / NS_PER_S, (q1, q2), (v1, v2), y_r, y_r_dot,
+                                      report, y_r_ddot)
+        else:
+            u, diagnostics = law.step(t_ns / NS_PER_S, (q1, q2), (v1, v2), y_r, y_r_dot,
+                                      report)
         write(EFFORT_COMMAND, effort_cdr.encode(t_ns, effort=u), t_ns)
         if report:
             write(DIAGNOSTICS, diag_cdr.encode(t_ns, diagnostics), t_ns)
+        if command is not None:
+            u = tuple(float(x) for x in command.sample(t_ns, u))
+            write(COMMAND_DELAYED, effort_cdr.encode(t_ns, effort=u), t_ns)
         try:
             plant.step(*u)
         except DivergenceError as exc:

@@ -11,7 +11,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from adaptive_nn_controller.controller_node import ControllerNode
 from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.experiment.relays import active_relays, node_cli_args, recorded_topics
 from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, RunError
+from delayed_arm_sim.nodes.delay_node import DelayNode
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from delayed_arm_sim.nodes.recorder_node import Recorder
 from delayed_arm_sim.ros.executor import make_executor, spin_until
@@ -41,17 +43,20 @@ def run_in_process(tree, out, params_path, env, progress, stop) -> LoopOutcome:
                domain_id=int(env["ROS_DOMAIN_ID"]),
                signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
+    relays = active_relays(tree)
     bar = Progress(progress, tree["plant"]["duration"])
     try:
         try:
             recorder = Recorder(output=str(out), config_text=params_path.read_text(),
-                                context=context)
+                                topics=recorded_topics(relays), context=context)
         except ValueError as exc:
             raise RunError(str(exc)) from None
         nodes.append(recorder)
-        controller = ControllerNode(context=context)
+        controller = ControllerNode(context=context,
+                                    cli_args=node_cli_args(relays, "controller"))
         nodes += [controller, ReferenceNode(context=context)]
-        plant = PlantNode(context=context)
+        nodes += [DelayNode(name, context=context) for name in relays]
+        plant = PlantNode(context=context, cli_args=node_cli_args(relays, "plant"))
         nodes.append(plant)
         executor = make_executor(nodes, context=context)
         period_s = plant.config.control_period_ns / NS_PER_S

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import yaml
 
+from delayed_arm_sim.experiment.relays import active_relays, recorded_topics, remappings
 from delayed_arm_sim.experiment.run import (
     INTERRUPTED,
     LoopOutcome,
@@ -98,8 +99,10 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
     env = environment_for_children(env)
     steps = planned_steps(tree)
     ros_args = ["--ros-args", "--params-file", str(params_path)]
+    relays = active_relays(tree)
     executables = {name: find_executable(name, env)
-                   for name in ("recorder", "controller", "reference", "plant")}
+                   for name in ("recorder", "controller", "reference", "plant",
+                                *(["delay"] if relays else []))}
     children: dict[str, Child] = {}
     bar = Progress(progress, tree["plant"]["duration"])
     clock = _ClockWatch(env) if progress else None
@@ -110,15 +113,18 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
             recorder_params = Path(logs) / "recorder.yaml"
             recorder_params.write_text(yaml.safe_dump({"recorder": {"ros__parameters": {
                 "output": str(out), "config_file": str(params_path),
-                "stop_after_steps": steps}}}))
+                "topics": recorded_topics(relays), "stop_after_steps": steps}}}))
             recorder_args = ["--params-file", str(recorder_params)]
-            for name in ("recorder", "controller", "reference", "plant"):
-                argv = [executables[name], *ros_args,
-                        *(recorder_args if name == "recorder" else [])]
+            for name in ("recorder", "controller", "reference", *relays, "plant"):
+                if name in relays:      # a relay: the node ``delay`` under its name
+                    argv = [executables["delay"], *ros_args, "-r", f"__node:={name}"]
+                else:
+                    argv = [executables[name], *ros_args, *remappings(relays, name),
+                            *(recorder_args if name == "recorder" else [])]
                 children[name] = Child(name, argv, env, Path(logs))
             return _supervise(children, stop, bar, clock)
         finally:
-            for name in ("plant", "controller", "reference"):
+            for name in ("plant", "controller", "reference", *relays):
                 if name in children:
                     children[name].stop()
             if "recorder" in children:

@@ -32,6 +32,7 @@ from delayed_arm_sim.core.params import (
     experiment_configs,
     load_parameter_file,
     parameter_tree,
+    transport_delay_configs,
 )
 from delayed_arm_sim.experiment.layout import (
     PARAMS_FILE,
@@ -108,6 +109,7 @@ def experiment_tree(options: RunOptions) -> dict:
     tree["plant"]["lockstep"] = True
     tree[SHARED]["expected_recorders"] = 1
     plant = experiment_configs(tree)[0]          # every value checked before anything starts
+    transport_delay_configs(tree)                # and the relays' (issue 11)
     if options.duration * 1e9 < plant.control_period_ns:
         raise ParameterError(f"--duration: must be at least one control period "
                              f"({plant.control_period_ns / 1e9:g} s), got {options.duration}")

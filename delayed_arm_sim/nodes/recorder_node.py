@@ -29,7 +29,16 @@ from rclpy.parameter import Parameter
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriteError, BagWriter
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.core.timebase import NS_PER_S
-from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, LOOP_TOPICS, loop_qos
+from delayed_arm_sim.ros.interfaces import (
+    DELAYED_TOPICS,
+    EFFORT_COMMAND,
+    JOINT_STATES,
+    LOOP_TOPICS,
+    loop_qos,
+)
+
+#: What it can record: the loop topics and the relays' delayed copies (issue 11).
+_KNOWN = {**LOOP_TOPICS, **DELAYED_TOPICS}
 from delayed_arm_sim.ros.main import run_node
 
 #: Types whose CDR body starts with a builtin_interfaces/Time (own or header's).
@@ -104,14 +113,14 @@ class Recorder(Node):
                                  f"got {stop_after!r}")
         if not output:
             raise ParameterError("parameter 'output' (bag directory) is required")
-        unknown = [t for t in topics if t not in LOOP_TOPICS]
+        unknown = [t for t in topics if t not in _KNOWN]
         if unknown:
             raise ParameterError(f"parameter 'topics': {unknown[0]} is not a loop topic "
-                                 f"({', '.join(LOOP_TOPICS)})")
-        unstamped = [t for t in topics if LOOP_TOPICS[t] not in STAMPED_TYPES]
+                                 f"({', '.join(_KNOWN)})")
+        unstamped = [t for t in topics if _KNOWN[t] not in STAMPED_TYPES]
         if unstamped:            # a contract change: interfaces.py names a type without stamp
             raise ParameterError(f"parameter 'topics': {unstamped[0]} has type "
-                                 f"{LOOP_TOPICS[unstamped[0]]}, which carries no stamp")
+                                 f"{_KNOWN[unstamped[0]]}, which carries no stamp")
         if config_file and config_text:
             raise ParameterError("parameters 'config_file' and 'config_text' exclude each other")
         if config_file:
@@ -131,13 +140,13 @@ class Recorder(Node):
         self._failure: str | None = None
         qos = loop_qos()
         for topic in dict.fromkeys(topics):
-            self._writer.add_topic(topic, LOOP_TOPICS[topic], qos=qos)
+            self._writer.add_topic(topic, _KNOWN[topic], qos=qos)
         if config_text:
             self._writer.add_metadata(CONFIG_METADATA,
                                       {"path": config_file or "", "text": config_text})
         self._subscriptions_by_topic = {
             topic: self.create_subscription(
-                message_class(LOOP_TOPICS[topic]), topic,
+                message_class(_KNOWN[topic]), topic,
                 self._callback(topic), qos, raw=True)
             for topic in dict.fromkeys(topics)
         }

@@ -236,7 +236,8 @@ def read_joint_state(data: bytes):
 
 
 def read_joint_trajectory(data: bytes):
-    """(stamp_ns, joint_names, [(t_from_start_ns, positions, velocities)]) or None."""
+    """(stamp_ns, joint_names, [(t_from_start_ns, positions, velocities, accelerations)])
+    or None."""
     try:
         r = _Reader(data)
     except _NotPlainCDR:
@@ -248,9 +249,9 @@ def read_joint_trajectory(data: bytes):
     for _ in range(r.u32()):
         y = r.doubles()
         yd = r.doubles()
-        r.doubles()                        # accelerations
+        ydd = r.doubles()
         r.doubles()                        # effort
-        points.append((r.time_ns(), y, yd))
+        points.append((r.time_ns(), y, yd, ydd))
     return t, names, points
 
 

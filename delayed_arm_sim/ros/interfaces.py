@@ -29,6 +29,18 @@ LOOP_TOPICS = {
     DIAGNOSTICS: "sensor_msgs/msg/JointState",     # name: signal labels, position: values
 }
 
+#: The relays' outputs (issue 11, node ``delay``): relay name -> (input, output).
+FEEDBACK_DELAYED = "/feedback_delay/joint_states"
+COMMAND_DELAYED = "/command_delay/effort_command"
+DELAY_ROUTES = {
+    "feedback_delay": (JOINT_STATES, FEEDBACK_DELAYED),
+    "command_delay": (EFFORT_COMMAND, COMMAND_DELAYED),
+}
+DELAYED_TOPICS = {
+    FEEDBACK_DELAYED: "sensor_msgs/msg/JointState",
+    COMMAND_DELAYED: "sensor_msgs/msg/JointState",
+}
+
 #: Depth of every loop queue.  Lockstep keeps at most one sample in flight,
 #: but the recorder may lag the loop by many messages; 1000 is ~0.2 s of the
 #: 5 kHz loop, more than a recorder that keeps up ever needs.

@@ -47,7 +47,8 @@ def _joint_state_values(m):
 
 def _joint_trajectory_values(m):
     return (stamp_to_ns(m.header.stamp), tuple(m.joint_names),
-            [(stamp_to_ns(p.time_from_start), tuple(p.positions), tuple(p.velocities))
+            [(stamp_to_ns(p.time_from_start), tuple(p.positions), tuple(p.velocities),
+              tuple(p.accelerations))
              for p in m.points])
 
 
@@ -61,7 +62,7 @@ def joint_state(reader: cdr.JointStateReader, data: bytes):
 
 
 def joint_trajectory(data: bytes):
-    """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities)])."""
+    """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities, accelerations)])."""
     return _read(cdr.read_joint_trajectory, data, JointTrajectory, _joint_trajectory_values)
 
 

@@ -1,0 +1,123 @@
+"""Node ``delay``: relays a JointState topic with a transport delay in simulated time.
+
+Two instances make the loop's delays (issue 11): ``feedback_delay``
+(``/joint_states`` -> ``/feedback_delay/joint_states``, read by the controller)
+and ``command_delay`` (``/effort_command`` -> ``/command_delay/effort_command``,
+read by the plant); their parameters are the sections of those names, and the
+node's name picks its route: start it as ``ros2 run delayed_arm_sim delay
+--ros-args -r __node:=feedback_delay`` (or ``command_delay``).
+
+In lockstep the arrival of the input message stamped t_k is sample time t_k:
+the relay publishes, stamped t_k, the position, velocity and effort of the
+newest input message available at t_k (``core.transport_delay``), or the
+initial value before the first (feedback: the sample of t_0; commands: zero
+torque).  With a delay of zero that is the input message itself.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from delayed_arm_sim.core.params import ParameterError
+from delayed_arm_sim.core.transport_delay import TransportDelay
+from delayed_arm_sim.ros import wire
+from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
+from delayed_arm_sim.ros.gate import SubscriberGate
+from delayed_arm_sim.ros.interfaces import DELAY_ROUTES, JOINT_NAMES, loop_qos
+from delayed_arm_sim.ros.main import run_node
+from delayed_arm_sim.ros.parameters import declare_and_check
+
+_ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0)}
+_FIELDS = ("position", "velocity", "effort")
+
+
+class DelayNode(Node):
+    NODE_NAME = "delay"
+
+    def __init__(self, node_name: str = NODE_NAME, **kwargs):
+        super().__init__(node_name, **kwargs)
+        name = self.get_name()
+        if name not in DELAY_ROUTES:
+            raise ParameterError(f"node name {name!r}: must be one of {', '.join(DELAY_ROUTES)} "
+                                 f"(--ros-args -r __node:=feedback_delay)")
+        self.input, self.output = DELAY_ROUTES[name]
+        self.config = c = declare_and_check(self, name)
+        self.relay = TransportDelay(c, c.control_period_ns, width=6,
+                                    initial=None if c.initial == "first" else [0.0] * 6)
+        qos = loop_qos()
+        self._pub = self.create_publisher(JointState, self.output, qos)
+        self.create_subscription(JointState, self.input, self._on_message, qos, raw=True)
+        self._gate = SubscriberGate([(self._pub, 1 + c.expected_recorders)])
+        self._reader = JointStateReader(JOINT_NAMES)
+        self._present = None                # which of position/velocity/effort the topic has
+        self._encoder = None
+        self._waiting = deque()             # output held until the gate opens
+        self.last_stamp = None
+        self.relayed = 0
+        self.dropped = Counter()
+        self.done = False
+        self.exit_code = None
+        self._gate.then(self, self._flush)
+        self.get_logger().info(f"relay {self.input} -> {self.output}: model {c.model}")
+
+    def _drop(self, reason: str):
+        self.dropped[reason] += 1
+        self.get_logger().warn(f"dropped {self.input} ({reason}); "
+                               f"{self.dropped[reason]} so far", throttle_duration_sec=1.0)
+
+    def _on_message(self, data: bytes):
+        try:
+            stamp, names, *arrays = wire.joint_state(self._reader, data)
+        except wire.MalformedMessage as exc:
+            return self._drop(str(exc))
+        present = tuple(len(a) == 2 for a in arrays)
+        if any(len(a) not in (0, 2) for a in arrays):
+            return self._drop("arrays of other than 0 or 2 values")
+        order = _ORDERS.get(names) if names else (0, 1)
+        if order is None:
+            return self._drop(f"joint names {list(names)}")
+        if self._present is None:
+            self._present = present
+            self._encoder = JointStateEncoder(JOINT_NAMES, *present)
+        elif present != self._present:
+            return self._drop(f"fields {present}, expected {self._present}")
+        if self.last_stamp is not None and stamp <= self.last_stamp:
+            return self._drop(f"stamp {stamp} ns not after {self.last_stamp} ns")
+        i, j = order
+        values = []
+        for a in arrays:
+            values += (a[i], a[j]) if a else (0.0, 0.0)
+        if not all(math.isfinite(v) for v in values):
+            return self._drop("non-finite value")
+        self.last_stamp = stamp
+        held = self.relay.sample(stamp, values)
+        out = self._encoder.encode(
+            stamp, *((held[2 * f], held[2 * f + 1]) if has else None
+                     for f, has in enumerate(self._present)))
+        if self._waiting or not self._gate.is_open:
+            self._waiting.append(out)
+            self._flush_if_open()
+        else:
+            self._pub.publish(out)
+            self.relayed += 1
+
+    def _flush_if_open(self):
+        if self._gate.check():
+            self._flush()
+
+    def _flush(self):
+        while self._waiting:
+            self._pub.publish(self._waiting.popleft())
+            self.relayed += 1
+
+
+def main(args=None):
+    return run_node(DelayNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
