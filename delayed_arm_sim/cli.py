@@ -4,6 +4,7 @@
     delayed-arm report BAG [--out DIR]
     delayed-arm play BAG [--rate R] [--topics T ...] [--loop]
     delayed-arm bench [--repeat N] [--duration S]
+    delayed-arm sweep SPEC [--out DIR] [--workers N | --scheduler ADDRESS] [--resume | --force]
 
 Subcommands import their modules only when chosen, so ``--help`` is quick.
 """
@@ -91,11 +92,26 @@ def _add_bench(sub):
     p.add_argument("--quick", action="store_true", help="fewer, shorter measurements")
     p.add_argument("--memory", nargs=2, type=positive_float, metavar=("SHORT", "LONG"),
                    help="simulated s of the two memory runs (default 20 100; --quick: 4 20)")
+    p.add_argument("--sweep", action="store_true",
+                   help="only the sweep figures: throughput with 1 and 2 Dask workers, "
+                        "overhead per point")
     p.set_defaults(func=_bench)
 
 
 def _bench(args) -> int:
     from delayed_arm_sim.experiment.bench import main_from_args
+    return main_from_args(args)
+
+
+def _add_sweep(sub):
+    p = sub.add_parser("sweep", help="many headless runs from a sweep spec, on Dask workers")
+    p.set_defaults(func=_sweep)
+    from delayed_arm_sim.sweep.runner import add_arguments
+    add_arguments(p)
+
+
+def _sweep(args) -> int:
+    from delayed_arm_sim.sweep.runner import main_from_args
     return main_from_args(args)
 
 
@@ -109,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_report(sub)
     _add_play(sub)
     _add_bench(sub)
+    _add_sweep(sub)
     return parser
 
 
