@@ -136,7 +136,7 @@ setup(
     # The ROS 2 Python packages (rclpy, the message packages) are not listed:
     # a ROS install provides them, and naming them here would let pip shadow
     # it.  The standalone route installs them from requirements-ros.txt.
-    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm'],
+    install_requires=['numpy', 'numba', 'pyyaml', 'matplotlib', 'mcap', 'tqdm'],
     extras_require={
         'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions'],
     },

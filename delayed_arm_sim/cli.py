@@ -1,6 +1,6 @@
 """``delayed-arm``: run, report, play and bench the delayed-arm experiment.
 
-    delayed-arm run [--config FILE] [--duration S] [--out DIR] [--processes | --headless]
+    delayed-arm run [--config FILE] [--duration S] [--out DIR] [--processes | --headless [--no-bag]]
     delayed-arm report BAG [--out DIR]
     delayed-arm play BAG [--rate R] [--topics T ...] [--loop]
     delayed-arm bench [--repeat N] [--duration S]
@@ -50,6 +50,8 @@ def _add_run(sub):
                       help="each node in its own OS process, as `ros2 run` starts them")
     mode.add_argument("--headless", action="store_true",
                       help="the cores in one Python loop without ROS messaging")
+    p.add_argument("--no-bag", action="store_true",
+                   help="with --headless: metrics.json (and the figures) from the arrays, no bag")
     p.add_argument("--force", action="store_true", help="replace a run already in DIR")
     p.add_argument("--open-network", action="store_true",
                    help="let DDS discovery leave this host (default: localhost only)")
@@ -62,7 +64,8 @@ def _add_run(sub):
 def _run(args) -> int:
     from delayed_arm_sim.experiment.run import RunOptions, run
     return run(RunOptions(config=args.config, duration=args.duration, out=args.out,
-                          processes=args.processes, headless=args.headless, force=args.force,
+                          processes=args.processes, headless=args.headless,
+                          no_bag=args.no_bag, force=args.force,
                           open_network=args.open_network,
                           progress=False if args.no_progress else None,
                           report=not args.no_report))

@@ -1,14 +1,31 @@
 """y_r(t) with ẏ_r and ÿ_r exact, assumption 1 and MODEL.md "Reference".
 
 y_r,i(t) = offset_i + amplitude_i sin(frequency_i t + phase_i); the paper's is
-y_r = [1.5 sin t, 1.5 cos t].  The sinusoid itself is the one the plant uses
-for p(t) and ϑ(t) (``delayed_arm_sim.core.signals``).
+y_r = [1.5 sin t, 1.5 cos t].  The sinusoid itself is the compiled one the
+plant uses for p(t) and ϑ(t) (``delayed_arm_sim.core.signals``); on the
+control grid t_k = (k · T_s in integer ns) / 1e9.
 """
 
 from __future__ import annotations
 
-from delayed_arm_sim.core.signals import Sinusoid
-from delayed_arm_sim.core.timebase import NS_PER_S
+import numpy as np
+
+from delayed_arm_sim.core.jit import njit
+from delayed_arm_sim.core.signals import Sinusoid, sinusoid_with_derivatives
+
+
+@njit
+def reference_at_step(s, period_ns, k):
+    """(y_r1, y_r2, ẏ_r1, ẏ_r2, ÿ_r1, ÿ_r2) at t_k = k T_s; ``s`` the sinusoid array."""
+    return sinusoid_with_derivatives(s, (k * period_ns) / 1e9)
+
+
+@njit
+def reference_chunk(s, period_ns, first_step, out):
+    """Rows j of ``out`` (points × 6) = ``reference_at_step`` of first_step + j."""
+    for j in range(out.shape[0]):
+        out[j, 0], out[j, 1], out[j, 2], out[j, 3], out[j, 4], out[j, 5] = \
+            reference_at_step(s, period_ns, first_step + j)
 
 
 class ReferenceTrajectory:
@@ -16,6 +33,7 @@ class ReferenceTrajectory:
 
     def __init__(self, config):
         self.signal = Sinusoid.from_config(config.signal)
+        self.array = self.signal.array
         self.period_ns = config.control_period_ns
 
     def sample(self, t: float):
@@ -23,11 +41,19 @@ class ReferenceTrajectory:
         return self.signal.with_derivatives(t)
 
     def at_step(self, k: int):
-        return self.signal.with_derivatives(k * self.period_ns / NS_PER_S)
+        y1, y2, d1, d2, dd1, dd2 = reference_at_step(self.array, self.period_ns, k)
+        return (y1, y2), (d1, d2), (dd1, dd2)
+
+    def chunk_array(self, first_step: int, points: int) -> np.ndarray:
+        """The samples of steps first_step .. first_step + points − 1, (points × 6)."""
+        out = np.empty((points, 6))
+        reference_chunk(self.array, self.period_ns, first_step, out)
+        return out
 
     def chunk(self, first_step: int, points: int):
-        """The samples of steps first_step .. first_step + points − 1 (one /reference message)."""
-        return [self.at_step(first_step + j) for j in range(points)]
+        """The same as (y_r, ẏ_r, ÿ_r) pairs per point (one /reference message)."""
+        return [((r[0], r[1]), (r[2], r[3]), (r[4], r[5]))
+                for r in self.chunk_array(first_step, points).tolist()]
 
 
 class PreviewSchedule:

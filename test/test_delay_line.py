@@ -7,7 +7,6 @@ errs by at most h²/8 · max|ẍ| between samples, which is the tolerance.
 """
 
 import math
-import sys
 import tracemalloc
 
 import pytest
@@ -242,16 +241,16 @@ def test_memory_is_fixed_over_a_million_pushes():
     line = VariableDelayLine(h, 1.5, (0.0, 0.0))
     capacity = line.capacity
     assert capacity == math.ceil(1.5 / h) + 3 == 7503
-    size = (sys.getsizeof(line._q1), sys.getsizeof(line._q2))
+    buffer, size = line.hist, line.hist.nbytes
+    assert size == 8 * (2 * capacity + 5)          # two rings and five numbers, float64
     for j in range(1, 1_000_001):
         line.push(j * 1e-6, -j * 1e-6)
-    assert (len(line._q1), len(line._q2)) == (capacity, capacity)
-    assert (sys.getsizeof(line._q1), sys.getsizeof(line._q2)) == size
+    assert line.hist is buffer and line.hist.nbytes == size
     assert line.last_time == pytest.approx(1_000_000 * h)
     # the newest sample is still read back
     t = line.last_time
     assert line.read(0, t, t, 0.0) == 1_000_000 * 1e-6
-    # and with the ring full of distinct floats, pushing more allocates nothing that stays
+    # pushing more allocates nothing that stays
     tracemalloc.start()
     try:
         before = tracemalloc.get_traced_memory()[0]

@@ -55,14 +55,14 @@ def test_inertia_at_q2_zero():
     #     = 0.7 · 0.2704 + 0.1083 = 0.18928 + 0.1083 = 0.29758
     # M12 = 0.7 (0.16² + 0.36·0.16) + 0.01978 = 0.7 · 0.0832 + 0.01978 = 0.07802
     # M22 = 0.7 · 0.16² + 0.01978 = 0.01792 + 0.01978 = 0.0377
-    assert inertia_matrix(ARM, 0.0) == (approx(0.29758), approx(0.07802), approx(0.0377))
+    assert inertia_matrix(ARM.constants, 0.0) == (approx(0.29758), approx(0.07802), approx(0.0377))
 
 
 def test_inertia_at_q2_half_pi():
     # cos q2 = 0:
     # M11 = 0.7 (0.1296 + 0.0256) + 0.0324 + 0.0759 = 0.10864 + 0.1083 = 0.21694
     # M12 = 0.7 · 0.0256 + 0.01978 = 0.0377 = M22
-    m11, m12, m22 = inertia_matrix(ARM, HALF_PI)
+    m11, m12, m22 = inertia_matrix(ARM.constants, HALF_PI)
     assert (m11, m12, m22) == (approx(0.21694), approx(0.0377), approx(0.0377))
 
 
@@ -84,7 +84,7 @@ def test_coriolis_at_q2_half_pi():
     # C21 = h q̇1 = 0.04032 · 2 = 0.08064     (MODEL.md reading 3; the paper's
     #       m_b L_a L_cb q̇2 sin q̇2 would give 0.04032 · (−3) sin(−3) = 0.01707...)
     # C22 = 0
-    assert coriolis_matrix(ARM, HALF_PI, 2.0, -3.0) == (
+    assert coriolis_matrix(ARM.constants, HALF_PI, 2.0, -3.0) == (
         approx(0.12096), approx(0.04032), approx(0.08064), 0.0)
 
 
@@ -92,10 +92,10 @@ def test_coriolis_at_q2_third_pi_and_zero():
     # h = 0.04032 · sin(π/3) = 0.04032 · 0.8660254037844386 = 0.034918144280588565
     # q̇ = (0.5, 1.5): C11 = −1.5 h, C12 = −2 h, C21 = 0.5 h
     h = 0.034918144280588565
-    assert coriolis_matrix(ARM, math.pi / 3, 0.5, 1.5) == (
+    assert coriolis_matrix(ARM.constants, math.pi / 3, 0.5, 1.5) == (
         approx(-1.5 * h), approx(-2.0 * h), approx(0.5 * h), 0.0)
     # sin 0 = 0: no Coriolis or centrifugal torque at all
-    assert coriolis_matrix(ARM, 0.0, 3.0, -7.0) == (0.0, 0.0, 0.0, 0.0)
+    assert coriolis_matrix(ARM.constants, 0.0, 3.0, -7.0) == (0.0, 0.0, 0.0, 0.0)
 
 
 # ------------------------------------------------------------------ G(q), eq. (68)
@@ -105,20 +105,20 @@ def test_gravity_at_zero():
     # G1 = (m_a L_ca + m_b L_a) g cos q1 + m_b L_cb g cos(q1 + q2)
     #    = (0.18 + 0.252) · 9.81 + 0.112 · 9.81 = 4.23792 + 1.09872 = 5.33664
     # G2 = 0.112 · 9.81 = 1.09872
-    assert gravity_vector(ARM, 0.0, 0.0) == (approx(5.33664), approx(1.09872))
+    assert gravity_vector(ARM.constants, 0.0, 0.0) == (approx(5.33664), approx(1.09872))
 
 
 def test_gravity_uses_m_a_L_ca():
     # q = (0, π/2): cos(q1 + q2) = 0, so G1 = (1 · 0.18 + 0.7 · 0.36) · 9.81 = 0.432 · 9.81
     # = 4.23792 (MODEL.md reading 2; the paper's m_a L_cb would give 0.412 · 9.81 = 4.04172)
-    g1, g2 = gravity_vector(ARM, 0.0, HALF_PI)
+    g1, g2 = gravity_vector(ARM.constants, 0.0, HALF_PI)
     assert g1 == approx(4.23792)
     assert g2 == pytest.approx(0.0, abs=1e-15)
 
 
 def test_gravity_at_half_pi_half_pi():
     # q = (π/2, π/2): cos q1 = 0, cos(q1 + q2) = cos π = −1: G1 = G2 = −1.09872
-    g1, g2 = gravity_vector(ARM, HALF_PI, HALF_PI)
+    g1, g2 = gravity_vector(ARM.constants, HALF_PI, HALF_PI)
     assert (g1, g2) == (approx(-1.09872), approx(-1.09872))
 
 
@@ -127,14 +127,14 @@ def test_gravity_at_half_pi_half_pi():
 
 def test_jacobian_at_zero():
     # J11 = −0.36 · 0 − 0.32 · 0 = 0,  J12 = 0,  J21 = 0.36 + 0.32 = 0.68,  J22 = 0.32
-    assert jacobian(ARM, 0.0, 0.0) == (0.0, 0.0, approx(0.68), approx(0.32))
+    assert jacobian(ARM.constants, 0.0, 0.0) == (0.0, 0.0, approx(0.68), approx(0.32))
 
 
 def test_jacobian_J11_sign():
     # q = (π/2, 0): J11 = −0.36 · 1 − 0.32 · 1 = −0.68 (MODEL.md reading 4; the
     # paper's −L_a sin q1 + L_b sin(q1+q2) would give −0.04), J12 = −0.32,
     # J21 = 0.36 cos(π/2) + 0.32 cos(π/2) = 0, J22 = 0
-    j11, j12, j21, j22 = jacobian(ARM, HALF_PI, 0.0)
+    j11, j12, j21, j22 = jacobian(ARM.constants, HALF_PI, 0.0)
     assert (j11, j12) == (approx(-0.68), approx(-0.32))
     assert (j21, j22) == (pytest.approx(0.0, abs=1e-15), pytest.approx(0.0, abs=1e-15))
 
@@ -143,7 +143,7 @@ def test_jacobian_at_sixth_pi_third_pi():
     # q = (π/6, π/3), q1 + q2 = π/2: sin q1 = 1/2, cos q1 = √3/2:
     # J11 = −0.36 · 0.5 − 0.32 · 1 = −0.5,   J12 = −0.32
     # J21 = 0.36 · √3/2 + 0.32 · 0 = 0.18 √3 = 0.31176914536239786,   J22 = 0
-    j11, j12, j21, j22 = jacobian(ARM, math.pi / 6, math.pi / 3)
+    j11, j12, j21, j22 = jacobian(ARM.constants, math.pi / 6, math.pi / 3)
     assert (j11, j12, j21) == (approx(-0.5), approx(-0.32), approx(0.31176914536239786))
     assert j22 == pytest.approx(0.0, abs=1e-15)
 
@@ -159,7 +159,7 @@ def test_jacobian_is_the_derivative_of_the_end_point(q1, q2):
     d1 = (end_point(q1 + eps, q2) - end_point(q1 - eps, q2)) / (2 * eps)
     d2 = (end_point(q1, q2 + eps) - end_point(q1, q2 - eps)) / (2 * eps)
     numeric = np.column_stack([d1, d2])
-    np.testing.assert_allclose(np.array(jacobian(ARM, q1, q2)).reshape(2, 2), numeric,
+    np.testing.assert_allclose(np.array(jacobian(ARM.constants, q1, q2)).reshape(2, 2), numeric,
                                atol=1e-9)
 
 
@@ -184,7 +184,7 @@ def test_delay_term_by_hand():
 
 def test_forward_dynamics_with_gravity_cancelled_is_at_rest():
     # q = q̇ = 0, u = G(0) = (5.33664, 1.09872), no T, no p: q̈ = 0
-    qdd = forward_dynamics(ARM, 0.0, 0.0, 0.0, 0.0, 5.33664, 1.09872, 0.0, 0.0, 0.0, 0.0)
+    qdd = forward_dynamics(ARM.constants, 0.0, 0.0, 0.0, 0.0, 5.33664, 1.09872, 0.0, 0.0, 0.0, 0.0)
     assert qdd == (pytest.approx(0.0, abs=1e-12), pytest.approx(0.0, abs=1e-12))
 
 
@@ -270,7 +270,7 @@ def test_mdot_minus_2c_skew_symmetric(arm, q1, q2, v1, v2):
        st.floats(-3, 3), st.floats(-3, 3))
 def test_forward_dynamics_solves_eq67(q1, q2, v1, v2, u1, u2, T1, T2, p1, p2):
     """M q̈ = u − C q̇ − G − Jᵀ p − T, multiplied back with the (hand-checked) matrices."""
-    qdd = np.array(forward_dynamics(ARM, q1, q2, v1, v2, u1, u2, T1, T2, p1, p2))
+    qdd = np.array(forward_dynamics(ARM.constants, q1, q2, v1, v2, u1, u2, T1, T2, p1, p2))
     M, C, G, J = matrix_form(ARM, (q1, q2), (v1, v2))
     rhs = np.array([u1, u2]) - C @ np.array([v1, v2]) - G - J.T @ np.array([p1, p2]) \
         - np.array([T1, T2])

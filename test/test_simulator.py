@@ -149,11 +149,11 @@ def _no_torque(arm, T_s, q1, q2, v1, v2):
 
 
 def _gravity_at_start(arm, T_s, q1, q2, v1, v2):
-    return gravity_vector(arm, q1, q2)
+    return gravity_vector(arm.constants, q1, q2)
 
 
 def _gravity_at_predicted_midpoint(arm, T_s, q1, q2, v1, v2):
-    return gravity_vector(arm, q1 + 0.5 * T_s * v1, q2 + 0.5 * T_s * v2)
+    return gravity_vector(arm.constants, q1 + 0.5 * T_s * v1, q2 + 0.5 * T_s * v2)
 
 
 def test_kinetic_energy_conserved_without_gravity():

@@ -1,50 +1,119 @@
 """The delayed arm as a model: state derivatives given input, time and history.
 
 The model (eq. (67) with the delays and the disturbance of MODEL.md) is kept
-apart from what steps it (``simulator.PlantSimulator``), as python-control and
-Drake keep a system apart from its integrator.
+apart from what steps it (``simulator.plant_step``), as python-control and
+Drake keep a system apart from its integrator.  Its parameters are one
+float64 array ``P`` (``plant_params``, layout below) built once from a
+``params.PlantConfig``; it also carries the integrator's few numbers, so
+that the compiled step takes one state array and this one array.
 """
 
 from __future__ import annotations
 
-from delayed_arm_sim.core.delay_line import VariableDelayLine
-from delayed_arm_sim.core.dynamics import ArmParameters, delay_term, forward_dynamics
-from delayed_arm_sim.core.signals import ClampedSinusoid, Sinusoid
+import math
+
+import numpy as np
+
+from delayed_arm_sim.core.delay_line import delay_read
+from delayed_arm_sim.core.dynamics import ARM_SIZE, ArmParameters, delay_term, forward_dynamics
+from delayed_arm_sim.core.jit import njit
+from delayed_arm_sim.core.signals import (
+    SINUSOID_SIZE,
+    ClampedSinusoid,
+    Sinusoid,
+    clamped_sinusoid,
+    sinusoid,
+    sinusoid_array,
+)
+
+# Layout of P: the arm's constants first (so P serves as ``arm`` itself), then
+# ϑ(t) and ϑ_max, the delay-term switch, p(t), and the integrator's numbers.
+DELAY = ARM_SIZE                          # ϑ(t): a sinusoid (8 entries)
+DELAY_MAX = DELAY + SINUSOID_SIZE         # ϑ_max, the clamp of reading 1
+DELAY_ON = DELAY_MAX + 1                  # 1.0: T(q_d) of eq. (72); 0.0: T = 0
+DISTURBANCE = DELAY_ON + 1                # p(t): a sinusoid (8 entries)
+PERIOD = DISTURBANCE + SINUSOID_SIZE      # T_s, s
+STEP = PERIOD + 1                         # h = T_s / substeps
+SUBSTEPS = STEP + 1
+MAX_SPEED = SUBSTEPS + 1                  # divergence guard on |q̇_i|
+LIMIT = MAX_SPEED + 1                     # |u_i| clamp (2 entries; inf: none)
+PLANT_PARAMS_SIZE = LIMIT + 2
+
+
+def plant_params(c) -> np.ndarray:
+    """P of a ``params.PlantConfig``."""
+    P = np.zeros(PLANT_PARAMS_SIZE)
+    P[:ARM_SIZE] = ArmParameters.from_config(c).constants
+    d = c.delay
+    P[DELAY:DELAY + SINUSOID_SIZE] = sinusoid_array(d.amplitude, d.frequency, d.phase, d.offset)
+    P[DELAY_MAX] = c.delay_max
+    P[DELAY_ON] = 1.0 if c.delay_term else 0.0
+    p = c.disturbance
+    P[DISTURBANCE:DISTURBANCE + SINUSOID_SIZE] = sinusoid_array(
+        p.amplitude, p.frequency, p.phase, p.offset)
+    period = c.control_period_ns / 1e9
+    P[PERIOD] = period
+    P[STEP] = period / c.substeps
+    P[SUBSTEPS] = c.substeps
+    P[MAX_SPEED] = c.max_speed
+    P[LIMIT] = c.effort_limit[0] or math.inf
+    P[LIMIT + 1] = c.effort_limit[1] or math.inf
+    return P
+
+
+@njit
+def exogenous(P, t):
+    """(ϑ1, ϑ2, p1, p2) at t: the delays and the disturbance, functions of t alone."""
+    if P[DELAY_ON] != 0.0:
+        th1, th2 = clamped_sinusoid(P[DELAY:DELAY + SINUSOID_SIZE], P[DELAY_MAX], t)
+    else:
+        th1, th2 = 0.0, 0.0
+    p1, p2 = sinusoid(P[DISTURBANCE:DISTURBANCE + SINUSOID_SIZE], t)
+    return th1, th2, p1, p2
+
+
+@njit
+def delayed_positions(hist, t, q1, q2, th1, th2):
+    """q_d = (q1(t − ϑ1(t)), q2(t − ϑ2(t))), MODEL.md "time-varying delays"."""
+    return delay_read(hist, 0, t - th1, t, q1), delay_read(hist, 1, t - th2, t, q2)
+
+
+@njit
+def derivatives(P, hist, t, q1, q2, v1, v2, u1, u2, th1, th2, p1, p2):
+    """(q̇1, q̇2, q̈1, q̈2) of eq. (67), with (ϑ, p) = ``exogenous(P, t)``."""
+    if P[DELAY_ON] != 0.0:
+        qd1, qd2 = delayed_positions(hist, t, q1, q2, th1, th2)
+        T1, T2 = delay_term(qd1, qd2)
+    else:
+        T1, T2 = 0.0, 0.0
+    qdd1, qdd2 = forward_dynamics(P, q1, q2, v1, v2, u1, u2, T1, T2, p1, p2)
+    return v1, v2, qdd1, qdd2
 
 
 class DelayedArmModel:
-    """ẋ = f(t, x, u, history) with x = (q1, q2, q̇1, q̇2)."""
+    """ẋ = f(t, x, u, history) with x = (q1, q2, q̇1, q̇2), for Python callers."""
 
-    def __init__(self, arm: ArmParameters, delays: ClampedSinusoid | None,
-                 disturbance: Sinusoid):
-        self.arm = arm
-        self.delays = delays          # None: delay term off (T = 0)
-        self.disturbance = disturbance
+    def __init__(self, config):
+        c = config
+        d = c.delay
+        self.params = plant_params(c)
+        self.arm = ArmParameters.from_config(c)
+        self.delays = (ClampedSinusoid(d.amplitude, d.frequency, d.phase, d.offset, c.delay_max)
+                       if c.delay_term else None)          # None: delay term off (T = 0)
+        self.disturbance = Sinusoid.from_config(c.disturbance)
 
     @classmethod
     def from_config(cls, c) -> "DelayedArmModel":
-        d = c.delay
-        delays = (ClampedSinusoid(d.amplitude, d.frequency, d.phase, d.offset, c.delay_max)
-                  if c.delay_term else None)
-        return cls(ArmParameters.from_config(c), delays, Sinusoid.from_config(c.disturbance))
+        return cls(c)
 
-    def delayed_positions(self, t, q1, q2, history: VariableDelayLine, delays=None):
-        """q_d = (q1(t − ϑ1(t)), q2(t − ϑ2(t))), MODEL.md "time-varying delays"."""
-        th1, th2 = delays or self.delays.value(t)
-        return history.read(0, t - th1, t, q1), history.read(1, t - th2, t, q2)
+    def delayed_positions(self, t, q1, q2, history):
+        th1, th2, _, _ = exogenous(self.params, t)
+        return delayed_positions(history.hist, t, q1, q2, th1, th2)
 
     def exogenous(self, t):
-        """(ϑ1, ϑ2, p1, p2) at t: the delays and the disturbance, functions of t alone."""
-        th1, th2 = self.delays.value(t) if self.delays is not None else (0.0, 0.0)
-        return (th1, th2, *self.disturbance.value(t))
+        return exogenous(self.params, t)
 
-    def derivatives(self, t, q1, q2, qd1, qd2, u1, u2, history: VariableDelayLine,
-                    exogenous=None):
-        """(q̇1, q̇2, q̈1, q̈2); ``exogenous`` is ``self.exogenous(t)`` if already known."""
-        th1, th2, p1, p2 = exogenous or self.exogenous(t)
-        if self.delays is None:
-            T1 = T2 = 0.0
-        else:
-            T1, T2 = delay_term(*self.delayed_positions(t, q1, q2, history, (th1, th2)))
-        qdd1, qdd2 = forward_dynamics(self.arm, q1, q2, qd1, qd2, u1, u2, T1, T2, p1, p2)
-        return qd1, qd2, qdd1, qdd2
+    def derivatives(self, t, q1, q2, qd1, qd2, u1, u2, history):
+        """(q̇1, q̇2, q̈1, q̈2) at t."""
+        return derivatives(self.params, history.hist, t, q1, q2, qd1, qd2, u1, u2,
+                           *exogenous(self.params, t))

@@ -50,6 +50,7 @@ class RunOptions:
     out: Path = Path("runs/latest")
     processes: bool = False
     headless: bool = False
+    no_bag: bool = False               # --headless only: metrics.json (and figures), no bag
     force: bool = False
     open_network: bool = False
     progress: bool | None = None       # None: when stderr is a terminal
@@ -63,6 +64,7 @@ INTERRUPTED = "interrupted; the bag holds what was recorded"
 class LoopOutcome:
     exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
     error: str | None = None
+    metrics: dict | None = None        # already computed (run --headless --no-bag)
 
 
 class RunError(RuntimeError):
@@ -118,6 +120,8 @@ def run(options: RunOptions) -> int:
     """Carry out a run; returns the exit status (0 success)."""
     try:
         tree = experiment_tree(options)
+        if options.no_bag and not options.headless:
+            raise ParameterError("--no-bag: only with --headless")
         prepare_output(options.out, options.force)
     except (ParameterError, OutputError) as exc:
         print(f"delayed-arm run: {exc}", file=sys.stderr)
@@ -135,6 +139,9 @@ def run(options: RunOptions) -> int:
             return 1
     if outcome.error:
         print(f"delayed-arm run: {outcome.error}", file=sys.stderr)
+    if outcome.metrics is not None:
+        print(summary_table(outcome.metrics, options.out))
+        return outcome.exit_code
     if not options.report or not (options.out / "metadata.yaml").exists():
         return outcome.exit_code or (1 if outcome.error else 0)
     from delayed_arm_sim.experiment.report import report
@@ -151,7 +158,8 @@ def _drive(options, tree, params_path, progress) -> LoopOutcome:
     with StopRequest() as stop:
         if options.headless:
             from delayed_arm_sim.experiment.headless import run_headless
-            return run_headless(tree, options.out, params_path, progress, stop)
+            return run_headless(tree, options.out, params_path, progress, stop,
+                                bag=not options.no_bag, report=options.report)
         try:
             claim = claim_domain_id()
         except (OSError, RuntimeError) as exc:

@@ -3,13 +3,6 @@
 The contract is ``INTERFACES.md``; this module is its single copy in code.
 """
 
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
-
 from delayed_arm_sim.core.timebase import NS_PER_S
 
 JOINT_NAMES = ("joint1", "joint2")
@@ -35,8 +28,10 @@ LOOP_TOPICS = {
 LOOP_QUEUE_DEPTH = 1000
 
 
-def loop_qos(depth: int = LOOP_QUEUE_DEPTH) -> QoSProfile:
-    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped."""
+def loop_qos(depth: int = LOOP_QUEUE_DEPTH):
+    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped.
+    (rclpy is imported here, not above: the names are used where it is absent.)"""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth,

@@ -1,0 +1,135 @@
+"""The closed loop of MODEL.md "Sampling", written once and compiled.
+
+At t_k = k T_s: the plant's sample q(t_k), q̇(t_k); the reference y_r(t_k),
+ẏ_r(t_k), ÿ_r(t_k); the law's u_k from them; then the plant integrates over
+[t_k, t_k + T_s) with u_k held.  This is the order lockstep imposes on the
+nodes, which call the same compiled single steps (``plant_step``,
+``reference_at_step``, ``law_step``) one message at a time; ``simulate``
+runs N of them in compiled code and hands back the series as arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from adaptive_nn_controller.law import N_DIAGNOSTICS, OUT_SIZE, law_params, law_state, law_step
+from delayed_arm_sim.core.arm_model import PERIOD, plant_params
+from delayed_arm_sim.core.jit import njit
+from delayed_arm_sim.core.signals import sinusoid_array
+from delayed_arm_sim.core.simulator import (
+    DOMAIN_ERROR,
+    EFFORT,
+    K,
+    OK,
+    divergence_message,
+    plant_state,
+    plant_step,
+)
+from delayed_arm_sim.core.timebase import NS_PER_S
+from reference_gen.reference import reference_at_step
+
+#: Steps per call of the compiled kernel: between two calls ``simulate`` reports
+#: progress and may stop (a Ctrl-C), never per step.
+CHUNK_STEPS = 50_000
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """The series of a closed-loop run, one row per sample t_k (k = 0 .. steps − 1)."""
+
+    t_ns: np.ndarray              # int64 [N], k · T_s
+    q: np.ndarray                 # float64 [N, 2], q(t_k)
+    qdot: np.ndarray              # float64 [N, 2], q̇(t_k)
+    effort_held: np.ndarray       # float64 [N, 2], torque held when sample k was taken
+    u: np.ndarray                 # float64 [N, 2], u_k computed at t_k
+    y_r: np.ndarray               # float64 [N, 2]
+    y_r_dot: np.ndarray           # float64 [N, 2]
+    y_r_ddot: np.ndarray          # float64 [N, 2]
+    diagnostics_t_ns: np.ndarray  # int64 [M], every diagnostics_every-th sample
+    diagnostics: np.ndarray       # float64 [M, 17], labels law.DIAGNOSTIC_LABELS
+    steps: int                    # N: samples whose command was computed
+    error: str | None             # the divergence guard's one line, or None
+    diverged_at: float | None     # simulated s the guard names, or None
+    control_period_ns: int
+    interrupted: bool = False     # stopped early by ``stop`` (not an error)
+
+
+@njit
+def _kernel(X, P, S, C, R, period_ns, diag_every, first, last, out, q, qdot, effort, u,
+            y_r, y_r_dot, y_r_ddot, diagnostics, progress):
+    """Steps first .. last − 1 into the arrays; (steps done in all, plant status)."""
+    for k in range(first, last):
+        progress[0] = k
+        t_ns = k * period_ns
+        q[k, 0], q[k, 1], qdot[k, 0], qdot[k, 1] = X[0], X[1], X[2], X[3]
+        effort[k, 0], effort[k, 1] = X[EFFORT], X[EFFORT + 1]
+        y1, y2, yd1, yd2, ydd1, ydd2 = reference_at_step(R, period_ns, k)
+        y_r[k, 0], y_r[k, 1] = y1, y2
+        y_r_dot[k, 0], y_r_dot[k, 1] = yd1, yd2
+        y_r_ddot[k, 0], y_r_ddot[k, 1] = ydd1, ydd2
+        law_step(S, C, t_ns / 1e9, X[0], X[1], X[2], X[3], y1, y2, yd1, yd2, out)
+        u[k, 0], u[k, 1] = out[0], out[1]
+        if k % diag_every == 0:
+            row = k // diag_every
+            for i in range(N_DIAGNOSTICS):
+                diagnostics[row, i] = out[2 + i]
+        status = plant_step(X, P, out[0], out[1])
+        if status != OK:
+            return k + 1, status
+    return last, OK
+
+
+def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
+             progress=None, stop=None) -> SimulationResult:
+    """``steps`` samples (default: the plant's ``duration``) of the closed loop.
+
+    ``progress(sim_seconds)`` and ``stop()`` (true: end early) are called
+    between chunks of ``CHUNK_STEPS`` compiled steps.  On divergence the
+    arrays end with the sample whose command made the plant diverge.
+    """
+    if steps is None:
+        steps = plant_cfg.steps
+    if steps is None or steps < 0:
+        raise ValueError("simulate: steps (or the plant's duration) must be given")
+    period_ns = plant_cfg.control_period_ns
+    diag_every = ctl_cfg.diagnostics_every
+    X, P = plant_state(plant_cfg), plant_params(plant_cfg)
+    S, C = law_state(ctl_cfg), law_params(ctl_cfg)
+    sig = ref_cfg.signal
+    R = sinusoid_array(sig.amplitude, sig.frequency, sig.phase, sig.offset)
+    out = np.zeros(OUT_SIZE)
+    pairs = [np.zeros((steps, 2)) for _ in range(7)]
+    q, qdot, effort, u, y_r, y_r_dot, y_r_ddot = pairs
+    diagnostics = np.zeros(((steps + diag_every - 1) // diag_every, N_DIAGNOSTICS))
+    mark = np.zeros(1, dtype=np.int64)
+    done, status, overflow_text, interrupted = 0, OK, None, False
+    while done < steps and status == OK:
+        last = min(steps, done + CHUNK_STEPS)
+        try:
+            done, status = _kernel(X, P, S, C, R, period_ns, diag_every, done, last, out,
+                                   q, qdot, effort, u, y_r, y_r_dot, y_r_ddot, diagnostics,
+                                   mark)
+        except (ValueError, OverflowError, ZeroDivisionError) as exc:
+            # plain Python (NUMBA_DISABLE_JIT=1) raises where compiled code gives inf/NaN
+            done, status, overflow_text = int(mark[0]) + 1, DOMAIN_ERROR, str(exc)
+        if progress is not None:
+            progress(done * period_ns / NS_PER_S)
+        if status == OK and done < steps and stop is not None and stop():
+            interrupted = True
+            break
+    error = diverged_at = None
+    if status != OK:
+        error = divergence_message(status, X, P, out[0], out[1], overflow_text)
+        diverged_at = int(X[K]) * float(P[PERIOD])
+    n = done
+    n_diag = (n + diag_every - 1) // diag_every
+    t_ns = np.arange(n, dtype=np.int64) * period_ns
+    return SimulationResult(
+        t_ns=t_ns, q=q[:n], qdot=qdot[:n], effort_held=effort[:n], u=u[:n], y_r=y_r[:n],
+        y_r_dot=y_r_dot[:n], y_r_ddot=y_r_ddot[:n],
+        diagnostics_t_ns=t_ns[::diag_every].copy(), diagnostics=diagnostics[:n_diag],
+        steps=n, error=error, diverged_at=diverged_at, control_period_ns=period_ns,
+        interrupted=interrupted)
+

@@ -1,0 +1,101 @@
+"""``njit``: numba's compiler as every core uses it, and where its cache lives.
+
+Every compiled function of the cores is ``@njit`` from here:
+``numba.njit(cache=True, error_model="numpy")`` (a float division by zero
+gives inf or NaN, as IEEE arithmetic does, for the divergence guard to see,
+instead of raising inside compiled code).  ``NUMBA_DISABLE_JIT=1`` runs the
+same functions as plain Python.
+
+The on-disk cache.  numba keys a cached function on its own source file only:
+a change in a function it calls from another module would leave a stale
+machine code in place.  So the cache directory is named after a hash of all
+the compiled sources (this file's ``SOURCES``): any change of any of them
+starts a fresh cache.  It lives in the installed package
+(``delayed_arm_sim/__pycache__/numba-<hash>``, for a pip ``.venv`` or a
+colcon install) and, where that is not writable (a read-only install), in
+the user's cache, ``$XDG_CACHE_HOME/delayed_arm_sim/numba-<hash>`` (default
+``~/.cache``).  A ``NUMBA_CACHE_DIR`` the user set is left alone.  This must
+run before numba is imported, so this module sets it at import, and every
+core imports ``njit`` from here.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+_PACKAGE = Path(__file__).resolve().parents[1]          # .../delayed_arm_sim
+_ROOT = _PACKAGE.parent                                 # site-packages or the source tree
+
+#: The files holding compiled functions (relative to the packages' parent).
+SOURCES = (
+    "delayed_arm_sim/core/jit.py",
+    "delayed_arm_sim/core/dynamics.py",
+    "delayed_arm_sim/core/signals.py",
+    "delayed_arm_sim/core/delay_line.py",
+    "delayed_arm_sim/core/simulator.py",
+    "delayed_arm_sim/core/closed_loop.py",
+    "reference_gen/reference.py",
+    "adaptive_nn_controller/law.py",
+)
+
+
+def sources_hash(root: Path = _ROOT) -> str:
+    """A short hash of the compiled sources' contents."""
+    digest = hashlib.sha1()
+    for name in SOURCES:
+        digest.update(name.encode())
+        try:
+            digest.update((root / name).read_bytes())
+        except OSError:
+            digest.update(b"-")
+    return digest.hexdigest()[:12]
+
+
+def writable(directory: Path) -> bool:
+    """Whether a file can be created in ``directory`` (created if missing)."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".probe-"):
+            return True
+    except OSError:
+        return False
+
+
+def user_cache_root(environ=os.environ) -> Path:
+    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "delayed_arm_sim"
+
+
+def cache_dir(environ=os.environ, package: Path = _PACKAGE, is_writable=writable) -> str | None:
+    """The cache directory to use; None: the user set NUMBA_CACHE_DIR (kept)."""
+    if environ.get("NUMBA_CACHE_DIR"):
+        return None
+    name = f"numba-{sources_hash(package.parent)}"
+    in_package = package / "__pycache__" / name
+    if is_writable(in_package):
+        return str(in_package)
+    return str(user_cache_root(environ) / name)
+
+
+def _configure() -> None:
+    chosen = cache_dir()
+    if chosen is None:
+        return
+    os.environ["NUMBA_CACHE_DIR"] = chosen
+    if "numba" in sys.modules:             # imported before us: make it read the variable
+        from numba.core import config
+        config.reload_config()
+
+
+_configure()
+
+import numba  # noqa: E402  (after the cache directory is set)
+
+
+def njit(function):
+    """``numba.njit(cache=True, error_model="numpy")``."""
+    return numba.njit(cache=True, error_model="numpy")(function)
