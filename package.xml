@@ -19,10 +19,11 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <!-- the compiled cores (delayed_arm_sim.core.jit) -->
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-numba</exec_depend>
   <!-- The MCAP Python library (PyPI "mcap").  rosdistro has no key for it
        (checked rosdep/python.yaml); this is the conventional pip key name,
        to be defined in a local rosdep source or proposed to rosdistro. -->

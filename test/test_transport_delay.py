@@ -48,8 +48,9 @@ def test_initial_value_of_feedback_is_the_first_sample_of_commands_zero():
     feedback = td.TransportDelay(config(model="constant", delay=0.001), T_S, 2)
     assert list(feedback.sample(0, [5.0, -5.0])) == [5.0, -5.0]
     assert list(feedback.sample(T_S, [6.0, -6.0])) == [5.0, -5.0]
-    command = td.TransportDelay(config(model="constant", delay=0.001), T_S, 2,
-                                initial=(0.0, 0.0))
+    tree = parameter_tree({"command_delay": {"ros__parameters": {
+        "model": "constant", "delay": 0.001}}})
+    command = td.TransportDelay(transport_delay_configs(tree)["command_delay"], T_S, 2)
     assert list(command.sample(0, [5.0, -5.0])) == [0.0, 0.0]
 
 

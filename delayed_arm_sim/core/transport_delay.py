@@ -10,7 +10,7 @@ The delay d(t_j) of each model and the loss draw are pure functions of
 (parameters, seed, j, t_j): the random draws come from a counter-based
 generator (splitmix64 of the seed and j), so the relay node and the compiled
 headless loop compute the same delays without sharing any state.  Everything
-here is ``@njit``; the node and the closed loop call the same functions.
+here is ``@njit`` (``core.jit``); the node and the closed loop call the same functions.
 
 Parameters are one float64 vector ``p`` (``PARAM_*`` indices) and two seeds,
 made from a ``params.TransportDelayConfig`` by ``parameter_vector``.
@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from delayed_arm_sim.core.jit import njit
 
 MODEL_NONE, MODEL_CONSTANT, MODEL_SINUSOID, MODEL_JITTER = 0, 1, 2, 3
 MODELS = {"none": MODEL_NONE, "constant": MODEL_CONSTANT, "sinusoid": MODEL_SINUSOID,
@@ -29,8 +29,8 @@ MODELS = {"none": MODEL_NONE, "constant": MODEL_CONSTANT, "sinusoid": MODEL_SINU
 
 #: Indices into the parameter vector.
 (PARAM_MODEL, PARAM_DELAY, PARAM_AMPLITUDE, PARAM_FREQUENCY, PARAM_PHASE, PARAM_OFFSET,
- PARAM_MAX, PARAM_JITTER_MIN, PARAM_JITTER_MAX, PARAM_LOSS) = range(10)
-N_PARAMS = 10
+ PARAM_MAX, PARAM_JITTER_MIN, PARAM_JITTER_MAX, PARAM_LOSS, PARAM_HOLD_FIRST) = range(11)
+N_PARAMS = 11
 
 #: Release time of a lost message: never.
 NEVER = np.iinfo(np.int64).max
@@ -39,7 +39,7 @@ _STREAM_JITTER = np.uint64(0x6A09E667F3BCC909)
 _STREAM_LOSS = np.uint64(0xBB67AE8584CAA73B)
 
 
-@njit(cache=True)
+@njit
 def splitmix64(x):
     """One output of Steele, Lea & Flood's SplitMix64 at counter x (uint64)."""
     z = x + np.uint64(0x9E3779B97F4A7C15)
@@ -48,7 +48,7 @@ def splitmix64(x):
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True)
+@njit
 def uniform(seed, stream, j):
     """u ∈ [0, 1), a pure function of (seed, stream, j): the top 53 bits of
     splitmix64(splitmix64(seed ⊕ stream) + j)."""
@@ -57,7 +57,7 @@ def uniform(seed, stream, j):
     return float(bits) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
+@njit
 def delay_seconds(p, jitter_seed, t, j):
     """d(t_j) in s of message j stamped t (s), by model:
     constant d; sinusoid clamp(offset + amplitude sin(frequency t + phase), 0, max)
@@ -75,14 +75,14 @@ def delay_seconds(p, jitter_seed, t, j):
     return 0.0
 
 
-@njit(cache=True)
+@njit
 def is_lost(p, loss_seed, j):
     """Whether message j is lost (never delivered): u(loss.seed, j) < loss.probability."""
     prob = p[PARAM_LOSS]
     return prob > 0.0 and uniform(loss_seed, _STREAM_LOSS, j) < prob
 
 
-@njit(cache=True)
+@njit
 def release_ns(p, jitter_seed, loss_seed, t_ns, j):
     """t_j + d(t_j) in integer ns (d rounded to the ns), NEVER if lost."""
     if is_lost(p, loss_seed, j):
@@ -91,7 +91,7 @@ def release_ns(p, jitter_seed, loss_seed, t_ns, j):
     return t_ns + np.int64(round(d * 1e9))
 
 
-@njit(cache=True)
+@njit
 def max_delay_seconds(p):
     """The largest d any message can get under these parameters."""
     model = int(p[PARAM_MODEL])
@@ -125,7 +125,7 @@ def new_buffer(capacity: int, width: int):
             np.array([0, -1], dtype=np.int64))
 
 
-@njit(cache=True)
+@njit
 def push(release, payload, state, release_at, values):
     """Store message j = state[count] (its release time and payload); returns j."""
     j = state[STATE_COUNT]
@@ -136,7 +136,7 @@ def push(release, payload, state, release_at, values):
     return j
 
 
-@njit(cache=True)
+@njit
 def newest_available(release, payload, state, t_ns, held):
     """At sample time t_ns: copy into ``held`` the payload of the newest message
     with release ≤ t_ns, if newer than what ``held`` holds; returns its index j
@@ -156,31 +156,44 @@ def newest_available(release, payload, state, t_ns, held):
     return current
 
 
-@njit(cache=True)
+@njit
 def relay_step(p, jitter_seed, loss_seed, release, payload, state, t_ns, values, held):
     """One sample of the relay: message j stamped t_ns carrying ``values`` is
-    pushed, then ``held`` becomes the newest available at t_ns; returns its j."""
+    pushed, then ``held`` becomes the newest available at t_ns; returns its j.
+    Before the first message, ``held`` is the initial value: the first message's
+    payload if ``p[PARAM_HOLD_FIRST]`` (feedback: the sample of t_0), else what
+    ``held`` was made with (commands: zero torque)."""
     j = state[STATE_COUNT]
+    if j == 0 and p[PARAM_HOLD_FIRST] != 0.0:
+        held[:] = values
     push(release, payload, state, release_ns(p, jitter_seed, loss_seed, t_ns, j), values)
     return newest_available(release, payload, state, t_ns, held)
 
 
+def relay_arrays(config, period_ns: int, width: int):
+    """(p, jitter_seed, loss_seed, release, payload, state, held) of a relay of
+    ``width`` values per message, as ``relay_step`` takes them; for ``config``
+    None a relay that is never stepped (the closed loop's placeholder)."""
+    if config is None:
+        p, js, ls = np.zeros(N_PARAMS), np.uint64(0), np.uint64(0)
+        capacity = 1
+    else:
+        p, js, ls = parameter_vector(config)
+        capacity = capacity_for(p, period_ns)
+    return (p, js, ls, *new_buffer(capacity, width), np.zeros(width))
+
+
 class TransportDelay:
     """The relay of one topic: ``sample(t_ns, values)`` returns what the
-    receiver holds at t_ns (a view; copy it to keep it)."""
+    receiver holds at t_ns (a view; copy it to keep it).  Before the first
+    message arrives: the sample of t_0 (``config.initial`` first) or zeros."""
 
-    def __init__(self, config, period_ns: int, width: int, initial=None):
-        self.p, self.jitter_seed, self.loss_seed = parameter_vector(config)
-        self.release, self.payload, self.state = new_buffer(
-            capacity_for(self.p, period_ns), width)
-        self.held = np.zeros(width) if initial is None else np.array(initial, dtype=float)
-        self._hold_first = initial is None and config.initial == "first"
+    def __init__(self, config, period_ns: int, width: int):
+        (self.p, self.jitter_seed, self.loss_seed, self.release, self.payload, self.state,
+         self.held) = relay_arrays(config, period_ns, width)
 
     def sample(self, t_ns: int, values) -> np.ndarray:
         values = np.asarray(values, dtype=float)
-        if self._hold_first:                 # feedback: the sample of t_0 until then
-            self.held[:] = values
-            self._hold_first = False
         relay_step(self.p, self.jitter_seed, self.loss_seed, self.release, self.payload,
                    self.state, t_ns, values, self.held)
         return self.held
@@ -204,4 +217,5 @@ def parameter_vector(config):
     p[PARAM_JITTER_MIN] = c.jitter_min
     p[PARAM_JITTER_MAX] = c.jitter_max
     p[PARAM_LOSS] = c.loss_probability
+    p[PARAM_HOLD_FIRST] = 1.0 if c.initial == "first" else 0.0
     return p, np.uint64(c.jitter_seed), np.uint64(c.loss_seed)

@@ -46,8 +46,7 @@ class DelayNode(Node):
                                  f"(--ros-args -r __node:=feedback_delay)")
         self.input, self.output = DELAY_ROUTES[name]
         self.config = c = declare_and_check(self, name)
-        self.relay = TransportDelay(c, c.control_period_ns, width=6,
-                                    initial=None if c.initial == "first" else [0.0] * 6)
+        self.relay = TransportDelay(c, c.control_period_ns, width=6)
         qos = loop_qos()
         self._pub = self.create_publisher(JointState, self.output, qos)
         self.create_subscription(JointState, self.input, self._on_message, qos, raw=True)
