@@ -159,3 +159,17 @@ def test_the_controller_node_runs_a_baseline_as_headless_does(tmp_path_factory):
             for mode, flag in (("headless", {"headless": True}), ("in_process", {}))]
     assert runs[0][0] == runs[1][0] == 0
     assert runs[0][2] == runs[1][2]
+
+
+def test_evaluate_for_sweeps_sees_the_relays(mixed_runs):
+    """``headless.evaluate`` (the sweep's entry, no bag) runs the same delayed loop."""
+    from delayed_arm_sim.core.params import parameter_tree
+    from delayed_arm_sim.experiment.headless import evaluate
+
+    metrics = evaluate(parameter_tree(MIXED), DURATION)
+    recorded = mixed_runs["headless"][2]
+    assert metrics["status"] == "ok"
+    for key in ("rms_tracking_error", "max_tracking_error", "max_abs_effort", "steps"):
+        assert metrics[key] == recorded[key], key
+    plain = evaluate(parameter_tree(), DURATION)
+    assert plain["rms_tracking_error"] != metrics["rms_tracking_error"]
