@@ -1,7 +1,8 @@
 """Node ``controller``: the adaptive NN law between ``/joint_states`` and ``/effort_command``.
 
 For each ``/joint_states`` sample t_k it takes the ``/reference`` sample of the
-same time, runs ``law.AdaptiveNNController.step`` and publishes u_k on
+same time, runs the law ``controller.law`` names (``law.AdaptiveNNController``,
+the paper's, or a baseline of ``baselines``) and publishes u_k on
 ``/effort_command`` stamped t_k, and the internal signals on
 ``/controller/diagnostics`` (on every ``diagnostics_every``-th sample): a
 ``sensor_msgs/JointState`` stamped t_k whose

@@ -56,7 +56,8 @@ def margin(rows):
 
 def table(cells: dict) -> str:
     periods = sorted({period for _, period in cells})
-    head = "| law | " + " | ".join(f"T_s = {p * 1e3:g} ms" for p in periods) + " |"
+    head = ("| largest bounded delay; rms at 0 → at it | "
+            + " | ".join(f"T_s = {p * 1e3:g} ms" for p in periods) + " |")
     lines = [head, "|---|" + "---|" * len(periods)]
     for law in LAWS:
         out = []
@@ -70,9 +71,12 @@ def table(cells: dict) -> str:
                 out.append("diverges undelayed")
                 continue
             undelayed = rows[0][2]
-            text = f"{m * 1e3:g} ms ({round(m / period)} samples)"
             at = next(r for r in rows if r[0] == m)
-            out.append(f"{text}; rms {undelayed:.2g} → {at[2]:.2g}")
+            beyond = next((r[0] for r in rows if r[0] > m), None)
+            text = f"{m * 1e3:g} ms = {round(m / period)} T_s"
+            if beyond is not None:
+                text += f" ({beyond * 1e3:g} ms lost)"
+            out.append(f"{text}; rms {undelayed:.2e} → {at[2]:.2e}")
         lines.append(f"| {law} | " + " | ".join(out) + " |")
     return "\n".join(lines)
 
@@ -85,20 +89,21 @@ def figure(cells: dict, path: Path) -> None:
     periods = sorted({period for _, period in cells})
     fig, axes = plt.subplots(1, len(LAWS), figsize=(4.2 * len(LAWS), 3.8), sharey=True)
     for ax, law in zip(axes, LAWS):
-        for period in periods:
+        for i, period in enumerate(periods):
             rows = cells.get((law, period), [])
             ok = [(d * 1e3, rms) for d, status, rms, _ in rows if bounded(status, rms)]
             lost = [d * 1e3 for d, status, rms, _ in rows if not bounded(status, rms)]
             line, = ax.plot([d for d, _ in ok], [r for _, r in ok], "o-", ms=3,
                             label=f"T_s = {period * 1e3:g} ms")
             if lost:
-                ax.plot(lost, [1.0] * len(lost), "x", color=line.get_color(), ms=5)
+                # one row of crosses per period, above the bounded runs
+                ax.plot(lost, [0.02 * 1.5 ** i] * len(lost), "x", color=line.get_color(), ms=5)
         ax.set_xscale("symlog", linthresh=0.1)
         ax.set_yscale("log")
         ax.set_xlabel("feedback delay d (ms)")
         ax.set_title(law)
         ax.grid(True, which="both", alpha=0.3)
-    axes[0].set_ylabel("rms ‖q − y_r‖, 2nd half (rad); × = diverged")
+    axes[0].set_ylabel("rms ‖q − y_r‖ over 2.5–5 s (rad)\n× (one row per T_s): not bounded")
     axes[-1].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
