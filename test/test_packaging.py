@@ -23,7 +23,7 @@ pytestmark = pytest.mark.packaging
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "delayed_arm_sim"
 PYTHON_PACKAGES = ("delayed_arm_sim", "reference_gen", "adaptive_nn_controller")
-EXECUTABLES = ("controller", "player", "plant", "recorder", "reference")
+EXECUTABLES = ("controller", "delay", "player", "plant", "recorder", "reference")
 INDEX_MARKER = Path("share", "ament_index", "resource_index", "packages", PACKAGE)
 
 #: `ros2 run PACKAGE NAME ARGS...`, as a Python program.

@@ -188,7 +188,8 @@ def test_example_specs_load():
     for path in sorted((REPO / "config" / "sweeps").glob("*.yaml")):
         counts[path.name] = len(load_spec(path).points())
     assert counts == {"delay_vs_period.yaml": 16, "disturbance_monte_carlo.yaml": 100,
-                      "k3_vs_nn.yaml": 20}
+                      "k3_vs_nn.yaml": 20,
+                      "network_delay.yaml": 3 * 4 * 14}     # laws × T_s × delays (issue 11)
 
 
 # ---------------------------------------------------------------- results.csv
