@@ -304,6 +304,9 @@ class AdaptiveNNController:
         self.params = law_params(config)
         self.out = np.zeros(OUT_SIZE)
         self.reset()
+        # compile (or load from the cache) now, not on the first sample
+        law_step(self.state.copy(), self.params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                 self.out.copy())
 
     def reset(self):
         self.state = law_state(self.config)

@@ -35,6 +35,8 @@ class ReferenceTrajectory:
         self.signal = Sinusoid.from_config(config.signal)
         self.array = self.signal.array
         self.period_ns = config.control_period_ns
+        # compile (or load from the cache) now, not on the first message
+        reference_chunk(self.array, self.period_ns, 0, np.empty((1, 6)))
 
     def sample(self, t: float):
         """(y_r, ẏ_r, ÿ_r) at t, each a pair [joint 1, joint 2]."""

@@ -196,31 +196,31 @@ class PlantSimulator:
         self.history.h = self.h
         self.history.capacity = int(self.history.hist[2])
         self.history.initial = tuple(config.initial_position)
+        # compile (or load from the cache) now, not on the first sample
+        plant_step(self.X.copy(), self.params, 0.0, 0.0)
 
-    @property
-    def k(self) -> int:
-        return int(self.X[K])
+        self._read()
+
+    def _read(self):
+        """state, effort and k as Python numbers, read once per step from X."""
+        values = self.X[:K + 1].tolist()
+        self.state = (values[0], values[1], values[2], values[3])   # q1, q2, q̇1, q̇2 at t_k
+        self.effort = (values[4], values[5])     # the torque held on the joints
+        self.k = int(values[6])
 
     @property
     def t_ns(self) -> int:
-        return int(self.X[K]) * self.period_ns
+        return self.k * self.period_ns
 
     @property
     def t(self) -> float:
-        return int(self.X[K]) * self.period
-
-    @property
-    def state(self) -> tuple:
-        """(q1, q2, q̇1, q̇2) at t_k."""
-        return tuple(self.X[:4].tolist())
-
-    @property
-    def effort(self) -> tuple:
-        """The torque held on the joints (zeros before the first step)."""
-        return tuple(self.X[EFFORT:EFFORT + 2].tolist())
+        return self.k * self.period
 
     def step(self, u1: float, u2: float):
         """Integrate over [t_k, t_k + T_s) with u held; returns the new state.
         Raises DivergenceError (one line) when the guard fires."""
-        checked_step(self.X, self.params, u1, u2)
-        return tuple(self.X[:4].tolist())
+        try:
+            checked_step(self.X, self.params, u1, u2)
+        finally:
+            self._read()
+        return self.state

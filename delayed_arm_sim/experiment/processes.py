@@ -130,7 +130,7 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
 
 def _supervise(children, stop, bar, clock) -> LoopOutcome:
     plant, recorder = children["plant"], children["recorder"]
-    drain_deadline = None
+    drain_deadline = exit_deadline = None
     while True:
         if stop:
             return LoopOutcome(130, INTERRUPTED)
@@ -146,9 +146,16 @@ def _supervise(children, stop, bar, clock) -> LoopOutcome:
                                          f"{child.last_error()}")
         rec = recorder.poll()
         if code is None:
-            if rec is not None:
+            if rec is not None and rec != 0:
                 return LoopOutcome(1, f"recorder exited with status {rec}: "
                                          f"{recorder.last_error()}")
+            if rec is not None:
+                # the recorder has every step and stopped: the plant is on its way out
+                # (a process with compiled cores takes a moment to exit)
+                exit_deadline = exit_deadline or time.monotonic() + DRAIN_TIMEOUT
+                if time.monotonic() > exit_deadline:
+                    return LoopOutcome(1, f"recorder exited with status {rec}: "
+                                             f"{recorder.last_error()}")
             continue
         if code != 0:
             return LoopOutcome(1, plant.last_error() or f"plant exited with status {code}")
