@@ -34,6 +34,13 @@ def test_bench_quick_prints_every_figure():
         assert figures["steps"] == 1000            # 0.2 s at T_s = 0.2 ms
         assert positive(figures["real_time_factor"]) and positive(figures["us_per_step"])
     assert result["headless"]["steps"] == 1000 and positive(result["headless"]["real_time_factor"])
+    assert result["headless_no_bag"]["steps"] == 1000
+    assert positive(result["headless_no_bag"]["us_per_step"])
+    paper = result["headless_no_bag_paper_20s"]
+    assert paper["steps"] == 100_000 and positive(paper["real_time_factor"])
+    # cold (empty numba cache) and warm start of a node and of a short headless run
+    for name in ("node_plant", "run_headless_no_bag"):
+        assert positive(result["start_s"][name]["cold"]) and positive(result["start_s"][name]["warm"])
     split = result["step_split_us"]
     assert positive(split["plant_core"]) and positive(split["controller_core"])
     # a whole in-process step holds its two cores and more (messaging, recording)

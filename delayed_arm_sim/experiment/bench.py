@@ -8,7 +8,13 @@ invocation, so comparisons between them are fair:
   and across two processes;
 - ``lockstep``: the paper scenario recorded, in-process and ``--processes``:
   real-time factor (simulated s per wall s) and µs per step;
-- ``headless``: the same run without messaging;
+- ``headless``: the same run without messaging (the compiled loop), with
+  its bag, and ``headless_no_bag`` without (``run --headless --no-bag``);
+- ``start_s``: the start-up cost of the compiled cores, cold (an empty
+  numba cache, ``NUMBA_CACHE_DIR`` pointed at a fresh directory) and warm
+  (the cache that cold run left): a node process (the plant executable, to
+  its "plant ready" line, its core compiled or loaded) and a whole
+  ``run --headless --no-bag`` of 0.1 s;
 - ``step_split_us``: per step, the plant core, the controller core (with the
   reference sample) and the rest of an in-process step (messaging, recording);
 - ``step_over_pingpong``: the three-process step time over the cross-process
@@ -145,7 +151,8 @@ def timed_run(duration: float, mode: str, out: Path) -> dict:
     """One recorded run; its metrics (stdout of the run swallowed)."""
     from delayed_arm_sim.experiment.run import RunOptions, run
     options = RunOptions(duration=duration, out=out, processes=mode == "processes",
-                         headless=mode == "headless", force=True, progress=False)
+                         headless=mode.startswith("headless"), no_bag=mode == "headless_no_bag",
+                         force=True, progress=False, report=mode != "headless_no_bag")
     with contextlib.redirect_stdout(io.StringIO()):
         code = run(options)
     if code != 0:
@@ -176,6 +183,62 @@ def step_split(duration: float) -> dict:
         t_ctl += t1 - t0
         t_plant += t2 - t1
     return {"plant": t_plant / steps * 1e6, "controller": t_ctl / steps * 1e6}
+
+
+def _node_ready_s(executable: Path, env: dict, word: str, timeout: float = 300.0) -> float:
+    """Wall s from starting a node executable to its ``word`` log line (then stopped)."""
+    import select
+    import signal
+    started = time.monotonic()
+    proc = subprocess.Popen([str(executable)], env=env, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        buffer = b""
+        while word.encode() not in buffer:
+            left = started + timeout - time.monotonic()
+            if left <= 0 or proc.poll() is not None:
+                raise RuntimeError(f"{executable.name} did not say {word!r}")
+            ready, _, _ = select.select([proc.stdout], [], [], min(left, 1.0))
+            if ready:
+                buffer += os.read(proc.stdout.fileno(), 65536)
+        return time.monotonic() - started
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _process_s(argv, env: dict) -> float:
+    started = time.monotonic()
+    subprocess.run(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL, check=True, timeout=600)
+    return time.monotonic() - started
+
+
+def start_times(tmp: Path) -> dict:
+    """Cold (empty cache) and warm start of the plant node and of a short
+    ``run --headless --no-bag``, s."""
+    plant = Path(sys.prefix) / "lib" / "delayed_arm_sim" / "plant"
+    figures = {}
+    for name in ("node_plant", "run_headless_no_bag"):
+        cache = tempfile.mkdtemp(prefix="numba-cache-", dir=tmp)
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        if name == "node_plant":
+            if not plant.exists():
+                continue
+            measure = lambda: _node_ready_s(plant, env, "plant ready")  # noqa: E731
+        else:
+            argv = [sys.executable, "-m", "delayed_arm_sim.cli", "run", "--headless",
+                    "--no-bag", "--no-report", "--no-progress", "--duration", "0.1",
+                    "--force", "--out", str(tmp / "start_run")]
+            measure = lambda: _process_s(argv, env)  # noqa: E731
+        cold = measure()
+        warm = measure()
+        figures[name] = {"cold": cold, "warm": warm}
+    return figures
 
 
 def _vm_hwm_kib(pid: int) -> int | None:
@@ -224,13 +287,19 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
             "cross_process": _median([pingpong(True, claim.domain_id) for _ in range(repeat)]),
         }
         lockstep = {}
-        for mode in ("in_process", "processes", "headless"):
+        for mode in ("in_process", "processes", "headless", "headless_no_bag"):
             runs = [timed_run(duration, mode, tmp / mode) for _ in range(repeat)]
             wall = _median([r["wall_time"] for r in runs])
             steps = runs[0]["steps"]
             lockstep[mode] = {"real_time_factor": _median([r["real_time_factor"] for r in runs]),
                               "us_per_step": wall / steps * 1e6, "steps": steps}
         result["headless"] = lockstep.pop("headless")
+        result["headless_no_bag"] = lockstep.pop("headless_no_bag")
+        paper = timed_run(20.0, "headless_no_bag", tmp / "paper_no_bag")
+        result["headless_no_bag_paper_20s"] = {
+            "real_time_factor": paper["real_time_factor"],
+            "us_per_step": paper["wall_time"] / paper["steps"] * 1e6, "steps": paper["steps"]}
+        result["start_s"] = start_times(tmp)
         result["lockstep"] = lockstep
         split = [step_split(duration) for _ in range(repeat)]
         plant = _median([s["plant"] for s in split])
