@@ -94,6 +94,8 @@ class BaselineController:
         self.code = LAW_CODES[config.law]
         self.params = baseline_params(config)
         self.out = np.zeros(OUT_SIZE)
+        # compile (or load from the cache) now, not on the first sample
+        baseline_step(self.params, self.code, *([0.0] * 10), self.out.copy())
 
     def step(self, t, q, qdot, y_r, y_r_dot, diagnostics=True, y_r_ddot=(0.0, 0.0)):
         baseline_step(self.params, self.code, q[0], q[1], qdot[0], qdot[1], y_r[0], y_r[1],

@@ -191,6 +191,10 @@ class TransportDelay:
     def __init__(self, config, period_ns: int, width: int):
         (self.p, self.jitter_seed, self.loss_seed, self.release, self.payload, self.state,
          self.held) = relay_arrays(config, period_ns, width)
+        # compile (or load from the cache) now, not on the first message
+        relay_step(self.p, self.jitter_seed, self.loss_seed, self.release.copy(),
+                   self.payload.copy(), self.state.copy(), 0, self.held.copy(),
+                   self.held.copy())
 
     def sample(self, t_ns: int, values) -> np.ndarray:
         values = np.asarray(values, dtype=float)
