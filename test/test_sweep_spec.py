@@ -187,7 +187,7 @@ def test_example_specs_load():
     counts = {}
     for path in sorted((REPO / "config" / "sweeps").glob("*.yaml")):
         counts[path.name] = len(load_spec(path).points())
-    assert counts == {"delay_vs_period.yaml": 16, "disturbance_monte_carlo.yaml": 100,
+    assert counts == {"delay_vs_period.yaml": 24, "disturbance_monte_carlo.yaml": 100,
                       "k3_vs_nn.yaml": 20,
                       "network_delay.yaml": 3 * 4 * 14}     # laws × T_s × delays (issue 11)
 
@@ -216,3 +216,68 @@ def test_results_rows_round_trip_and_a_cut_last_line_is_dropped(tmp_path):
     assert read_rows(path, keys) == rows
     path.write_text(path.read_text() + "2,\"[0.5, 0.2]\",paper,o")      # killed mid-row
     assert read_rows(path, keys) == rows
+
+
+# ---------------------------------------------------------------- figures, one point
+
+
+def test_the_figure_follows_the_shape_of_the_sweep(tmp_path):
+    from matplotlib.image import imread
+
+    from delayed_arm_sim.sweep.figures import write_figures
+    shapes = {
+        "line": {"grid": {"controller.beta": [5.0, 10.0]}},
+        "heatmap": {"grid": {"controller.beta": [5.0, 10.0], "controller.rho": [0.01, 0.02]}},
+        "histogram": {"random": {"count": 3, "seed": 1,
+                                 "uniform": {"controller.rho": [0.01, 0.03]}}},
+        "none": {"grid": {"controller.beta": [5.0], "controller.rho": [0.01],
+                          "controller.nn.width": [2.0]}},
+    }
+    for name, doc in shapes.items():
+        spec = load_spec(write_spec(tmp_path, doc, f"{name}.yaml"))
+        points = spec.points()
+        rows = {p.index: row_for(p, spec.keys, {"status": "ok", "rms_tracking_error": 1e-3 * (i + 1),
+                                                "max_tracking_error": 2e-3 * (i + 1)})
+                for i, p in enumerate(points)}
+        rows[0] = row_for(points[0], spec.keys, {"status": "diverged", "error": "plant diverged",
+                                                 "sim_duration": 0.009})
+        out = tmp_path / name
+        out.mkdir()
+        written = write_figures(spec, points, rows, out)
+        if name == "none":
+            assert written == []
+            continue
+        assert [p.name for p in written] == [f"sweep_{name}.png"]
+        assert imread(written[0]).ndim == 3
+
+
+def test_run_point_turns_any_failure_into_one_line():
+    from delayed_arm_sim.core.params import parameter_tree
+    from delayed_arm_sim.sweep.point import run_point
+    tree = parameter_tree()
+    del tree["controller"]
+    result = run_point(tree, 0.01)
+    assert result["status"] == "error"
+    assert result["error"] and "\n" not in result["error"]
+    assert result["task_seconds"] >= 0
+
+
+def _has_evaluate() -> bool:
+    from delayed_arm_sim.experiment import headless
+    return hasattr(headless, "evaluate")
+
+
+@pytest.mark.xfail(not _has_evaluate(), strict=True,
+                   reason="until headless.evaluate lands, a point runs the bag-writing "
+                          "loop, whose QoS profiles import rclpy")
+def test_a_point_runs_without_ros():
+    """What a Dask worker imports to run a point: no rclpy."""
+    import subprocess
+    import sys
+    code = ("import sys\n"
+            "from delayed_arm_sim.core.params import parameter_tree\n"
+            "from delayed_arm_sim.sweep.point import run_point\n"
+            "result = run_point(parameter_tree(), 0.01)\n"
+            "assert result['status'] == 'ok', result\n"
+            "assert 'rclpy' not in sys.modules, 'rclpy imported'\n")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=REPO)

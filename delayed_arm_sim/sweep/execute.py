@@ -2,8 +2,9 @@
 
 ``open_client(workers=N)`` starts a ``distributed.LocalCluster`` on the
 loopback interface: N worker processes (default one per core), each with one
-thread, since a point is one single-threaded loop; no dashboard, Dask's
-logging at ERROR.  ``open_client(scheduler="tcp://HOST:8786")`` connects to a
+thread, since a point is one single-threaded loop; no dashboard, Dask's own
+logging silenced (a point's failure is in its row; the connection noise of a
+cluster torn down mid-task is not worth a screen of tracebacks).  ``open_client(scheduler="tcp://HOST:8786")`` connects to a
 running scheduler instead; its workers need this package installed (they
 need no ROS).  ``run_points`` submits the points and hands each result back
 as it completes.
@@ -14,10 +15,9 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import sys
 import time
 
-from delayed_arm_sim.sweep.point import one_line, run_point
+from delayed_arm_sim.sweep.point import one_line, run_batch
 
 #: Seconds to wait for a scheduler to answer, and for its first worker.
 CONNECT_TIMEOUT = 30.0
@@ -36,7 +36,7 @@ def default_workers() -> int:
 
 def _quiet():
     for name in ("distributed", "tornado", "bokeh"):
-        logging.getLogger(name).setLevel(logging.ERROR)
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 @contextlib.contextmanager
@@ -47,7 +47,7 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
     from distributed import Client, LocalCluster
 
     with dask.config.set({"distributed.admin.system-monitor.gil.enabled": False,
-                          "logging.distributed": "error"}):
+                          "logging.distributed": "critical"}):
         if scheduler:
             try:
                 client = Client(scheduler, timeout=CONNECT_TIMEOUT)
@@ -58,9 +58,14 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
                 _check_workers(client, scheduler)
                 yield client
             return
+        # no dashboard; the scheduler's own HTTP routes (health, metrics) on a
+        # free loopback port rather than its default 8787, which parallel
+        # sweeps would fight over
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
                                processes=True, host="127.0.0.1", dashboard_address=None,
-                               silence_logs=logging.ERROR)
+                               scheduler_kwargs={"dashboard": False,
+                                                 "dashboard_address": "127.0.0.1:0"},
+                               silence_logs=logging.CRITICAL)
         with cluster, Client(cluster) as client:
             yield client
 
@@ -84,9 +89,20 @@ def worker_threads(client) -> int:
     return sum(client.nthreads().values())
 
 
-def run_points(client, jobs, on_result, progress=None):
-    """Run ``jobs`` (``(index, tree, duration, bag)``) on the cluster; call
-    ``on_result(index, result)`` in this process as each completes.
+#: Seconds between looks at finished tasks (and at the stop flag).
+POLL_S = 0.01
+
+
+class Interrupted(Exception):
+    """The stop flag was set (Ctrl-C, SIGTERM): the sweep stops, rows so far kept."""
+
+
+def run_points(client, jobs, on_result, progress=None, batch: int = 1, stop=None):
+    """Run ``jobs`` (``(index, tree, duration, bag)``) on the cluster, ``batch``
+    points per Dask task; call ``on_result(index, result)`` in this process as
+    each task completes, in the order they complete.  A true ``stop`` (a flag
+    like ``experiment.run.StopRequest``) raises ``Interrupted`` between results:
+    signals set a flag rather than raise inside Dask's own calls.
 
     A point whose task fails (its worker died, say) gets ``status: error``
     with the reason; the others go on.  Losing the scheduler ends the sweep
@@ -95,17 +111,25 @@ def run_points(client, jobs, on_result, progress=None):
     from distributed import as_completed
     from distributed.client import FutureCancelledError
 
+    jobs = list(jobs)
     futures = {}
-    for index, tree, duration, bag in jobs:
-        future = client.submit(run_point, tree, duration, bag, pure=False,
-                               key=f"delayed-arm-point-{index}-{os.getpid()}-{time.time_ns()}")
-        futures[future] = index
+    for start in range(0, len(jobs), batch):
+        chunk = jobs[start:start + batch]
+        key = f"delayed-arm-point-{chunk[0][0]}-{os.getpid()}-{time.time_ns()}"
+        futures[client.submit(run_batch, chunk, pure=False, key=key)] = [j[0] for j in chunk]
+    left = len(jobs)
     pending = as_completed(list(futures))
     while not pending.is_empty():
-        for future in pending.next_batch(block=True):
-            index = futures.pop(future)
+        if stop:
+            raise Interrupted
+        done = pending.next_batch(block=False)
+        if not done:
+            time.sleep(POLL_S)
+            continue
+        for future in done:
+            indices = futures.pop(future)
             if future.status == "finished":
-                result = future.result()
+                results = future.result()
             elif future.status == "cancelled":
                 raise ClusterError("the Dask scheduler cancelled the sweep's tasks "
                                    "(scheduler lost?); rerun with --resume")
@@ -115,19 +139,24 @@ def run_points(client, jobs, on_result, progress=None):
                 except FutureCancelledError:
                     raise ClusterError("the Dask scheduler was lost; rerun with --resume") \
                         from None
-                result = {"status": "error", "error": f"worker: {one_line(exc)}"}
+                failed = {"status": "error", "error": f"worker: {one_line(exc)}"}
+                results = [(index, dict(failed)) for index in indices]
             future.release()
-            on_result(index, result)
+            for index, result in results:
+                on_result(index, result)
+            left -= len(indices)
         if progress is not None:
-            progress(running=_running(client, len(futures)))
+            progress(running=_running(client, left, batch))
 
 
-def _running(client, left) -> int:
+def _running(client, left, batch) -> int:
+    """Points running now: tasks the scheduler has handed to workers (some may
+    wait there for a thread), at most one per worker thread, × points per task."""
     try:
-        return min(left, sum(len(keys) for keys in client.processing().values()))
+        threads = worker_threads(client)
+        tasks = min(threads, sum(len(keys) for keys in client.processing().values()))
     except Exception:                 # a progress figure is not worth failing the sweep
-        return min(left, worker_threads(client))
-
-
+        return 0
+    return min(left, tasks * batch)
 def stderr_is_terminal() -> bool:
     return sys.stderr.isatty()

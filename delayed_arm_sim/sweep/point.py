@@ -36,12 +36,21 @@ def run_point(tree: dict, duration: float, bag: str | None = None) -> dict:
     return result
 
 
+def run_batch(jobs) -> list:
+    """Several points in one Dask task, ``[(index, tree, duration, bag), ...]``
+    in, ``[(index, result), ...]`` out: fewer round trips for short points."""
+    return [(index, run_point(tree, duration, bag)) for index, tree, duration, bag in jobs]
+
+
 def _evaluate(tree: dict, duration: float) -> dict:
-    # replaced by headless.evaluate: once the compiled loop lands, this body is
-    #     from delayed_arm_sim.experiment.headless import evaluate
-    #     return evaluate(tree, duration)
-    # Until then: today's headless loop, its bag in a temporary directory,
-    # and the metrics computed from that bag as `delayed-arm report` does.
+    # replaced by headless.evaluate: the compiled loop, no bag, no ROS import.
+    # Used as soon as it exists; until then, today's headless loop, its bag in
+    # a temporary directory, and the metrics computed from that bag as
+    # `delayed-arm report` does (this imports rclpy, for the bag's QoS).
+    from delayed_arm_sim.experiment import headless
+    evaluate = getattr(headless, "evaluate", None)
+    if evaluate is not None:
+        return evaluate(tree, duration)
     with tempfile.TemporaryDirectory(prefix="delayed_arm_point-") as tmp:
         return _recorded(tree, duration, Path(tmp) / "bag")
 

@@ -11,9 +11,7 @@ only when its spec.yaml is this spec).
 from __future__ import annotations
 
 import shutil
-import signal
 import sys
-import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +47,7 @@ class SweepOptions:
     resume: bool = False
     force: bool = False
     progress: bool | None = None       # None: when stderr is a terminal
+    batch: int = 1                     # points per Dask task
 
 
 class SweepError(RuntimeError):
@@ -111,7 +110,7 @@ class _Bar:
     """Points done (the bar), running and failed (its postfix); silent when off."""
 
     def __init__(self, enabled: bool, total: int, done: int):
-        self.failed = 0
+        self.failed = self.diverged = 0
         self._bar = None
         if enabled:
             from tqdm import tqdm
@@ -119,26 +118,25 @@ class _Bar:
 
     def point(self, status: str):
         self.failed += status != "ok"
+        self.diverged += status == "diverged"
         if self._bar is not None:
             self._bar.update(1)
 
     def __call__(self, running: int):
         if self._bar is not None:
-            self._bar.set_postfix_str(f"running {running}, failed {self.failed}")
+            self._bar.set_postfix_str(f"running {running}, failed {self.failed} "
+                                      f"({self.diverged} diverged)")
 
     def close(self):
         if self._bar is not None:
             self._bar.close()
 
 
-def _terminate_as_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def sweep(options: SweepOptions) -> int:
     """Carry out a sweep; the exit status (0: every point has its row and none
     is ``error``; diverged points are results, not failures)."""
-    from delayed_arm_sim.sweep.execute import ClusterError
+    from delayed_arm_sim.experiment.run import StopRequest
+    from delayed_arm_sim.sweep.execute import ClusterError, Interrupted
     try:
         spec = load_spec(options.spec)
         out = Path(options.out) if options.out else default_out(options.spec)
@@ -158,22 +156,19 @@ def sweep(options: SweepOptions) -> int:
               f"{out / RESULTS_FILE}, {len(todo)} to run", file=sys.stderr)
     progress = sys.stderr.isatty() if options.progress is None else options.progress
     started = time.monotonic()
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
-        if todo:
-            _run(spec, out, todo, rows, keys, options, progress)
+        # Ctrl-C and SIGTERM set a flag, polled between results; the cluster is
+        # then torn down in order (raising inside Dask's calls would not be)
+        with StopRequest() as stop:
+            if todo:
+                _run(spec, out, todo, rows, keys, options, progress, stop)
     except ClusterError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except (Interrupted, KeyboardInterrupt):
         print(f"{PROG}: interrupted; {len(rows)} of {len(points)} points are in "
               f"{out / RESULTS_FILE} (--resume runs the rest)", file=sys.stderr)
         return 130
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
     write_sorted(out / RESULTS_FILE, keys, rows)
     from delayed_arm_sim.sweep.figures import write_figures
     figures = write_figures(spec, points, rows, out)
@@ -189,13 +184,13 @@ def sweep(options: SweepOptions) -> int:
     return 0
 
 
-def _run(spec, out, todo, rows, keys, options, progress) -> None:
+def _run(spec, out, todo, rows, keys, options, progress, stop) -> None:
     from delayed_arm_sim.sweep.execute import open_client, run_points
     by_index = {p.index: p for p in todo}
     bags = (out / BAGS_DIR).resolve() if spec.bags else None
     jobs = [(p.index, p.tree, spec.duration,
              str(bags / f"point-{p.index:05d}") if bags else None) for p in todo]
-    bar = _Bar(progress, len(rows) + len(todo), len(rows))
+    bar = None
     try:
         with ResultsWriter(out / RESULTS_FILE, keys) as writer:
             def on_result(index, result):
@@ -205,9 +200,11 @@ def _run(spec, out, todo, rows, keys, options, progress) -> None:
                 bar.point(row["status"])
 
             with open_client(options.workers, options.scheduler) as client:
-                run_points(client, jobs, on_result, bar)
+                bar = _Bar(progress, len(rows) + len(todo), len(rows))
+                run_points(client, jobs, on_result, bar, options.batch, stop)
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
 
 
 # ---------------------------------------------------------------- command line
@@ -227,10 +224,14 @@ def add_arguments(parser) -> None:
     again.add_argument("--resume", action="store_true",
                        help="run only the points missing from DIR/results.csv")
     again.add_argument("--force", action="store_true", help="replace a sweep already in DIR")
+    parser.add_argument("--batch", type=positive_int, default=1, metavar="N",
+                        help="points per Dask task (default 1); more amortizes Dask's "
+                             "per-task cost over very short points")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def main_from_args(args) -> int:
     return sweep(SweepOptions(spec=args.spec, out=args.out, workers=args.workers,
                               scheduler=args.scheduler, resume=args.resume, force=args.force,
-                              progress=False if args.no_progress else None))
+                              progress=False if args.no_progress else None,
+                              batch=args.batch))
