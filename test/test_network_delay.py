@@ -173,3 +173,14 @@ def test_evaluate_for_sweeps_sees_the_relays(mixed_runs):
         assert metrics[key] == recorded[key], key
     plain = evaluate(parameter_tree(), DURATION)
     assert plain["rms_tracking_error"] != metrics["rms_tracking_error"]
+
+
+def test_a_bad_relay_parameter_is_one_line_before_anything_starts(tmp_path, capsys):
+    config = tmp_path / "bad.yaml"
+    config.write_text(yaml.safe_dump({"command_delay": {"ros__parameters": {
+        "model": "jitter", "jitter": {"min": 0.002, "max": 0.001}}}}))
+    code = run(RunOptions(config=config, duration=0.1, out=tmp_path / "run", progress=False))
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and not (tmp_path / "run").exists()
+    assert err == ["delayed-arm run: command_delay.jitter.max: must be at least "
+                   "jitter.min (0.002), got 0.001"]
