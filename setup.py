@@ -73,8 +73,8 @@ setup(
     # a ROS install provides them, and naming them here would let pip shadow
     # it.  The standalone route installs them from requirements-ros.txt.
     # dask + distributed run sweeps (`delayed-arm sweep`); neither pulls in ROS,
-    # so a Dask worker needs only this package.
-    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm',
+    # so a Dask worker needs only this package.  numba compiles the cores.
+    install_requires=['numpy', 'pyyaml', 'matplotlib', 'mcap', 'tqdm', 'numba',
                       'dask>=2024.1', 'distributed>=2024.1', 'foxglove-sdk>=0.30,<0.31'],
     extras_require={
         'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions',

@@ -1,7 +1,8 @@
 """Node ``controller``: the adaptive NN law between ``/joint_states`` and ``/effort_command``.
 
 For each ``/joint_states`` sample t_k it takes the ``/reference`` sample of the
-same time, runs ``law.AdaptiveNNController.step`` and publishes u_k on
+same time, runs the law ``controller.law`` names (``law.AdaptiveNNController``,
+the paper's, or a baseline of ``baselines``) and publishes u_k on
 ``/effort_command`` stamped t_k, and the internal signals on
 ``/controller/diagnostics`` (on every ``diagnostics_every``-th sample): a
 ``sensor_msgs/JointState`` stamped t_k whose
@@ -20,7 +21,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, AdaptiveNNController
+from adaptive_nn_controller.baselines import make_law
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
@@ -48,7 +50,8 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
         self.config = c = declare_and_check(self, self.NODE_NAME, on_live=self.apply_gains)
-        self.law = AdaptiveNNController(c)
+        self.law = make_law(c)              # controller.law (issue 11)
+        self._baseline = c.law != "adaptive_nn"
         qos = loop_qos()
         self._effort_pub = self.create_publisher(JointState, EFFORT_COMMAND, qos)
         self._diag_pub = self.create_publisher(JointState, DIAGNOSTICS, qos)
@@ -56,7 +59,7 @@ class ControllerNode(Node):
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos, raw=True)
         self._gate = SubscriberGate([(self._effort_pub, 1 + c.expected_recorders),
                                      (self._diag_pub, c.expected_recorders)])
-        self.reference = {}                 # t_ns -> (y_r, ẏ_r)
+        self.reference = {}                 # t_ns -> (y_r, ẏ_r, ÿ_r)
         self.pending = deque()              # samples waiting for their reference / the gate
         self.dropped = Counter()
         self.last_stamp = None
@@ -74,15 +77,8 @@ class ControllerNode(Node):
         """Live parameters (the gains the schema marks live: k1, k2, k3, eta,
         rho, sigma, beta, gamma, singularity_tolerance) into the running law,
         its states kept; called after a successful ``set_parameters``."""
-        self.config = c = config
-        law = self.law
-        law.config = c
-        law.k1, law.k2, law.k3 = c.k1, c.k2, c.k3
-        law.eta, law.rho, law.sigma = c.eta, c.rho, c.sigma
-        law.beta_gamma = (c.beta * c.gamma[0], c.beta * c.gamma[1])
-        law._beta_gamma_sigma[:, 0] = (law.beta_gamma[0] * c.sigma[0],
-                                       law.beta_gamma[1] * c.sigma[1])
-        law.tolerance = c.singularity_tolerance
+        self.config = config
+        self.law.set_gains(config)
         self.get_logger().info("gains updated")
 
     # -- inputs -----------------------------------------------------------------
@@ -104,10 +100,11 @@ class ControllerNode(Node):
                                    f"{list(joint_names)}", throttle_duration_sec=1.0)
             return
         i, j = order
-        for offset, y, yd in points:
+        for offset, y, yd, ydd in points:
             if len(y) != 2 or len(yd) != 2:
                 continue
-            self.reference[t0 + offset] = ((y[i], y[j]), (yd[i], yd[j]))
+            ydd = (ydd[i], ydd[j]) if len(ydd) == 2 else (0.0, 0.0)
+            self.reference[t0 + offset] = ((y[i], y[j]), (yd[i], yd[j]), ydd)
         if len(self.reference) > _MAX_REFERENCE_SAMPLES:
             for t in sorted(self.reference)[:len(self.reference) - _MAX_REFERENCE_SAMPLES]:
                 del self.reference[t]
@@ -166,9 +163,13 @@ class ControllerNode(Node):
             self.get_logger().warn(f"no /reference sample for t = {stamp / NS_PER_S:.4f} s yet")
 
     def _control(self, stamp: int, q, qdot, ref):
-        y_r, y_r_dot = ref
+        y_r, y_r_dot, y_r_ddot = ref
         report = self.steps % self._diag_every == 0
-        u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report)
+        if self._baseline:
+            u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report,
+                                           y_r_ddot)
+        else:
+            u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report)
         self.last_stamp = stamp
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
         if report:

@@ -271,7 +271,7 @@ def test_viewer_topics_in_the_bag(tmp_path):
     for log_time, (stamp, frames) in tf:
         assert stamp == log_time
         assert_frames_are_fk(frames, recorded[stamp].position)
-    # ϑ(t) of MODEL.md (the paper's: 1.5 sin 0.8t, 0.7 cos 1.2t, clamped to [0, 1.5])
+    # ϑ(t) of docs/MODEL.md (the paper's: 1.5 sin 0.8t, 0.7 cos 1.2t, clamped to [0, 1.5])
     for log_time, values in series:
         t = log_time / 1e9
         assert values["theta1"] == pytest.approx(min(max(1.5 * math.sin(0.8 * t), 0), 1.5))

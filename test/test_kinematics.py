@@ -1,4 +1,4 @@
-"""Forward kinematics against hand values and against MODEL.md's Jacobian."""
+"""Forward kinematics against hand values and against docs/MODEL.md's Jacobian."""
 
 import math
 
@@ -31,7 +31,7 @@ def test_link_lengths_kept(q1, q2):
 
 @given(angles, angles)
 def test_derivative_is_models_jacobian(q1, q2):
-    """∂p_2/∂q by central differences = J of MODEL.md (reading 4), written out here."""
+    """∂p_2/∂q by central differences = J of docs/MODEL.md (reading 4), written out here."""
     J = ((-L_A * math.sin(q1) - L_B * math.sin(q1 + q2), -L_B * math.sin(q1 + q2)),
          (L_A * math.cos(q1) + L_B * math.cos(q1 + q2), L_B * math.cos(q1 + q2)))
     h = 1e-6

@@ -5,7 +5,7 @@ two worker processes, a sweep killed and resumed, and a cluster of its own
 (``dask scheduler`` and two ``dask worker`` processes on localhost).  The
 expected values: the steps of each point by hand (duration / T_s), the
 metrics.json that ``delayed-arm run --headless`` writes for the same
-parameters, and MODEL.md's divergence at T_s = 0.5 ms within ~10 ms.
+parameters, and docs/MODEL.md's divergence at T_s = 0.5 ms within ~10 ms.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from experiment_helpers import REPO, cli_env, descendants, kill_all, run_cli, st
 
 DASK = REPO / ".venv" / "bin" / "dask"
 DURATION = 0.1
-PERIODS = [0.0001, 0.0002, 0.0004, 0.0005]          # the last diverges (MODEL.md)
+PERIODS = [0.0001, 0.0002, 0.0004, 0.0005]          # the last diverges (docs/MODEL.md)
 METRICS = ["rms_tracking_error", "max_tracking_error", "max_abs_effort",
            "max_abs_effort_after_1s", "steps", "sim_duration", "wall_time"]
 

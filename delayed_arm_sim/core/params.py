@@ -79,6 +79,34 @@ def _p(name, kind, default, description, unit="", **kw) -> Param:
 
 
 _POS = {"positive": True}
+
+#: controller.law
+LAWS = ("adaptive_nn", "pd_gravity", "computed_torque")
+#: The relay sections, in the order the loop passes them, and their models.
+DELAY_NODES = ("feedback_delay", "command_delay")
+DELAY_MODELS = ("none", "constant", "sinusoid", "jitter")
+MAX_SEED = 2**63 - 1
+
+
+def _transport_delay(route: str) -> tuple[Param, ...]:
+    """A relay's parameters (``core.transport_delay``); ``model: none`` relays nothing."""
+    return (
+        _p("model", "str", "none", f"delay model of {route}", choices=DELAY_MODELS),
+        _p("delay", "float", 0.0, "constant: d", "s", low=0.0),
+        _p("amplitude", "float", 0.0, "sinusoid: offset + amplitude sin(frequency t + phase)",
+           "s"),
+        _p("frequency", "float", 0.0, "sinusoid frequency", "rad/s"),
+        _p("phase", "float", 0.0, "sinusoid phase", "rad"),
+        _p("offset", "float", 0.0, "sinusoid offset", "s"),
+        _p("max", "float", 0.1, "sinusoid clamp, [0, max]", "s", low=0.0),
+        _p("jitter.min", "float", 0.0, "jitter: uniform on [min, max)", "s", low=0.0),
+        _p("jitter.max", "float", 0.0, "jitter: upper end", "s", low=0.0),
+        _p("jitter.seed", "int", 0, "jitter seed", low=0, high=MAX_SEED),
+        _p("loss.probability", "float", 0.0, "a lost message is never delivered",
+           low=0.0, high=1.0),
+        _p("loss.seed", "int", 0, "loss seed", low=0, high=MAX_SEED),
+    )
+
 _NONNEG = {"low": 0.0}
 _GAIN = {"positive": True, "live": True, "paper": True}
 
@@ -254,7 +282,28 @@ SCHEMA: dict[str, tuple[Param, ...]] = {
             low=1,
             high=1_000_000,
         ),
+        # the law, and the baselines' gains and nominal model (README "Network delay").
+        # Baseline gains: the closed-loop poles of the paper's law linearised at
+        # q = 0 without the NN, K_i (s + k1), K_i = k3 + 1/(2 η_i) + 1/(4 ϱ).
+        _p("law", "str", "adaptive_nn", "the control law", choices=LAWS),
+        _p("pd_gravity.kp", "pair", [1890.5, 1415.5], "K_p of pd_gravity, K_i k1", "N m/rad",
+           live=True, **_POS),
+        _p("pd_gravity.kd", "pair", [99.5, 74.5], "K_d of pd_gravity, K_i", "N m s/rad",
+           live=True, **_POS),
+        _p("computed_torque.kp", "pair", [6353.0, 37546.0],
+           "K_p of computed_torque, K_i k1 / M_ii(0)", "1/s^2", live=True, **_POS),
+        _p("computed_torque.kd", "pair", [334.4, 1976.1],
+           "K_d of computed_torque, K_i / M_ii(0)", "1/s", live=True, **_POS),
+        _p("nominal.link_mass", "pair", [1.0, 0.7], "m̂_a, m̂_b of the baselines' model "
+           "(unset in a file: the plant's)", "kg", **_POS),
+        _p("nominal.link_length", "pair", [0.36, 0.32], "L̂_a, L̂_b", "m", **_POS),
+        _p("nominal.link_com", "pair", [0.18, 0.16], "L̂_ca, L̂_cb", "m", **_POS),
+        _p("nominal.link_inertia", "pair", [0.05612, 0.01978], "Î_a, Î_b", "kg m^2", **_POS),
+        _p("nominal.gravity", "float", 9.81, "ĝ", "m/s^2"),
     ),
+    # transport delays on the loop's topics (the relay node ``delay``)
+    "feedback_delay": _transport_delay("/joint_states -> the controller"),
+    "command_delay": _transport_delay("/effort_command -> the plant"),
 }
 
 
@@ -412,7 +461,9 @@ def parameter_tree(overrides: dict | None = None) -> dict:
     for section, body in (overrides or {}).items():
         name = section.lstrip("/") if section != SHARED else SHARED
         if name not in tree:
-            raise ParameterError(f"{section}: unknown node (expected /**, {', '.join(NODE_NAMES)})")
+            raise ParameterError(
+                f"{section}: unknown node (expected /**, {', '.join(NODE_NAMES + DELAY_NODES)})"
+            )
         params = body.get("ros__parameters") if isinstance(body, dict) else None
         if not isinstance(params, dict):
             raise ParameterError(f"{section}: must hold a 'ros__parameters' mapping")
@@ -431,7 +482,19 @@ def parameter_tree(overrides: dict | None = None) -> dict:
                 {k: coerce(SPECS[SHARED][k], v) for k, v in params.items() if k in tree[SHARED]}
             )
             _merge(tree[name], own, f"{name}.", name)
+    _nominal_from_plant(tree, overrides or {})
     return tree
+
+
+def _nominal_from_plant(tree: dict, overrides: dict) -> None:
+    """controller.nominal.* that the file does not set take the plant's values."""
+    body = overrides.get("controller") or overrides.get("/controller") or {}
+    params = body.get("ros__parameters") if isinstance(body, dict) else None
+    given = params.get("nominal", {}) if isinstance(params, dict) else {}
+    given = given if isinstance(given, dict) else {}
+    for key in tree["controller"]["nominal"]:
+        if key not in given:
+            tree["controller"]["nominal"][key] = copy.deepcopy(tree["plant"][key])
 
 
 #: A parameter file larger than this is refused before it is parsed.
@@ -714,6 +777,13 @@ class ControllerConfig:
     singularity_tolerance: float
     diagnostics_every: int
     expected_recorders: int
+    law: str = "adaptive_nn"
+    pd_kp: tuple[float, float] = (1890.5, 1415.5)
+    pd_kd: tuple[float, float] = (99.5, 74.5)
+    ct_kp: tuple[float, float] = (6353.0, 37546.0)
+    ct_kd: tuple[float, float] = (334.4, 1976.1)
+    #: M̂, Ĉ, Ĝ: m_a, m_b, L_a, L_b, L_ca, L_cb, I_a, I_b, g (dynamics.ArmParameters order)
+    nominal: tuple = (1.0, 0.7, 0.36, 0.32, 0.18, 0.16, 0.05612, 0.01978, 9.81)
 
 
 def controller_config(params: dict) -> ControllerConfig:
@@ -748,10 +818,112 @@ def controller_config(params: dict) -> ControllerConfig:
         singularity_tolerance=v("singularity_tolerance"),
         diagnostics_every=v("diagnostics_every"),
         expected_recorders=v("expected_recorders"),
+        law=v("law"),
+        pd_kp=v("pd_gravity.kp"),
+        pd_kd=v("pd_gravity.kd"),
+        ct_kp=v("computed_torque.kp"),
+        ct_kd=v("computed_torque.kd"),
+        nominal=_nominal(v),
     )
 
 
-CONFIGS = {"plant": plant_config, "reference": reference_config, "controller": controller_config}
+def _nominal(v) -> tuple:
+    """controller.nominal.* in ArmParameters' order."""
+    m, length, com, inertia = (
+        v(f"nominal.{key}") for key in ("link_mass", "link_length", "link_com", "link_inertia")
+    )
+    return (*m, *length, *com, *inertia, v("nominal.gravity"))
+
+
+@dataclass(frozen=True)
+class TransportDelayConfig:
+    """A relay's delay model (``core.transport_delay``) and initial value
+    (``first``: the sample of t_0, for feedback; ``zero``: zero torque, for commands)."""
+
+    control_period_ns: int
+    model: str
+    delay: float
+    amplitude: float
+    frequency: float
+    phase: float
+    offset: float
+    max: float
+    jitter_min: float
+    jitter_max: float
+    jitter_seed: int
+    loss_probability: float
+    loss_seed: int
+    initial: str
+    expected_recorders: int
+
+    @property
+    def active(self) -> bool:
+        return self.model != "none"
+
+
+#: What a relay holds before its first message arrives, by section.
+DELAY_INITIAL = {"feedback_delay": "first", "command_delay": "zero"}
+
+
+def transport_delay_config(params: dict, initial: str = "first") -> TransportDelayConfig:
+    """Check a relay's parameters (feedback_delay, command_delay)."""
+    p = params
+    section = "feedback_delay" if initial == "first" else "command_delay"
+
+    def v(name):
+        return _value(section, p, name)
+
+    lo, hi = v("jitter.min"), v("jitter.max")
+    if hi < lo:
+        raise ParameterError(f"jitter.max: must be at least jitter.min ({lo}), got {hi}")
+    period_ns = _period_ns("control_period", p["control_period"])
+    config = TransportDelayConfig(
+        control_period_ns=period_ns,
+        model=v("model"),
+        delay=v("delay"),
+        amplitude=v("amplitude"),
+        frequency=v("frequency"),
+        phase=v("phase"),
+        offset=v("offset"),
+        max=v("max"),
+        jitter_min=lo,
+        jitter_max=hi,
+        jitter_seed=v("jitter.seed"),
+        loss_probability=v("loss.probability"),
+        loss_seed=v("loss.seed"),
+        initial=initial,
+        expected_recorders=v("expected_recorders"),
+    )
+    largest = {"constant": config.delay, "sinusoid": config.max, "jitter": config.jitter_max}
+    if largest.get(config.model, 0.0) * 1e9 / period_ns > MAX_DELAY_SAMPLES:
+        raise ParameterError(
+            f"delay: at most {MAX_DELAY_SAMPLES * period_ns / 1e9:g} s "
+            f"at this control_period, got {largest[config.model]}"
+        )
+    return config
+
+
+CONFIGS = {
+    "plant": plant_config,
+    "reference": reference_config,
+    "controller": controller_config,
+    "feedback_delay": lambda p: transport_delay_config(p, "first"),
+    "command_delay": lambda p: transport_delay_config(p, "zero"),
+}
+
+
+def transport_delay_configs(tree: dict) -> dict:
+    """{name: TransportDelayConfig} of the relays a tree switches on (model ≠ none),
+    each error prefixed with its section's name."""
+    out = {}
+    for name in DELAY_NODES:
+        try:
+            config = CONFIGS[name](node_parameters(tree, name))
+        except ParameterError as exc:
+            raise ParameterError(f"{name}.{exc}") from None
+        if config.active:
+            out[name] = config
+    return out
 
 
 def experiment_configs(tree: dict) -> tuple[PlantConfig, ReferenceConfig, ControllerConfig]:

@@ -33,6 +33,7 @@ from delayed_arm_sim.core.params import (
     experiment_configs,
     load_parameter_file,
     parameter_tree,
+    transport_delay_configs,
 )
 from delayed_arm_sim.experiment.layout import (
     PARAMS_FILE,
@@ -51,6 +52,7 @@ class RunOptions:
     out: Path = Path("runs/latest")
     processes: bool = False
     headless: bool = False
+    no_bag: bool = False               # --headless only: metrics.json (and figures), no bag
     force: bool = False
     open_network: bool = False
     progress: bool | None = None       # None: when stderr is a terminal
@@ -66,6 +68,7 @@ INTERRUPTED = "interrupted; the bag holds what was recorded"
 class LoopOutcome:
     exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
     error: str | None = None
+    metrics: dict | None = None        # already computed (run --headless --no-bag)
 
 
 class RunError(RuntimeError):
@@ -111,6 +114,7 @@ def experiment_tree(options: RunOptions) -> dict:
     tree["plant"]["lockstep"] = True
     tree[SHARED]["expected_recorders"] = 1
     plant = experiment_configs(tree)[0]          # every value checked before anything starts
+    transport_delay_configs(tree)                # and the relays' (issue 11)
     if options.duration * 1e9 < plant.control_period_ns:
         raise ParameterError(f"--duration: must be at least one control period "
                              f"({plant.control_period_ns / 1e9:g} s), got {options.duration}")
@@ -122,6 +126,8 @@ def run(options: RunOptions) -> int:
     from delayed_arm_sim.viewer import run_hooks
     try:
         tree = experiment_tree(options)
+        if options.no_bag and not options.headless:
+            raise ParameterError("--no-bag: only with --headless")
         view = run_hooks.open_view(options.foxglove_port, tree, options.processes)
     except (ParameterError, run_hooks.ViewerError) as exc:
         print(f"delayed-arm run: {exc}", file=sys.stderr)
@@ -151,6 +157,9 @@ def _run(options: RunOptions, tree, view) -> int:
             return 1
     if outcome.error:
         print(f"delayed-arm run: {outcome.error}", file=sys.stderr)
+    if outcome.metrics is not None:
+        print(summary_table(outcome.metrics, options.out))
+        return outcome.exit_code
     if not options.report or not (options.out / "metadata.yaml").exists():
         return outcome.exit_code or (1 if outcome.error else 0)
     from delayed_arm_sim.experiment.report import report
@@ -168,7 +177,8 @@ def _drive(options, tree, params_path, progress, view=None) -> LoopOutcome:
         if options.headless:
             from delayed_arm_sim.experiment.headless import run_headless
             from delayed_arm_sim.viewer.run_hooks import serve_recorded
-            outcome = run_headless(tree, options.out, params_path, progress, stop)
+            outcome = run_headless(tree, options.out, params_path, progress, stop,
+                                   bag=not options.no_bag, report=options.report)
             serve_recorded(view, options.out, stop)    # --foxglove: at real time
             return outcome
         try:

@@ -3,13 +3,6 @@
 The contract is ``docs/INTERFACES.md``; this module is its single copy in code.
 """
 
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
-
 from delayed_arm_sim.core.timebase import NS_PER_S
 
 JOINT_NAMES = ("joint1", "joint2")
@@ -29,14 +22,28 @@ LOOP_TOPICS = {
     DIAGNOSTICS: "sensor_msgs/msg/JointState",     # name: signal labels, position: values
 }
 
+#: The relays' outputs (issue 11, node ``delay``): relay name -> (input, output).
+FEEDBACK_DELAYED = "/feedback_delay/joint_states"
+COMMAND_DELAYED = "/command_delay/effort_command"
+DELAY_ROUTES = {
+    "feedback_delay": (JOINT_STATES, FEEDBACK_DELAYED),
+    "command_delay": (EFFORT_COMMAND, COMMAND_DELAYED),
+}
+DELAYED_TOPICS = {
+    FEEDBACK_DELAYED: "sensor_msgs/msg/JointState",
+    COMMAND_DELAYED: "sensor_msgs/msg/JointState",
+}
+
 #: Depth of every loop queue.  Lockstep keeps at most one sample in flight,
 #: but the recorder may lag the loop by many messages; 1000 is ~0.2 s of the
 #: 5 kHz loop, more than a recorder that keeps up ever needs.
 LOOP_QUEUE_DEPTH = 1000
 
 
-def loop_qos(depth: int = LOOP_QUEUE_DEPTH) -> QoSProfile:
-    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped."""
+def loop_qos(depth: int = LOOP_QUEUE_DEPTH):
+    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped.
+    (rclpy is imported here, not above: the names are used where it is absent.)"""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=depth,

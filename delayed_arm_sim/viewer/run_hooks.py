@@ -23,7 +23,7 @@ from delayed_arm_sim.viewer.live import LiveView, ViewerError  # noqa: F401 (re-
 from delayed_arm_sim.viewer.scene import (
     CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES, REFERENCE, ArmGeometry)
 
-#: The loop topics and types (INTERFACES.md), as the bag lists them.
+#: The loop topics and types (docs/INTERFACES.md), as the bag lists them.
 LOOP_TYPES = {
     CLOCK: "rosgraph_msgs/msg/Clock",
     JOINT_STATES: "sensor_msgs/msg/JointState",

@@ -8,7 +8,7 @@ messages of the three viewing topics:
 
 - ``/viewer/tf`` (``foxglove.FrameTransforms``): world → base (the arm's
   plane upright: base x, y = world x, z, gravity along −y of the base as in
-  MODEL.md's G), base → link1 (rotation q1 about z), link1 → link2 (L_a along
+  docs/MODEL.md's G), base → link1 (rotation q1 about z), link1 → link2 (L_a along
   x, rotation q2), link2 → end_point (L_b along x): so the origin of link2 is
   the elbow p_1 and end_point is p_2 of ``core.kinematics``;
 - ``/viewer/scene`` (``foxglove.SceneUpdate``): both links drawn in the base
@@ -43,7 +43,7 @@ from delayed_arm_sim.core.signals import ClampedSinusoid, Sinusoid
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros.cdr import read_joint_state, read_joint_trajectory
 
-# The loop topics, by name (INTERFACES.md), without importing rclpy.
+# The loop topics, by name (docs/INTERFACES.md), without importing rclpy.
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"
 REFERENCE = "/reference"
@@ -114,7 +114,7 @@ class ArmGeometry:
         return cls.from_config(experiment_configs(parameter_tree())[0])
 
     def exogenous(self, t: float):
-        """(ϑ1, ϑ2, p1, p2) at t: MODEL.md's delays (reading 1) and disturbance."""
+        """(ϑ1, ϑ2, p1, p2) at t: docs/MODEL.md's delays (reading 1) and disturbance."""
         th = self.delays.value(t) if self.delays is not None else (0.0, 0.0)
         p = self.disturbance.value(t) if self.disturbance is not None else (0.0, 0.0)
         return (*th, *p)

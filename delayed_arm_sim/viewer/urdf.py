@@ -4,8 +4,8 @@ Links ``base``, ``link1``, ``link2``, ``end_point`` and revolute joints
 ``joint1``, ``joint2`` about z (the names of ``/joint_states``, so
 robot_state_publisher turns the recorded q into TF for RViz); link i has its
 length L along x, its mass m at its centre of mass L_c along x and its
-inertia I about z (MODEL.md's m_a, m_b, L_a, L_b, L_ca, L_cb, I_a, I_b).  The
-arm moves in the base's x-y plane with gravity along −y, as in MODEL.md's G.
+inertia I about z (docs/MODEL.md's m_a, m_b, L_a, L_b, L_ca, L_cb, I_a, I_b).  The
+arm moves in the base's x-y plane with gravity along −y, as in docs/MODEL.md's G.
 """
 
 from __future__ import annotations
