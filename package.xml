@@ -30,9 +30,11 @@
        has no key for "mcap" itself; its key mcap-ros2-support installs the
        PyPI package of that name with pip, which depends on "mcap". -->
   <exec_depend>mcap-ros2-support</exec_depend>
-  <!-- PyPI "foxglove-sdk" serves `--foxglove`; rosdistro has no key for it, so
+  <!-- PyPI "foxglove-sdk" serves the live view (run/play with the foxglove
+       option); rosdistro has no key for it, so
        it is not declared here: in a ROS workspace, `pip install foxglove-sdk`
-       (the pip install of this package brings it). -->
+       (the pip install of this package brings it).  Likewise PyPI "dask" and
+       "distributed", for sweeps only: `pip install dask distributed`. -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

@@ -73,7 +73,7 @@ def test_a_wrong_nominal_is_off_by_its_error():
 def test_law_selection_and_refusals():
     assert isinstance(make_law(controller()), AdaptiveNNController)
     assert isinstance(make_law(controller(law="computed_torque")), BaselineController)
-    with pytest.raises(ParameterError, match=r"^controller\.law: must be one of adaptive_nn"):
+    with pytest.raises(ParameterError, match=r"^controller\.law: must be 'adaptive_nn'"):
         controller(law="lqr")
     with pytest.raises(ParameterError, match=r"^controller\.pd_gravity\.kp: must be a list"):
         controller(pd_gravity={"kp": [1.0]})

@@ -126,6 +126,8 @@ ROSDISTRO_KEYS = {
     "python3-pytest",
     "python3-hypothesis",
     "python3-rosbags-pip",
+    "python3-websockets",
+    "python3-protobuf",
 }
 ROS_PACKAGES = {
     "rclpy",

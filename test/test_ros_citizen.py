@@ -174,7 +174,7 @@ def test_set_parameters_refuses_read_only_and_bad_values_with_a_reason(h):
         result = _set(h, "controller", **bad)[0]
         assert not result.successful, bad
         assert next(iter(bad)) in result.reason, (bad, result.reason)
-    assert ctrl.config.k3 == (37.0, 37.0) and ctrl.law.k3 == (37.0, 37.0)
+    assert ctrl.config.k3 == (37.0, 37.0) and ctrl.law.config.k3 == (37.0, 37.0)
 
 
 def test_a_live_gain_takes_effect_in_the_law(h):

@@ -137,15 +137,15 @@ def test_buffer_is_the_definition(delays, lost):
 
 
 def test_bad_parameters_name_themselves():
-    with pytest.raises(ParameterError, match=r"^feedback_delay\.model: must be one of"):
+    with pytest.raises(ParameterError, match=r"^feedback_delay\.model: must be 'none'"):
         config(model="gaussian")
     with pytest.raises(ParameterError, match=r"^feedback_delay\.jitter\.max: must be at least"):
         config(model="jitter", jitter={"min": 0.002, "max": 0.001, "seed": 0})
-    with pytest.raises(ParameterError, match=r"^feedback_delay\.loss\.probability: must be in"):
+    with pytest.raises(ParameterError, match=r"^feedback_delay\.loss\.probability: must be >= 0 and <= 1"):
         config(model="constant", loss={"probability": 1.5, "seed": 0})
     with pytest.raises(ParameterError, match=r"^feedback_delay\.jitter\.seed: must be an integer"):
         config(model="jitter", jitter={"min": 0.0, "max": 0.001, "seed": -1})
-    with pytest.raises(ParameterError, match=r"^feedback_delay\.delay: must be non-negative"):
+    with pytest.raises(ParameterError, match=r"^feedback_delay\.delay: must be >= 0"):
         config(model="constant", delay=-0.001)
 
 
