@@ -7,6 +7,10 @@ the values the test put in, read by ``rosbags.highlevel.AnyReader`` and the
 
 from __future__ import annotations
 
+import json
+import sys
+from pathlib import Path
+
 import yaml
 import pytest
 from mcap.reader import make_reader
@@ -98,6 +102,16 @@ def test_rosbags_reads_types_counts_stamps_and_values(bag):
         assert list(msg.name) == ["joint1", "joint2"]
 
 
+def shipped_hash(type_name):
+    """The RIHS01 hash rosidl ships in share/<pkg>/msg/<Type>.json (issue 12 item 5)."""
+    package, _, name = type_name.split("/")
+    path = Path(sys.prefix) / "share" / package / "msg" / f"{name}.json"
+    hashes = json.loads(path.read_text())["type_hashes"]
+    (found,) = [h["hash_string"] for h in hashes if h["type_name"] == type_name]
+    assert found.startswith("RIHS01_") and len(found) == 7 + 64
+    return found
+
+
 def test_metadata_yaml_is_rosbag2_jazzy(bag):
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert info["version"] == 9
@@ -127,7 +141,7 @@ def test_metadata_yaml_is_rosbag2_jazzy(bag):
             "liveliness": "automatic", "liveliness_lease_duration": INFINITE,
             "avoid_ros_namespace_conventions": False,
         }],
-        "type_description_hash": "",
+        "type_description_hash": shipped_hash("rosgraph_msgs/msg/Clock"),
     }
     assert [t["topic_metadata"]["name"] for t in info["topics_with_message_count"]] == [
         "/clock", "/joint_states", "/reference"]
@@ -139,6 +153,7 @@ def test_mcap_records_follow_rosbag2_storage_mcap(bag):
         assert reader.get_header().profile == "ros2"
         summary = reader.get_summary()
         schemas = {s.name: s for s in summary.schemas.values()}
+        schemas_by_id = {s.id: s.name for s in summary.schemas.values()}
         assert set(schemas) == {"rosgraph_msgs/msg/Clock", "sensor_msgs/msg/JointState",
                                 "trajectory_msgs/msg/JointTrajectory"}
         for name, schema in schemas.items():
@@ -148,7 +163,8 @@ def test_mcap_records_follow_rosbag2_storage_mcap(bag):
             assert channel.message_encoding == "cdr"
             assert yaml.safe_load(channel.metadata["offered_qos_profiles"])[0]["durability"] \
                 == "volatile"
-            assert channel.metadata["topic_type_hash"] == ""
+            assert channel.metadata["topic_type_hash"] == shipped_hash(
+                schemas_by_id[channel.schema_id])
         assert summary.chunk_indexes and all(c.compression == "zstd"
                                              for c in summary.chunk_indexes)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}

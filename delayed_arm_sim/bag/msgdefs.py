@@ -101,3 +101,55 @@ def full_definition(type_name: str) -> str:
         return result
 
     return append(type_name, 50)
+
+
+# ---------------------------------------------------------------- type hashes
+
+#: RIHS01 hashes of the loop's types in ROS 2 Jazzy, for an install that ships
+#: no ``.json`` type descriptions; ``test_bag_msgdefs`` checks them against the
+#: shipped files.
+JAZZY_TYPE_HASHES = {
+    "rosgraph_msgs/msg/Clock":
+        "RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564",
+    "sensor_msgs/msg/JointState":
+        "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
+    "trajectory_msgs/msg/JointTrajectory":
+        "RIHS01_179b33eba59d676f6d967ac71fe35e7ca2f64b2f3928f4a018cec115e213796e",
+}
+
+
+def find_type_description(type_name: str) -> Path | None:
+    """The ``share/<pkg>/msg/<Type>.json`` rosidl ships beside the ``.msg``, if any."""
+    package, namespace, name = _split(type_name)
+    for prefix in search_prefixes():
+        candidate = prefix / "share" / package / namespace / f"{name}.json"
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+@lru_cache(maxsize=None)
+def type_description_hash(type_name: str) -> str:
+    """The RIHS01 type hash rosbag2 stores (``type_description_hash``, channel
+    metadata ``topic_type_hash``): from the shipped type description, else the
+    vendored one, else "" (as rosbag2 writes for a type without one)."""
+    import json
+
+    try:
+        path = find_type_description(type_name)
+    except DefinitionError:
+        return ""
+    if path is not None:
+        try:
+            hashes = json.loads(path.read_text(encoding="utf-8"))["type_hashes"]
+            for entry in hashes:
+                if entry["type_name"] == _canonical(type_name):
+                    return str(entry["hash_string"])
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    return JAZZY_TYPE_HASHES.get(_canonical(type_name), "")
+
+
+def _canonical(type_name: str) -> str:
+    package, namespace, name = _split(type_name)
+    return f"{package}/{namespace}/{name}"

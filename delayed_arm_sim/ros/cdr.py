@@ -1,4 +1,8 @@
-"""Plain-CDR bytes of the loop messages, built and read with ``struct``.
+"""Plain-CDR bytes of the loop messages: one message, or a whole column at once.
+
+The one CDR module of the project, and ROS-free (numpy and ``struct`` only), so
+the nodes, the recorder, the headless run and ``report`` share it, and the
+last two run where rclpy is not installed.
 
 The loop sends ~15,000 messages per simulated second.  Building an rclpy
 message object and having rclpy convert it to C and serialize it costs more
@@ -8,39 +12,80 @@ bytes into its bag.  The layouts are those of the ROS 2 .msg files under
 XCDR1 ("plain CDR", encapsulation CDR_LE), which Fast DDS uses for ROS types:
 primitives aligned to their size relative to the end of the 4-byte
 encapsulation header, strings as uint32 length (with the NUL) + bytes + NUL,
-sequences as uint32 count + elements.  The readers accept CDR_LE and CDR_BE
-and hand anything else (e.g. XCDR2 from another DDS) back as ``None`` so the
-caller can fall back to rclpy's deserializer.  ``test_cdr`` checks every
-layout byte for byte against rclpy's own serializer.
+sequences as uint32 count + elements.
+
+A ``Layout`` is one message shape (names, array lengths): its bytes are a
+constant template with the numbers at fixed offsets, so a numpy structured
+dtype over equal-length rows encodes (``encode_column``) or decodes
+(``decode_column``) ~10^5 messages without a Python loop.  A row whose bytes
+outside the numbers and the alignment padding (which Fast CDR leaves
+uninitialized) equal the template decodes, by CDR's own rules, to the template
+with its numbers put in.
+
+Encapsulations: CDR_LE and CDR_BE are read here; every other one (PL_CDR,
+XCDR2 in its plain, delimited and parameter-list forms) makes the readers
+return ``None`` (``stamp_ns`` too), so that the caller refuses the buffer or
+hands it to the one fallback, rclpy's deserializer (``ros/wire.py``, and
+``experiment/series.py`` only where rclpy exists).  ``test_cdr`` checks every
+layout against rclpy's own serializer.
 """
 
 from __future__ import annotations
 
 import struct
+from dataclasses import dataclass
+
+import numpy as np
 
 from delayed_arm_sim.core.timebase import NS_PER_S
 
 CDR_LE = b"\x00\x01\x00\x00"
-_LITTLE, _BIG = 0x01, 0x00
+#: Second byte of the encapsulation header -> byte order, for the encodings read here.
+PLAIN_CDR = {0x00: ">", 0x01: "<"}       # CDR_BE, CDR_LE
+ENCAPSULATION_NAMES = {
+    0x00: "CDR_BE", 0x01: "CDR_LE", 0x02: "PL_CDR_BE", 0x03: "PL_CDR_LE",
+    0x06: "CDR2_BE", 0x07: "CDR2_LE", 0x08: "D_CDR2_BE", 0x09: "D_CDR2_LE",
+    0x0A: "PL_CDR2_BE", 0x0B: "PL_CDR2_LE",
+}
+_CODES = {"i": "i4", "I": "u4", "d": "f8"}
+
+
+def encapsulation(data) -> str:
+    """The name of a buffer's CDR encapsulation ('CDR_LE', 'PL_CDR2_LE', ...)."""
+    if len(data) < 4 or data[0] != 0:
+        return "unknown"
+    return ENCAPSULATION_NAMES.get(data[1], f"unknown (0x{data[1]:02x})")
 
 
 class _Layout:
-    """Accumulates a struct format for one fixed message layout."""
+    """Accumulates a struct format, and the place of every named number, for one layout."""
 
     def __init__(self):
-        self.fmt = ["<"]
+        self.fmt = ["<", "4s"]    # the encapsulation, outside the alignment origin
         self.offset = 0           # from the end of the encapsulation header
+        self.fields = []          # (name, absolute offset, numpy dtype, count)
+        self.padding = []         # absolute offsets of alignment padding bytes
 
     def align(self, n: int):
         pad = (-self.offset) % n
         if pad:
             self.fmt.append(f"{pad}x")
+            self.padding.extend(range(4 + self.offset, 4 + self.offset + pad))
             self.offset += pad
 
-    def add(self, code: str, size: int, count: int = 1):
+    def add(self, code: str, size: int, count: int = 1, name: str | None = None):
         self.align(size)
+        if name is not None:
+            self.fields.append((name, 4 + self.offset, _CODES[code], count))
         self.fmt.append(f"{count}{code}" if count != 1 else code)
         self.offset += size * count
+
+    def string(self, text: str):
+        self.align(4)
+        body = text.encode() + b"\x00"
+        self.fmt.append("I")
+        self.offset += 4
+        self.raw(body)
 
     def raw(self, data: bytes):
         """Constant bytes (alignment already handled by the caller)."""
@@ -51,102 +96,227 @@ class _Layout:
         return struct.Struct("".join(self.fmt))
 
 
-def _header_and_names(offset: int, frame_id: str, names) -> bytes:
-    """header.frame_id then a sequence<string>, from ``offset``, as constant bytes
-    (with their alignment padding)."""
-    out = b""
+@dataclass(frozen=True)
+class Column:
+    """What ``decode_column`` finds: ``values`` (a structured array of the rows that
+    have the layout) and ``rows`` (their indices among the buffers given)."""
 
-    def pad4():
-        return b"\x00" * ((-(offset + len(out))) % 4)
-
-    for text in (frame_id,):
-        out += pad4()
-        body = text.encode() + b"\x00"
-        out += struct.pack("<I", len(body)) + body
-    out += pad4() + struct.pack("<I", len(names))
-    for name in names:
-        out += pad4()
-        body = name.encode() + b"\x00"
-        out += struct.pack("<I", len(body)) + body
-    return out
+    values: np.ndarray
+    rows: np.ndarray
 
 
-class JointStateEncoder:
+class _Fixed:
+    """A fixed layout: struct packing for one message, numpy for columns."""
+
+    def _finish(self, lay: _Layout, template_args):
+        self.struct = lay.struct()
+        self._pack = self.struct.pack
+        self.size = self.struct.size
+        self.template = self.struct.pack(*template_args)
+        self.dtype = np.dtype({
+            "names": [f[0] for f in lay.fields],
+            "formats": [(f"<{d}", (c,)) if c != 1 else f"<{d}" for _, _, d, c in lay.fields],
+            "offsets": [f[1] for f in lay.fields],
+            "itemsize": self.size,
+        })
+        variable = np.zeros(self.size, dtype=bool)
+        variable[2:4] = True                       # encapsulation options
+        variable[lay.padding] = True
+        for _, offset, dtype, count in lay.fields:
+            variable[offset:offset + int(dtype[1]) * count] = True
+        self._constant = np.flatnonzero(~variable)
+        self._places = {name: (offset, "<" + dtype, count)
+                        for name, offset, dtype, count in lay.fields}
+        self._template_row = np.frombuffer(self.template, dtype=np.uint8)
+
+    def empty_column(self, n: int) -> np.ndarray:
+        """(n, size) uint8: n copies of the template; ``set_field`` fills the numbers."""
+        return tile(self.template, n)
+
+    def set_field(self, rows: np.ndarray, name: str, values) -> None:
+        """Write ``values`` (n,) or (n, count) into field ``name`` of every row."""
+        offset, dtype, count = self._places[name]
+        data = np.ascontiguousarray(np.broadcast_to(values, (len(rows), count) if count != 1
+                                                    else (len(rows),)), dtype=dtype)
+        width = data.itemsize * count
+        rows[:, offset:offset + width] = data.view(np.uint8).reshape(len(rows), width)
+
+    def _stamped(self, t_ns) -> np.ndarray:
+        rows = self.empty_column(len(t_ns))
+        sec, nanosec = _split_ns(t_ns)
+        self.set_field(rows, "sec", sec)
+        self.set_field(rows, "nanosec", nanosec)
+        return rows
+
+    def decode_column(self, datas) -> Column:
+        """The buffers (bytes, any lengths) that have exactly this layout, decoded.
+
+        A buffer matches if it is at least ``size`` long (writers may append
+        padding) and equals the template at every constant byte.
+        """
+        lengths = np.fromiter((len(d) for d in datas), dtype=np.int64, count=len(datas))
+        picked = []
+        for length in np.unique(lengths[lengths >= self.size]):
+            idx = np.flatnonzero(lengths == length)
+            joined = b"".join([datas[i] for i in idx])
+            rows = np.frombuffer(joined, dtype=np.uint8).reshape(len(idx), int(length))
+            rows = rows[:, :self.size]
+            match = (rows[:, self._constant] == self._template_row[self._constant]).all(axis=1)
+            if match.any():
+                picked.append((idx[match], np.ascontiguousarray(rows[match])))
+        if not picked:
+            return Column(np.zeros(0, dtype=self.dtype), np.zeros(0, dtype=np.int64))
+        order = np.concatenate([p[0] for p in picked])
+        rows = np.concatenate([p[1] for p in picked])
+        sort = np.argsort(order, kind="stable")
+        return Column(rows[sort].view(self.dtype).reshape(len(order)), order[sort])
+
+
+def tile(row: bytes, n: int) -> np.ndarray:
+    """(n, len(row)) uint8, writable: ``row`` n times (bytes repetition: memcpy speed)."""
+    return np.frombuffer(bytearray(row * n), dtype=np.uint8).reshape(n, len(row))
+
+
+def stamps_ns(column: np.ndarray, prefix: str = "") -> np.ndarray:
+    """int64 ns of the ``sec``/``nanosec`` fields of a decoded column."""
+    return (column[prefix + "sec"].astype(np.int64) * NS_PER_S
+            + column[prefix + "nanosec"].astype(np.int64))
+
+
+def _split_ns(t_ns) -> tuple[np.ndarray, np.ndarray]:
+    t = np.asarray(t_ns, dtype=np.int64)
+    sec = t // NS_PER_S
+    return sec, t - sec * NS_PER_S
+
+
+class JointStateEncoder(_Fixed):
     """sensor_msgs/JointState with fixed names and n values per array present.
 
     ``encode(t_ns, position, velocity, effort)``: each a sequence of n floats,
     or ``None`` for an empty array (as in ``/effort_command``: effort only).
+    ``sizes`` gives each array's length instead (a layout met in a recording).
     """
 
+    ARRAYS = ("position", "velocity", "effort")
+
     def __init__(self, names, position: bool = True, velocity: bool = True,
-                 effort: bool = True, frame_id: str = ""):
+                 effort: bool = True, frame_id: str = "", sizes=None):
         n = len(names)
         self.n = n
-        self.present = (position, velocity, effort)
+        self.names = tuple(names)
+        self.frame_id = frame_id
+        if sizes is None:
+            sizes = tuple(n if has else 0 for has in (position, velocity, effort))
+        self.sizes = tuple(int(s) for s in sizes)
+        self.present = tuple(s > 0 for s in self.sizes)
         lay = _Layout()
-        lay.fmt.append("4s")              # encapsulation, outside the alignment origin
-        lay.add("i", 4)                   # header.stamp.sec
-        lay.add("I", 4)                   # header.stamp.nanosec
-        const = _header_and_names(lay.offset, frame_id, names)
-        lay.raw(const)
-        for has in self.present:
-            lay.add("I", 4)               # sequence length
-            if has and n:
-                lay.add("d", 8, n)
-        self.struct = lay.struct()
-        self._pack = self.struct.pack
-        self._const = const
+        lay.add("i", 4, name="sec")             # header.stamp
+        lay.add("I", 4, name="nanosec")
+        start = lay.offset
+        lay.string(frame_id)
+        lay.add("I", 4)                          # names
+        for name in names:
+            lay.string(name)
+        const_fmt = lay.fmt[4:]
+        self._const = struct.pack("<" + "".join(const_fmt),
+                                  *_const_args(frame_id, names)) if const_fmt else b""
+        # rebuild the format with the names as one constant block (fast packing)
+        lay.fmt = lay.fmt[:4] + [f"{len(self._const)}s"]
+        assert lay.offset - start == len(self._const)
+        for key, size in zip(self.ARRAYS, self.sizes):
+            lay.add("I", 4)                      # sequence length
+            if size:
+                lay.add("d", 8, size, name=key)
+        args = [CDR_LE, 0, 0, self._const]
+        for size in self.sizes:
+            args.append(size)
+            args.extend([0.0] * size)
+        self._finish(lay, args)
 
     def encode(self, t_ns: int, position=None, velocity=None, effort=None) -> bytes:
         sec, nanosec = divmod(t_ns, NS_PER_S)
-        n = self.n
         args = [CDR_LE, sec, nanosec, self._const]
-        for has, values in zip(self.present, (position, velocity, effort)):
-            if has:
-                args.append(n)
+        for size, values in zip(self.sizes, (position, velocity, effort)):
+            args.append(size)
+            if size:
                 args.extend(values)
-            else:
-                args.append(0)
         return self._pack(*args)
 
+    def encode_column(self, t_ns, position=None, velocity=None, effort=None) -> np.ndarray:
+        """(N, size) uint8, a message per row, for stamps ``t_ns`` (N,) and (N, n) arrays."""
+        rows = self._stamped(t_ns)
+        for key, size, values in zip(self.ARRAYS, self.sizes, (position, velocity, effort)):
+            if size:
+                self.set_field(rows, key, values)
+        return rows
 
-class ClockEncoder:
+
+def _const_args(frame_id, names):
+    out = []
+    body = frame_id.encode() + b"\x00"
+    out += [len(body), body]
+    out.append(len(names))
+    for name in names:
+        body = name.encode() + b"\x00"
+        out += [len(body), body]
+    return out
+
+
+class ClockEncoder(_Fixed):
     """rosgraph_msgs/Clock."""
 
-    _pack = struct.Struct("<4siI").pack
+    def __init__(self):
+        lay = _Layout()
+        lay.add("i", 4, name="sec")
+        lay.add("I", 4, name="nanosec")
+        self._finish(lay, [CDR_LE, 0, 0])
 
     def encode(self, t_ns: int) -> bytes:
         sec, nanosec = divmod(t_ns, NS_PER_S)
         return self._pack(CDR_LE, sec, nanosec)
 
+    def encode_column(self, t_ns) -> np.ndarray:
+        """(N, size) uint8: a message per stamp."""
+        return self._stamped(t_ns)
 
-class JointTrajectoryEncoder:
+
+class JointTrajectoryEncoder(_Fixed):
     """trajectory_msgs/JointTrajectory with fixed joint names and ``points`` points,
     each with positions, velocities and accelerations of len(joint_names) and no
-    effort, at ``time_from_start`` offsets given once (ns)."""
+    effort, at ``time_from_start`` offsets given once (ns).
+
+    In a decoded column, point j's fields are ``p{j}.positions``, ``p{j}.velocities``,
+    ``p{j}.accelerations`` and ``p{j}.sec``/``p{j}.nanosec`` (its time_from_start).
+    """
 
     def __init__(self, joint_names, offsets_ns, frame_id: str = ""):
         n = len(joint_names)
         self.n = n
+        self.names = tuple(joint_names)
         self.points = len(offsets_ns)
         lay = _Layout()
-        lay.fmt.append("4s")
-        lay.add("i", 4)
+        lay.add("i", 4, name="sec")
+        lay.add("I", 4, name="nanosec")
+        lay.string(frame_id)
         lay.add("I", 4)
-        const = _header_and_names(lay.offset, frame_id, joint_names)
-        lay.raw(const)
+        for name in joint_names:
+            lay.string(name)
+        self._const = struct.pack("<" + "".join(lay.fmt[4:]), *_const_args(frame_id, joint_names))
+        lay.fmt = lay.fmt[:4] + [f"{len(self._const)}s"]
         lay.add("I", 4)                   # number of points
         self._durations = []
-        for offset in offsets_ns:
-            for _ in range(3):            # positions, velocities, accelerations
+        for j, offset in enumerate(offsets_ns):
+            for key in ("positions", "velocities", "accelerations"):
                 lay.add("I", 4)
-                lay.add("d", 8, n)
+                lay.add("d", 8, n, name=f"p{j}.{key}")
             lay.add("I", 4)               # effort: empty
-            lay.add("i", 4)               # time_from_start.sec
-            lay.add("I", 4)               # time_from_start.nanosec
+            lay.add("i", 4, name=f"p{j}.sec")       # time_from_start
+            lay.add("I", 4, name=f"p{j}.nanosec")
             self._durations.append(divmod(int(offset), NS_PER_S))
-        self._pack = lay.struct().pack
-        self._const = const
+        args = [CDR_LE, 0, 0, self._const, self.points]
+        for d_sec, d_ns in self._durations:
+            args += [n, *[0.0] * n, n, *[0.0] * n, n, *[0.0] * n, 0, d_sec, d_ns]
+        self._finish(lay, args)
 
     def encode(self, t_ns: int, samples) -> bytes:
         """``samples``: per point (positions, velocities, accelerations)."""
@@ -163,6 +333,15 @@ class JointTrajectoryEncoder:
             args += (0, d_sec, d_ns)
         return self._pack(*args)
 
+    def encode_column(self, t_ns, positions, velocities, accelerations) -> np.ndarray:
+        """(N, size) uint8 for stamps (N,) and per-point values, each (N, points, n)."""
+        rows = self._stamped(t_ns)
+        for j in range(self.points):
+            self.set_field(rows, f"p{j}.positions", positions[:, j])
+            self.set_field(rows, f"p{j}.velocities", velocities[:, j])
+            self.set_field(rows, f"p{j}.accelerations", accelerations[:, j])
+        return rows
+
 
 # ---------------------------------------------------------------- readers
 
@@ -173,11 +352,11 @@ class _Reader:
     __slots__ = ("data", "pos", "e")
 
     def __init__(self, data: bytes):
-        if len(data) < 4 or data[0] != 0 or data[1] not in (_LITTLE, _BIG):
+        if len(data) < 4 or data[0] != 0 or data[1] not in PLAIN_CDR:
             raise _NotPlainCDR
         self.data = data
         self.pos = 4
-        self.e = "<" if data[1] == _LITTLE else ">"
+        self.e = PLAIN_CDR[data[1]]
 
     def _align(self, n):
         self.pos += (-(self.pos - 4)) % n
@@ -196,12 +375,17 @@ class _Reader:
 
     def string(self) -> str:
         n = self.u32()
+        if n == 0 or self.pos + n > len(self.data):
+            raise ValueError("string runs past the buffer")
         s = self.data[self.pos:self.pos + n - 1].decode()
         self.pos += n
         return s
 
     def strings(self) -> tuple:
-        return tuple(self.string() for _ in range(self.u32()))
+        count = self.u32()
+        if count > len(self.data):
+            raise ValueError("sequence longer than the buffer")
+        return tuple(self.string() for _ in range(count))
 
     def doubles(self) -> tuple:
         n = self.u32()
@@ -235,8 +419,9 @@ def read_joint_state(data: bytes):
     return t, r.strings(), r.doubles(), r.doubles(), r.doubles()
 
 
-def read_joint_trajectory(data: bytes):
-    """(stamp_ns, joint_names, [(t_from_start_ns, positions, velocities)]) or None."""
+def read_joint_trajectory(data: bytes, accelerations: bool = False):
+    """(stamp_ns, joint_names, [(t_from_start_ns, positions, velocities)]) or None;
+    with ``accelerations`` each point also has its accelerations, last."""
     try:
         r = _Reader(data)
     except _NotPlainCDR:
@@ -245,12 +430,16 @@ def read_joint_trajectory(data: bytes):
     r.string()
     names = r.strings()
     points = []
-    for _ in range(r.u32()):
+    count = r.u32()
+    if count > len(data):
+        raise ValueError("sequence longer than the buffer")
+    for _ in range(count):
         y = r.doubles()
         yd = r.doubles()
-        r.doubles()                        # accelerations
+        ydd = r.doubles()
         r.doubles()                        # effort
-        points.append((r.time_ns(), y, yd))
+        tfs = r.time_ns()
+        points.append((tfs, y, yd, ydd) if accelerations else (tfs, y, yd))
     return t, names, points
 
 
@@ -261,6 +450,53 @@ def read_clock(data: bytes):
     except _NotPlainCDR:
         return None
     return r.time_ns()
+
+
+_TIME = {"<": struct.Struct("<iI").unpack_from, ">": struct.Struct(">iI").unpack_from}
+
+
+def stamp_ns(data) -> int | None:
+    """The builtin_interfaces/Time a message opens with (Clock's ``clock``, every
+    Header's ``stamp``), ns; None for an encapsulation not read here.
+
+    Raises ``ValueError`` (struct.error) if the buffer is too short.
+    """
+    if len(data) < 4 or data[0] != 0:
+        return None
+    order = PLAIN_CDR.get(data[1])
+    if order is None:
+        return None
+    sec, nanosec = _TIME[order](data, 4)
+    return sec * NS_PER_S + nanosec
+
+
+def layout_of_joint_state(data: bytes) -> JointStateEncoder | None:
+    """The fixed layout of a plain-CDR JointState buffer (to decode others like it)."""
+    values = read_joint_state(data)
+    if values is None:
+        return None
+    r = _Reader(data)
+    r.time_ns()
+    frame_id = r.string()
+    _, names, *arrays = values
+    return JointStateEncoder(names, frame_id=frame_id, sizes=[len(a) for a in arrays])
+
+
+def layout_of_joint_trajectory(data: bytes) -> JointTrajectoryEncoder | None:
+    """The fixed layout of a plain-CDR JointTrajectory buffer whose points all carry
+    positions, velocities, accelerations of len(joint_names) and no effort; else None."""
+    values = read_joint_trajectory(data, accelerations=True)
+    if values is None:
+        return None
+    r = _Reader(data)
+    r.time_ns()
+    frame_id = r.string()
+    _, names, points = values
+    n = len(names)
+    if any(len(y) != n or len(yd) != n or len(ydd) != n for _, y, yd, ydd in points):
+        return None
+    enc = JointTrajectoryEncoder(names, [p[0] for p in points], frame_id=frame_id)
+    return enc if len(enc.template) <= len(data) else None
 
 
 class JointStateReader:

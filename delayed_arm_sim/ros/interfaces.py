@@ -1,14 +1,11 @@
 """What every node of the loop shares: topic names, types, QoS, stamps.
 
 The contract is ``INTERFACES.md``; this module is its single copy in code.
+No ROS import (the bag code, ``report`` and the headless run use it where
+rclpy is absent): the QoS is data here (``LOOP_QOS``, as a bag records it), and
+``loop_qos()``, the rclpy ``QoSProfile``, is built in ``ros/qos.py``.  The
+message layouts are in ``ros/cdr.py``.
 """
-
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSProfile,
-    ReliabilityPolicy,
-)
 
 from delayed_arm_sim.core.timebase import NS_PER_S
 
@@ -35,14 +32,23 @@ LOOP_TOPICS = {
 LOOP_QUEUE_DEPTH = 1000
 
 
-def loop_qos(depth: int = LOOP_QUEUE_DEPTH) -> QoSProfile:
-    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped."""
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
+#: The loop's QoS in rosbag2's terms (``offered_qos_profiles``): what
+#: ``loop_qos()`` is, for code without rclpy; ``test_bag_roundtrip`` checks both agree.
+LOOP_QOS = {
+    "history": "keep_last",
+    "depth": LOOP_QUEUE_DEPTH,
+    "reliability": "reliable",
+    "durability": "volatile",
+    "liveliness": "system_default",
+}
+
+
+def loop_qos(depth: int = LOOP_QUEUE_DEPTH):
+    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped
+    (an rclpy ``QoSProfile``; imports rclpy)."""
+    from delayed_arm_sim.ros.qos import loop_qos as profile
+
+    return profile(depth)
 
 
 def stamp_to_ns(stamp) -> int:

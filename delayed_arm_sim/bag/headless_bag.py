@@ -1,0 +1,192 @@
+"""The bag of a headless run, written from the run's arrays at once.
+
+``write_headless_bag`` writes the messages the nodes would have published, in
+the order the lockstep graph publishes them, byte for byte those of the
+nodes' encoders (``ros/cdr.py``): /clock every ``clock_every`` samples, the
+/reference chunks on the reference node's ``PreviewSchedule`` (the first ones
+before any /clock, then after the /clock that makes them due, reaching
+``lookahead`` past it, so beyond the last sample), /joint_states and
+/effort_command for every sample, /controller/diagnostics on every
+``diagnostics_every``-th; log time = stamp.  Every topic's messages are
+encoded as one numpy column and written with ``BagWriter.write_columns``.
+
+No ROS import.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
+from delayed_arm_sim.bag.writer import BagWriter
+from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
+from delayed_arm_sim.ros.interfaces import (
+    CLOCK,
+    DIAGNOSTICS,
+    EFFORT_COMMAND,
+    JOINT_NAMES,
+    JOINT_STATES,
+    LOOP_QOS,
+    LOOP_TOPICS,
+    REFERENCE,
+)
+
+#: Write order within one step k: sort key k * _SLOTS + slot.
+_SLOTS = 8
+_FIRST_REFERENCE, _CLOCK, _REFERENCE, _STATE, _COMMAND, _DIAGNOSTICS = range(6)
+
+
+def _diagnostic_labels():
+    from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+
+    return DIAGNOSTIC_LABELS
+
+
+def reference_chunks(n_samples: int, period_ns: int, clock_every: int, points: int,
+                     lookahead_ns: int):
+    """(first step of each /reference chunk, its write-order key).
+
+    The node's ``PreviewSchedule``: chunks of ``points`` steps, published until
+    they reach ``lookahead`` past the latest /clock; the ones due at t = 0
+    before the first /clock.
+    """
+    clock_steps = np.arange(0, n_samples, clock_every, dtype=np.int64)
+    clock_ns = clock_steps * period_ns
+    horizon = (int(clock_ns[-1]) if len(clock_ns) else 0) + lookahead_ns
+    count = -(-horizon // (points * period_ns))          # chunks with first * T_s < horizon
+    firsts = np.arange(count, dtype=np.int64) * points
+    # the first /clock that makes a chunk due: clock_ns > first * T_s - lookahead
+    at = np.searchsorted(clock_ns, firsts * period_ns - lookahead_ns, side="right")
+    # at == 0: due at t = 0, before any /clock (the node's first messages)
+    keys = np.where(at == 0, _FIRST_REFERENCE,
+                    clock_steps[np.clip(at, 0, max(len(clock_steps) - 1, 0))] * _SLOTS
+                    + _REFERENCE) if len(clock_steps) else np.full(count, _FIRST_REFERENCE)
+    return firsts, keys
+
+
+def _reference_samples(result, ref_cfg, last_step: int):
+    """(y_r, ẏ_r, ÿ_r) for steps 0 .. last_step − 1: the run's own up to its last
+    sample, then from the reference (the node's function) for the preview beyond."""
+    n = len(result.t_ns)
+    arrays = [np.asarray(a, dtype=np.float64)[:n] for a in
+              (result.y_r, result.y_r_dot, result.y_r_ddot)]
+    if last_step > n:
+        from reference_gen.reference import ReferenceTrajectory
+
+        tail = np.asarray(ReferenceTrajectory(ref_cfg).chunk(n, last_step - n),
+                          dtype=np.float64)                    # (steps, 3, 2)
+        arrays = [np.concatenate([a, tail[:, i]]) for i, a in enumerate(arrays)]
+    return arrays
+
+
+def headless_columns(result, plant_cfg, ref_cfg, ctl_cfg):
+    """The bag's messages as ``BagWriter.write_columns`` columns."""
+    period_ns = plant_cfg.control_period_ns
+    t_ns = np.asarray(result.t_ns, dtype=np.int64)
+    n = len(t_ns)
+    steps = t_ns // period_ns
+    columns = []
+
+    clock_every = plant_cfg.clock_every
+    clock_t = t_ns[::clock_every]
+    columns.append((CLOCK, clock_t, ClockEncoder().encode_column(clock_t),
+                    steps[::clock_every] * _SLOTS + _CLOCK))
+
+    points = ref_cfg.preview_points
+    firsts, keys = reference_chunks(n, period_ns, clock_every, points, ref_cfg.lookahead_ns)
+    chunk_cdr = JointTrajectoryEncoder(JOINT_NAMES, [j * period_ns for j in range(points)])
+    last = int(firsts[-1]) + points if len(firsts) else 0
+    y, yd, ydd = _reference_samples(result, ref_cfg, last)
+    shape = (len(firsts), points, len(JOINT_NAMES))
+    ref_t = firsts * period_ns
+    columns.append((REFERENCE, ref_t, chunk_cdr.encode_column(
+        ref_t, y[:last].reshape(shape), yd[:last].reshape(shape), ydd[:last].reshape(shape)),
+        keys))
+
+    state_cdr = JointStateEncoder(JOINT_NAMES)
+    columns.append((JOINT_STATES, t_ns,
+                    state_cdr.encode_column(t_ns, result.q, result.qdot, result.effort_held),
+                    steps * _SLOTS + _STATE))
+    effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
+    columns.append((EFFORT_COMMAND, t_ns, effort_cdr.encode_column(t_ns, effort=result.u),
+                    steps * _SLOTS + _COMMAND))
+
+    diag_t = np.asarray(result.diagnostics_t_ns, dtype=np.int64)
+    diag_cdr = JointStateEncoder(_diagnostic_labels(), velocity=False, effort=False)
+    columns.append((DIAGNOSTICS, diag_t,
+                    diag_cdr.encode_column(diag_t, position=np.asarray(result.diagnostics)),
+                    diag_t // period_ns * _SLOTS + _DIAGNOSTICS))
+    return columns
+
+
+def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: str,
+                       wall_time: float) -> BagWriter:
+    """Write the bag of a headless run (``result``: the arrays of ``SimulationResult``)
+    into the new directory ``out``; the closed writer, for its counts.
+
+    Raises ``BagWriteError`` (one line) if the bag cannot be written.
+    """
+    writer = BagWriter(out)
+    # the schedule repeats every `period` steps (but for the /reference chunks):
+    # blocks of that many steps are assembled at once
+    period = math.lcm(plant_cfg.clock_every, ctl_cfg.diagnostics_every)
+    period = period if period <= 64 else 1
+    try:
+        for topic, type_name in LOOP_TOPICS.items():
+            writer.add_topic(topic, type_name, qos=LOOP_QOS)
+        writer.add_metadata(CONFIG_METADATA, {"path": "", "text": params_text})
+        columns = headless_columns(result, plant_cfg, ref_cfg, ctl_cfg)
+        writer.write_columns(columns, blocks=[c[3] // (_SLOTS * period) for c in columns])
+        writer.add_metadata(RUN_METADATA, {"wall_time": repr(wall_time), "mode": "headless"})
+    finally:
+        writer.close()
+    return writer
+
+
+class _Synthetic:
+    """Arrays shaped like a ``SimulationResult`` of ``steps`` samples (for the bench)."""
+
+    def __init__(self, steps: int, period_ns: int, diagnostics_every: int, labels: int):
+        self.t_ns = np.arange(steps, dtype=np.int64) * period_ns
+        t = self.t_ns / 1e9
+        wave = np.stack([np.sin(t), np.cos(t)], axis=1)
+        self.q = self.qdot = self.effort_held = self.u = wave
+        self.y_r, self.y_r_dot, self.y_r_ddot = 1.5 * wave, -wave, -1.5 * wave
+        self.diagnostics_t_ns = self.t_ns[::diagnostics_every]
+        self.diagnostics = np.repeat(wave[::diagnostics_every, :1], labels, axis=1)
+        self.steps = steps
+        self.error = None
+        self.diverged_at = None
+        self.control_period_ns = period_ns
+
+
+def bench_write(duration: float = 20.0, tree=None, repeat: int = 1) -> dict:
+    """Time ``write_headless_bag`` for ``duration`` simulated s of the paper scenario
+    (synthetic values: the bytes' layout and count are what matter); best of ``repeat``.
+
+    Returns {"messages", "bytes", "seconds", "messages_per_s", "mb_per_s"}.
+    """
+    from delayed_arm_sim.core.params import experiment_configs, parameter_tree
+
+    plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree if tree is not None
+                                                     else parameter_tree())
+    period = plant_cfg.control_period_ns
+    result = _Synthetic(round(duration * 1e9 / period), period, ctl_cfg.diagnostics_every,
+                        len(_diagnostic_labels()))
+    best = None
+    with tempfile.TemporaryDirectory(prefix="delayed_arm_bench_bag_") as tmp:
+        for i in range(max(1, repeat)):
+            out = Path(tmp) / f"bag{i}"
+            started = time.perf_counter()
+            writer = write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, "", 0.0)
+            seconds = time.perf_counter() - started
+            size = writer.mcap_path.stat().st_size
+            best = seconds if best is None else min(best, seconds)
+    messages = writer.message_count
+    return {"messages": messages, "bytes": size, "seconds": best,
+            "messages_per_s": messages / best, "mb_per_s": size / best / 1e6}

@@ -1,0 +1,202 @@
+"""``write_headless_bag`` writes, from arrays, the very messages today's
+message-by-message headless loop writes; the bag reads back through the mcap
+library and rosbags."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
+
+from delayed_arm_sim.bag import read_bag
+from delayed_arm_sim.bag.headless_bag import bench_write, reference_chunks, write_headless_bag
+from delayed_arm_sim.core.params import experiment_configs, parameter_tree
+from delayed_arm_sim.experiment.headless import run_headless
+from delayed_arm_sim.experiment.series import load_recording
+from reference_gen.reference import PreviewSchedule
+
+
+def _tree(duration, **reference):
+    tree = parameter_tree()
+    tree["plant"]["duration"] = duration
+    tree["reference"].update(reference)
+    return tree
+
+
+@dataclasses.dataclass(frozen=True)
+class Result:
+    """The arrays of a SimulationResult, as read back from a bag."""
+
+    t_ns: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    effort_held: np.ndarray
+    u: np.ndarray
+    y_r: np.ndarray
+    y_r_dot: np.ndarray
+    y_r_ddot: np.ndarray
+    diagnostics_t_ns: np.ndarray
+    diagnostics: np.ndarray
+    steps: int
+    error: str | None = None
+    diverged_at: int | None = None
+    control_period_ns: int = 200_000
+
+
+def _messages(path):
+    with open(path, "rb") as stream:
+        reader = make_reader(stream)
+        channels = reader.get_summary().channels
+        return [(channels[m.channel_id].topic, m.log_time, m.publish_time, bytes(m.data))
+                for _, _, m in reader.iter_messages(log_time_order=False)], reader
+
+
+@pytest.fixture(scope="module")
+def old_bag(tmp_path_factory):
+    """A bag of today's Python headless loop (0.3 s, odd lookahead and preview)."""
+    tmp = tmp_path_factory.mktemp("old")
+    tree = _tree(0.3, lookahead=0.0123, preview_points=7)
+    params = tmp / "params.yaml"
+    params.write_text("plant: {}\n")
+    outcome = run_headless(tree, tmp / "bag", params, False, [])
+    assert outcome.exit_code == 0
+    return tree, tmp / "bag"
+
+
+def _result_from(bag):
+    rec = load_recording(bag)
+    from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+
+    return Result(t_ns=rec.t_ns, q=rec.q, qdot=rec.qdot, effort_held=rec.effort_held, u=rec.u,
+                  y_r=rec.y_r, y_r_dot=rec.y_r_dot, y_r_ddot=rec.y_r_ddot,
+                  diagnostics_t_ns=rec.t_diag_ns,
+                  diagnostics=np.stack([rec.diagnostics[k] for k in DIAGNOSTIC_LABELS], axis=1),
+                  steps=len(rec.t_ns))
+
+
+def test_same_messages_in_the_same_order_as_the_python_loop(old_bag, tmp_path):
+    tree, bag = old_bag
+    configs = experiment_configs(tree)
+    write_headless_bag(tmp_path / "new", _result_from(bag), *configs, "plant: {}\n", 1.5)
+    (old_file,) = bag.glob("*.mcap")
+    (new_file,) = (tmp_path / "new").glob("*.mcap")
+    old, _ = _messages(old_file)
+    new, reader = _messages(new_file)
+    assert len(new) == len(old) > 1500
+    assert new == old                       # topic, log time, publish time, CDR bytes, order
+    with open(new_file, "rb") as stream:
+        reader = make_reader(stream)
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        stats = reader.get_summary().statistics
+    assert metadata["delayed_arm_sim/config"] == {"path": "", "text": "plant: {}\n"}
+    assert metadata["delayed_arm_sim/run"] == {"wall_time": "1.5", "mode": "headless"}
+    assert stats.message_count == len(old)
+    assert stats.chunk_count > 1
+    counts = {}
+    for topic, *_ in old:
+        counts[topic] = counts.get(topic, 0) + 1
+    with AnyReader([tmp_path / "new"]) as rosbags_reader:
+        assert {c.topic: c.msgcount for c in rosbags_reader.connections} == counts
+        assert sum(1 for _ in rosbags_reader.messages()) == len(old)
+
+
+def _one_by_one(out, result, plant_cfg, ref_cfg, ctl_cfg):
+    """The message-by-message writing of the headless loop before issue 9 (the
+    single-message encoders and the node's PreviewSchedule), from the same arrays."""
+    from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+    from delayed_arm_sim.bag import BagWriter
+    from delayed_arm_sim.ros import cdr
+    from delayed_arm_sim.ros.interfaces import LOOP_QOS, LOOP_TOPICS
+    from reference_gen.reference import ReferenceTrajectory
+
+    period, preview = plant_cfg.control_period_ns, ref_cfg.preview_points
+    reference = ReferenceTrajectory(ref_cfg)
+    n = len(result.t_ns)
+
+    def sample(k):
+        if k < n:
+            return (tuple(result.y_r[k]), tuple(result.y_r_dot[k]), tuple(result.y_r_ddot[k]))
+        return reference.at_step(k)
+
+    state = cdr.JointStateEncoder(("joint1", "joint2"))
+    effort = cdr.JointStateEncoder(("joint1", "joint2"), position=False, velocity=False)
+    diag = cdr.JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False)
+    chunk = cdr.JointTrajectoryEncoder(("joint1", "joint2"), [j * period for j in range(preview)])
+    schedule = PreviewSchedule(period, preview, ref_cfg.lookahead_ns)
+    diagnostics = dict(zip(result.diagnostics_t_ns.tolist(), result.diagnostics.tolist()))
+    with BagWriter(out) as writer:
+        for topic, type_name in LOOP_TOPICS.items():
+            writer.add_topic(topic, type_name, qos=LOOP_QOS)
+
+        def publish(clock_ns):
+            for first in schedule.due(clock_ns):
+                samples = [sample(first + j) for j in range(preview)]
+                writer.write("/reference", chunk.encode(first * period, samples), first * period)
+
+        publish(0)
+        for k, t in enumerate(result.t_ns.tolist()):
+            if k % plant_cfg.clock_every == 0:
+                writer.write("/clock", cdr.ClockEncoder().encode(t), t)
+                publish(t)
+            writer.write("/joint_states", state.encode(t, result.q[k], result.qdot[k],
+                                                       result.effort_held[k]), t)
+            writer.write("/effort_command", effort.encode(t, effort=result.u[k]), t)
+            if t in diagnostics:
+                writer.write("/controller/diagnostics", diag.encode(t, diagnostics[t]), t)
+
+
+def _random_result(n, seed=1, diverged=False):
+    rng = np.random.default_rng(seed)
+    pairs = [rng.normal(size=(n, 2)) for _ in range(7)]
+    if n:
+        pairs[0][n // 2] = [np.nan, np.inf]
+    diag_t = np.arange(0, n, 5, dtype=np.int64) * 200_000
+    return Result(np.arange(n, dtype=np.int64) * 200_000, *pairs, diag_t,
+                  rng.normal(size=(len(diag_t), 17)), n)
+
+
+@pytest.mark.parametrize("n, reference", [
+    (1500, {}), (1001, {"lookahead": 0.0123, "preview_points": 7}),
+    (3, {"lookahead": 0.002, "preview_points": 1}), (0, {})])
+def test_same_messages_as_one_message_at_a_time(tmp_path, n, reference):
+    tree = _tree(n * 2e-4 or 1.0, **reference)
+    configs = experiment_configs(tree)
+    result = _random_result(n)
+    write_headless_bag(tmp_path / "new", result, *configs, "", 0.0)
+    _one_by_one(tmp_path / "old", result, *configs)
+    (old_file,) = (tmp_path / "old").glob("*.mcap")
+    (new_file,) = (tmp_path / "new").glob("*.mcap")
+    new, _ = _messages(new_file)
+    assert new == _messages(old_file)[0]
+    assert len(new) >= 2 * n
+
+
+def test_reader_merges_by_log_time(old_bag, tmp_path):
+    tree, bag = old_bag
+    write_headless_bag(tmp_path / "new", _result_from(bag), *experiment_configs(tree), "", 0.0)
+    ours = [(m.topic, m.log_time_ns, m.data) for m in read_bag(tmp_path / "new")]
+    theirs = [(m.topic, m.log_time_ns, m.data) for m in read_bag(bag)]
+    assert ours == theirs
+
+
+@pytest.mark.parametrize("n, clock_every, points, lookahead", [
+    (1000, 5, 100, 50 * 200_000), (37, 5, 7, 3 * 200_000 + 1), (0, 5, 10, 10**6),
+    (11, 1, 1, 200_001), (250, 10, 3, 75 * 200_000)])
+def test_reference_chunks_follow_the_preview_schedule(n, clock_every, points, lookahead):
+    schedule = PreviewSchedule(200_000, points, lookahead)
+    expected = [(first, -1) for first in schedule.due(0)]
+    for k in range(0, n, clock_every):
+        expected += [(first, k) for first in schedule.due(k * 200_000)]
+    firsts, keys = reference_chunks(n, 200_000, clock_every, points, lookahead)
+    assert firsts.tolist() == [f for f, _ in expected]
+    assert keys.tolist() == [0 if k < 0 else k * 8 + 2 for _, k in expected]
+
+
+def test_bench_write_reports_messages_per_second():
+    figures = bench_write(duration=0.2)
+    # /reference: chunks of 100 up to the last /clock (995 T_s) + lookahead 250 T_s
+    assert figures["messages"] == 1000 + 1000 + 200 + 200 + 13
+    assert figures["messages_per_s"] == figures["messages"] / figures["seconds"]
