@@ -52,6 +52,19 @@ def test_stamp_is_read_from_either_byte_order():
     assert cdr_stamp_ns(big) == 3_000_000_005
 
 
+def test_stamp_of_other_encapsulations_is_not_guessed():
+    """PL_CDR_LE, CDR2_LE, D_CDR2_LE, PL_CDR2_LE: the stamp is not at byte 4 in all of
+    them, so the CDR module does not read it there (issue 15); the recorder hands
+    such a buffer to rclpy, and keeps one nobody reads at log time 0."""
+    from delayed_arm_sim.ros import cdr
+
+    body = (3).to_bytes(4, "little") + (5).to_bytes(4, "little")
+    for kind in (0x03, 0x07, 0x09, 0x0B):
+        assert cdr.stamp_ns(bytes([0, kind, 0, 0]) + body) is None
+    assert cdr.stamp_ns(b"\x00\x01\x00\x00" + body) == 3_000_000_005
+    assert cdr_stamp_ns(b"\x00\x03\x00\x00" + b"\xff" * 8, "sensor_msgs/msg/JointState") == 0
+
+
 def test_records_each_message_at_its_stamp(h, tmp_path):
     out = tmp_path / "rec"
     config = "plant:\n  ros__parameters:\n    gravity: 9.81\n"

@@ -134,3 +134,27 @@ def test_unwritable_out_dir(tmp_path, capsys):
     blocker.write_text("")
     assert_one_line_error(capsys, run_cli([str(bag), "--out", str(blocker)]),
                           "cannot write report", str(blocker))
+
+
+def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
+    """issue 9: report decodes with the project's own CDR readers, no rclpy.  The
+    installed ``delayed-arm`` runs with an ``rclpy`` package first on the path whose
+    import fails; the metrics are the hand-derived ones."""
+    import os
+    import subprocess
+
+    blocker = tmp_path / "no_rclpy" / "rclpy"
+    blocker.mkdir(parents=True)
+    (blocker / "__init__.py").write_text(
+        'raise ImportError("rclpy is made unimportable by this test")\n')
+    bag = tmp_path / "run"
+    rh.write_bag(bag)
+    env = dict(os.environ, PYTHONPATH=str(blocker.parent))
+    probe = subprocess.run([sys.executable, "-c", "import rclpy"], env=env,
+                           capture_output=True, text=True)
+    assert "made unimportable" in probe.stderr           # the blocker works
+    delayed_arm = Path(__file__).resolve().parents[1] / ".venv" / "bin" / "delayed-arm"
+    done = subprocess.run([str(delayed_arm), "report", str(bag)], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    check_outputs(bag)

@@ -209,29 +209,27 @@ def test_empty_sequences_from_an_exact_length_writer():
 
 
 def test_columns_takes_one_layout_and_refuses_two():
-    from rclpy.serialization import deserialize_message, serialize_message
-    from sensor_msgs.msg import JointState
-
-    from delayed_arm_sim.experiment.cdr_columns import columns
-    from delayed_arm_sim.experiment.series import _array_field, _stamp_fields
-
-    fields = _stamp_fields() + [_array_field(n, n) for n in ("position", "velocity", "effort")]
+    """The column decoder of ros/cdr.py (formerly experiment/cdr_columns.py)."""
+    from delayed_arm_sim.ros import cdr
 
     def take(datas):
-        return columns(datas, JointState, fields, deserialize_message, serialize_message)
+        layout = cdr.layout_of_joint_state(datas[0])
+        return layout, layout.decode_column(datas)
 
     exact = _rosbags_joint_states(20, position=False, velocity=False)
-    template, cols = take(exact)
-    assert cols["effort"][:, 0].tolist() == [float(k) for k in range(20)]
-    assert cols["position"].shape == (20, 0)
-    assert cols["nanosec"].tolist() == [k * 200_000 for k in range(20)]
+    layout, col = take(exact)
+    assert col.values["effort"][:, 0].tolist() == [float(k) for k in range(20)]
+    assert layout.sizes == (0, 0, 2)
+    assert col.values["nanosec"].tolist() == [k * 200_000 for k in range(20)]
     full = [_serialize(rh.joint_state(k, (k, 1.0), (2.0, 3.0), (4.0, 5.0))) for k in range(20)]
-    assert take(full)[1]["position"][:, 0].tolist() == [float(k) for k in range(20)]
-    # one message with another joint name of the same length: not one layout
+    assert take(full)[1].values["position"][:, 0].tolist() == [float(k) for k in range(20)]
+    # one message with another joint name of the same length: not of that layout
     odd = full[:10] + [_serialize(rh.joint_state(10, (1, 1), (2, 3), (4, 5),
                                                  names=("joint1", "jointX")))] + full[11:]
-    assert take(odd) is None
-    # the slow path still reads it: the odd message lacks joint2
+    assert take(odd)[1].rows.tolist() == [k for k in range(20) if k != 10]
+    # the report reads the rest and skips the odd message, which lacks joint2,
+    # as not the loop's (issue 13 item 6: it used to refuse the whole recording)
     messages = [rh.Message("/joint_states", JS, k, d) for k, d in enumerate(odd)]
-    with pytest.raises(SeriesError, match=r"names \['joint1', 'jointX'\]"):
-        Recording.from_messages(messages, required=())
+    rec = Recording.from_messages(messages, required=())
+    assert rec.t_ns.tolist() == [k for k in range(20) if k != 10]
+    assert rec.foreign_messages == {"/joint_states": 1}

@@ -134,6 +134,9 @@ def compute_metrics(recording) -> dict:
     m["diagnostics_labels"] = sorted(rec.diagnostics)
 
     m["topic_counts"] = {topic: int(n) for topic, n in sorted(rec.topic_counts.items())}
+    foreign = getattr(rec, "foreign_messages", None)
+    if foreign:                  # skipped as not the loop's: other joints, a stamp taken twice
+        m["foreign_messages"] = {topic: int(n) for topic, n in sorted(foreign.items())}
     m["truncated"] = bool(getattr(rec, "truncated", False))
     if m["truncated"]:
         m["bag_note"] = getattr(rec, "note", None)

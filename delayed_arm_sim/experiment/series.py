@@ -24,15 +24,15 @@ message lists its ``name`` in.
 
 from __future__ import annotations
 
-import importlib
 import math
+import struct
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from delayed_arm_sim.bag import RUN_METADATA
 from delayed_arm_sim.core.timebase import NS_PER_S
-from delayed_arm_sim.experiment.cdr_columns import Field, columns
+from delayed_arm_sim.ros import cdr
 from delayed_arm_sim.ros.interfaces import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
@@ -78,6 +78,8 @@ class Recording:
     metadata: dict = field(default_factory=dict)      # bag metadata name -> {key: value}
     truncated: bool = False                           # read from a file cut short
     note: str | None = None                           # the reader's word on what was recovered
+    foreign_messages: dict = field(default_factory=dict)  # topic -> messages skipped as
+    #                           not the loop's (other joints, a stamp already taken)
 
     @classmethod
     def from_messages(cls, messages, *, wall_time=None, metadata=None,
@@ -136,24 +138,19 @@ def wall_time_from_metadata(metadata: dict) -> float | None:
 
 
 # ---------------------------------------------------------------- decoding
+#
+# Our own CDR readers (``ros/cdr.py``): a topic's messages of one layout as
+# numpy columns, the rest one at a time; a buffer in an encapsulation they do
+# not read goes to rclpy's deserializer where rclpy is installed, and is
+# refused in one line where it is not.
 
-_CLASSES: dict = {}
-
-
-def message_class(type_name: str):
-    """'sensor_msgs/msg/JointState' -> the class sensor_msgs.msg.JointState."""
-    cls = _CLASSES.get(type_name)
-    if cls is None:
-        parts = type_name.split("/")
-        if len(parts) != 3 or not all(parts):
-            raise SeriesError(f"{type_name!r}: not a ROS 2 type name (pkg/msg/Type)")
-        package, kind, name = parts
-        try:
-            cls = getattr(importlib.import_module(f"{package}.{kind}"), name)
-        except (ImportError, AttributeError):
-            raise SeriesError(f"{type_name}: message type not installed") from None
-        _CLASSES[type_name] = cls
-    return cls
+JOINT_STATE = "sensor_msgs/msg/JointState"
+JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
+_ARRAYS = ("position", "velocity", "effort")
+_BROKEN = (struct.error, ValueError, IndexError, UnicodeDecodeError)
+#: Layouts tried as columns per topic before the rest is read one by one.
+_MAX_LAYOUTS = 4
 
 
 def _order(names) -> tuple | None:
@@ -186,38 +183,6 @@ class _Topic:
         self.log_times = []
 
 
-def _stamp_fields(path=("header", "stamp")):
-    def obj(m):
-        for name in path:
-            m = getattr(m, name)
-        return m
-    return [
-        Field("sec", lambda m: obj(m).sec, lambda m, v: setattr(obj(m), "sec", v), "i4"),
-        Field("nanosec", lambda m: obj(m).nanosec,
-              lambda m, v: setattr(obj(m), "nanosec", v), "u4"),
-    ]
-
-
-def _array_field(key, getter_name):
-    return Field(key, lambda m: getattr(m, getter_name),
-                 lambda m, v: setattr(m, getter_name, v), "f8")
-
-
-def _point_fields(i):
-    def point(m):
-        return m.points[i]
-    fields = [
-        Field(f"{i}.sec", lambda m: point(m).time_from_start.sec,
-              lambda m, v: setattr(point(m).time_from_start, "sec", v), "i4"),
-        Field(f"{i}.nanosec", lambda m: point(m).time_from_start.nanosec,
-              lambda m, v: setattr(point(m).time_from_start, "nanosec", v), "u4"),
-    ]
-    for name in ("positions", "velocities", "accelerations"):
-        fields.append(Field(f"{i}.{name}", lambda m, n=name: getattr(point(m), n),
-                            lambda m, v, n=name: setattr(point(m), n, v), "f8"))
-    return fields
-
-
 def _joint_columns(values: np.ndarray, order) -> np.ndarray:
     """(N, n) columns in a message's order -> (N, 2) in JOINT_NAMES order, NaN where absent."""
     n = values.shape[1]
@@ -229,23 +194,87 @@ def _joint_columns(values: np.ndarray, order) -> np.ndarray:
     return out
 
 
-def _ns(sec, nanosec):
-    return np.asarray(sec, dtype=np.int64) * NS_PER_S + np.asarray(nanosec, dtype=np.int64)
+def _field(column: np.ndarray, name: str) -> np.ndarray:
+    """A decoded column's field as (N, count) float64."""
+    values = column[name]
+    return np.asarray(values, dtype=np.float64).reshape(len(column), -1)
+
+
+# one message at a time: the generic readers, then rclpy for other encodings
+
+def _from_rclpy(data: bytes, type_name: str, topic: str, at_ns: int):
+    """A buffer our readers do not read, through rclpy where it exists, as the
+    values our readers give."""
+    try:
+        from delayed_arm_sim.ros import wire
+    except ImportError:
+        raise SeriesError(
+            f"{topic}: message logged at {at_ns} ns is in CDR encapsulation "
+            f"{cdr.encapsulation(data)}, which is read only with rclpy installed") from None
+    try:
+        return wire.values(data, type_name)
+    except wire.MalformedMessage:
+        raise SeriesError(f"{topic}: message logged at {at_ns} ns is not valid "
+                          f"CDR for {type_name}") from None
+
+
+_READERS = {
+    JOINT_STATE: cdr.read_joint_state,
+    JOINT_TRAJECTORY: lambda d: cdr.read_joint_trajectory(d, accelerations=True),
+    FLOAT64_MULTI_ARRAY: cdr.read_float64_multi_array,
+}
+
+
+def _read_one(raw, topic, i):
+    data, type_name = raw.datas[i], raw.type_name
+    reader = _READERS.get(type_name)
+    if reader is None:
+        raise SeriesError(f"{topic}: cannot read {type_name}")
+    try:
+        values = reader(data)
+    except _BROKEN:
+        values = False
+    if values is None:
+        return _from_rclpy(data, type_name, topic, raw.log_times[i])
+    if values is False:
+        raise SeriesError(f"{topic}: message logged at {raw.log_times[i]} ns is not valid "
+                          f"CDR for {type_name}")
+    return values
+
+
+def _layouts(raw, topic, layout_of):
+    """Decode the topic's messages as columns of up to _MAX_LAYOUTS layouts:
+    [(encoder, column)], and the indices left for one-at-a-time reading."""
+    left = np.arange(len(raw.datas))
+    found = []
+    while len(left) and len(found) < _MAX_LAYOUTS:
+        first = raw.datas[int(left[0])]
+        try:
+            layout = layout_of(first)
+        except _BROKEN:
+            layout = None
+        if layout is None:
+            break
+        subset = [raw.datas[i] for i in left.tolist()]
+        column = layout.decode_column(subset)
+        if len(column.rows) == 0:
+            break
+        rows = left[column.rows]
+        found.append((layout, column.values, rows))
+        left = np.setdiff1d(left, rows, assume_unique=True)
+    return found, left
 
 
 class _Decoder:
     EXPECTED = {
-        JOINT_STATES: "sensor_msgs/msg/JointState",
-        EFFORT_COMMAND: "sensor_msgs/msg/JointState",
-        REFERENCE: "trajectory_msgs/msg/JointTrajectory",
+        JOINT_STATES: JOINT_STATE,
+        EFFORT_COMMAND: JOINT_STATE,
+        REFERENCE: JOINT_TRAJECTORY,
         DIAGNOSTICS: None,
     }
 
     def __init__(self):
-        from rclpy.serialization import deserialize_message, serialize_message
-
-        self._deserialize = deserialize_message
-        self._serialize = serialize_message
+        self.foreign: dict = {}           # topic -> messages skipped as not the loop's
 
     def run(self, messages, *, wall_time, metadata, required) -> Recording:
         counts: dict = {}
@@ -285,108 +314,107 @@ class _Decoder:
             ref_pos=ref[0], ref_vel=ref[1], ref_acc=ref[2],
             y_r=aligned[0], y_r_dot=aligned[1], y_r_ddot=aligned[2],
             t_diag_ns=t_diag_ns, t_diag=t_diag_ns / NS_PER_S, diagnostics=diagnostics,
-            wall_time=wall_time, topic_counts=counts, metadata=metadata)
+            wall_time=wall_time, topic_counts=counts, metadata=metadata,
+            foreign_messages={k: v for k, v in self.foreign.items() if v})
 
     # -- helpers
 
-    def _decode(self, raw, topic, i):
-        try:
-            return self._deserialize(raw.datas[i], message_class(raw.type_name))
-        except SeriesError:
-            raise
-        except Exception:  # rclpy raises RMWError (a RuntimeError) on bad CDR
-            raise SeriesError(
-                f"{topic}: message logged at {raw.log_times[i]} ns is not valid "
-                f"CDR for {raw.type_name}") from None
-
-    def _columns(self, raw, topic, fields):
-        """Fast path: every message of one layout; None otherwise."""
-        if len(raw.datas) < 2:
-            return None
-        self._decode(raw, topic, 0)   # one clear error for bad CDR or unknown type
-        try:
-            return columns(raw.datas, message_class(raw.type_name), fields,
-                           self._deserialize, self._serialize)
-        except Exception:  # anything unexpected: the slow path decides
-            return None
-
-    @staticmethod
-    def _order(names, topic, at_ns):
-        order = _order(names)
-        if order == ():
-            raise SeriesError(f"{topic}: message at {at_ns / NS_PER_S:.9f} s names "
-                              f"{list(names)}, not {list(JOINT_NAMES)}")
-        return order
+    def _skip(self, topic, count=1):
+        self.foreign[topic] = self.foreign.get(topic, 0) + count
 
     # -- topics
 
     def _joint_states(self, raw, topic, names):
         n = len(raw.datas)
-        # every array of the message, wanted or not, so that values in the
-        # others do not count as a difference in layout
-        fields = _stamp_fields() + [_array_field(name, name)
-                                    for name in ("position", "velocity", "effort")]
-        fast = self._columns(raw, topic, fields)
-        if fast is not None:
-            template, cols = fast
-            t_ns = _ns(cols["sec"], cols["nanosec"])
-            order = self._order(template.name, topic, int(t_ns[0]))
-            arrays = [_joint_columns(cols[name], order) for name in names]
-        else:
-            stamps, rows = [], [[] for _ in names]
-            for i in range(n):
-                m = self._decode(raw, topic, i)
-                s = m.header.stamp
-                t = s.sec * NS_PER_S + s.nanosec
-                order = self._order(m.name, topic, t)
-                stamps.append(t)
-                for row, name in zip(rows, names):
-                    row.append(_pick(getattr(m, name), order))
-            t_ns = np.asarray(stamps, dtype=np.int64)
-            arrays = [_pairs(r) for r in rows]
-        return _sorted(t_ns, arrays)
+        t_ns = np.zeros(n, dtype=np.int64)
+        arrays = {name: np.full((n, 2), np.nan) for name in names}
+        keep = np.ones(n, dtype=bool)
+        if n:
+            self._read_once(raw, topic)
+        found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
+        for layout, column, rows in found:
+            order = _order(layout.names)
+            if order == ():                      # not the loop's joints: not the loop's
+                keep[rows] = False
+                continue
+            t_ns[rows] = cdr.stamps_ns(column)
+            for name in names:
+                size = layout.sizes[_ARRAYS.index(name)]
+                if size:
+                    arrays[name][rows] = _joint_columns(_field(column, name), order)
+        for i in left.tolist():
+            t, msg_names, *values = _read_one(raw, topic, i)
+            order = _order(msg_names)
+            if order == ():
+                keep[i] = False
+                continue
+            t_ns[i] = t
+            for name in names:
+                arrays[name][i] = _pick(values[_ARRAYS.index(name)], order)
+        keep &= self._first_of_each_stamp(t_ns, keep)
+        if not keep.all():
+            self._skip(topic, int((~keep).sum()))
+        return _sorted(t_ns[keep], [arrays[name][keep] for name in names])
+
+    @staticmethod
+    def _first_of_each_stamp(t_ns, keep):
+        """False for a message whose stamp an earlier kept message of the topic has."""
+        idx = np.flatnonzero(keep)
+        order = idx[np.argsort(t_ns[idx], kind="stable")]
+        later = np.zeros(len(t_ns), dtype=bool)
+        same = t_ns[order][1:] == t_ns[order][:-1]
+        later[order[1:][same]] = True
+        return ~later
+
+    def _read_once(self, raw, topic):
+        """One clear error for bad CDR in the first message (as before columns)."""
+        _read_one(raw, topic, 0)
 
     def _reference(self, raw):
         topic = REFERENCE
-        times, tfss, pos, vel, acc = [], [], [], [], []
-        fast = None
-        if len(raw.datas) >= 2:
-            first = self._decode(raw, topic, 0)
-            fields = _stamp_fields()
-            for i in range(len(first.points)):
-                fields += _point_fields(i)
-            fast = self._columns(raw, topic, fields)
-        if fast is not None:
-            template, cols = fast
-            t0 = _ns(cols["sec"], cols["nanosec"])
-            order = self._order(template.joint_names, topic, int(t0[0]))
-            for i in range(len(template.points)):
-                tfs = _ns(cols[f"{i}.sec"], cols[f"{i}.nanosec"])
+        n = len(raw.datas)
+        times, tfss, pos, vel, acc, arrival = [], [], [], [], [], []
+        if n:
+            self._read_once(raw, topic)
+        found, left = _layouts(raw, topic, cdr.layout_of_joint_trajectory)
+        skipped = 0
+        for layout, column, rows in found:
+            order = _order(layout.names)
+            if order == ():
+                skipped += len(rows)
+                continue
+            t0 = cdr.stamps_ns(column)
+            for j in range(layout.points):
+                tfs = cdr.stamps_ns(column, f"p{j}.")
                 times.append(t0 + tfs)
                 tfss.append(tfs)
-                pos.append(_joint_columns(cols[f"{i}.positions"], order))
-                vel.append(_joint_columns(cols[f"{i}.velocities"], order))
-                acc.append(_joint_columns(cols[f"{i}.accelerations"], order))
-        else:
-            rows = ([], [], [], [], [])
-            for k in range(len(raw.datas)):
-                m = self._decode(raw, topic, k)
-                s = m.header.stamp
-                t0 = s.sec * NS_PER_S + s.nanosec
-                order = self._order(m.joint_names, topic, t0)
-                for point in m.points:
-                    d = point.time_from_start
-                    tfs = d.sec * NS_PER_S + d.nanosec
-                    rows[0].append(t0 + tfs)
-                    rows[1].append(tfs)
-                    rows[2].append(_pick(point.positions, order))
-                    rows[3].append(_pick(point.velocities, order))
-                    rows[4].append(_pick(point.accelerations, order))
+                arrival.append(rows * (1 << 20) + j)
+                pos.append(_joint_columns(_field(column, f"p{j}.positions"), order))
+                vel.append(_joint_columns(_field(column, f"p{j}.velocities"), order))
+                acc.append(_joint_columns(_field(column, f"p{j}.accelerations"), order))
+        rows = ([], [], [], [], [], [])
+        for k in left.tolist():
+            t0, names, points = _read_one(raw, topic, k)
+            order = _order(names)
+            if order == ():
+                skipped += 1
+                continue
+            for j, (tfs, y, yd, ydd) in enumerate(points):
+                rows[0].append(t0 + tfs)
+                rows[1].append(tfs)
+                rows[2].append(_pick(y, order))
+                rows[3].append(_pick(yd, order))
+                rows[4].append(_pick(ydd, order))
+                rows[5].append(k * (1 << 20) + j)
+        if rows[0]:
             times.append(np.asarray(rows[0], dtype=np.int64))
             tfss.append(np.asarray(rows[1], dtype=np.int64))
             pos.append(_pairs(rows[2]))
             vel.append(_pairs(rows[3]))
             acc.append(_pairs(rows[4]))
+            arrival.append(np.asarray(rows[5], dtype=np.int64))
+        if skipped:
+            self._skip(topic, skipped)
         if not times:
             empty = np.zeros((0, 2))
             return np.zeros(0, np.int64), [empty, empty.copy(), empty.copy()]
@@ -394,7 +422,7 @@ class _Decoder:
         tfs = np.concatenate(tfss)
         arrays = [np.concatenate(a) for a in (pos, vel, acc)]
         # by time, then time_from_start, then arrival: keep the first of each time
-        idx = np.lexsort((np.arange(len(t)), tfs, t))
+        idx = np.lexsort((np.concatenate(arrival), tfs, t))
         t_sorted = t[idx]
         first = np.ones(len(idx), dtype=bool)
         first[1:] = t_sorted[1:] != t_sorted[:-1]
@@ -406,62 +434,41 @@ class _Decoder:
         n = len(raw.datas)
         if n == 0:
             return np.zeros(0, np.int64), {}
-        first = self._decode(raw, topic, 0)
-        stamped = hasattr(first, "name") and hasattr(first, "position")
-        if not stamped and not (hasattr(first, "layout") and hasattr(first, "data")):
+        if raw.type_name not in (JOINT_STATE, FLOAT64_MULTI_ARRAY):
             raise SeriesError(f"{topic}: cannot read signals from {raw.type_name}")
-        values_name = "position" if stamped else "data"
-        fields = ([*_stamp_fields(), _array_field("values", "position")] if stamped
-                  else [_array_field("values", "data")])
-        fast = self._columns(raw, topic, fields)
+        stamped = raw.type_name == JOINT_STATE
+        self._read_once(raw, topic)
         log_ns = np.asarray(raw.log_times, dtype=np.int64)
-        if fast is not None:
-            template, cols = fast
-            t = _ns(cols["sec"], cols["nanosec"]) if stamped else log_ns
-            blocks = [(_labels(template, stamped), 0, cols["values"])]
-        else:
-            stamps, blocks = [], []
-            current, start, rows = None, 0, []
-            for i in range(n):
-                m = self._decode(raw, topic, i)
-                if stamped:
-                    s = m.header.stamp
-                    stamps.append(s.sec * NS_PER_S + s.nanosec)
-                labels = _labels(m, stamped)
-                if labels != current:
-                    if rows:
-                        blocks.append((current, start, _matrix(rows, len(current))))
-                    current, start, rows = labels, i, []
-                rows.append(getattr(m, values_name))
-            blocks.append((current, start, _matrix(rows, len(current))))
-            t = np.asarray(stamps, dtype=np.int64) if stamped else log_ns
+        t = log_ns.copy()
         table: dict = {}
-        for labels, start, matrix in blocks:
+
+        def put(labels, rows, matrix):
             for c, label in enumerate(labels):
                 col = table.get(label)
                 if col is None:
                     col = table[label] = np.full(n, np.nan)
                 if c < matrix.shape[1]:
-                    col[start:start + matrix.shape[0]] = matrix[:, c]
+                    col[rows] = matrix[:, c]
+
+        left = np.arange(n)
+        if stamped:
+            found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
+            for layout, column, rows in found:
+                t[rows] = cdr.stamps_ns(column)
+                values = (_field(column, "position") if layout.sizes[0]
+                          else np.zeros((len(rows), 0)))
+                put(layout.names, rows, values)
+        for i in left.tolist():
+            values = _read_one(raw, topic, i)
+            if stamped:
+                t[i], labels, position = values[0], values[1], values[2]
+            else:
+                labels, position = values
+                if len(labels) != len(position):
+                    labels = tuple(f"data[{j}]" for j in range(len(position)))
+            put(labels, np.array([i]), np.asarray([position], dtype=np.float64).reshape(1, -1))
         order = np.argsort(t, kind="stable")
         return t[order], {label: col[order] for label, col in table.items()}
-
-
-def _labels(m, stamped) -> tuple:
-    if stamped:
-        return tuple(m.name)
-    labels = tuple(dim.label for dim in m.layout.dim)
-    if len(labels) != len(m.data):
-        labels = tuple(f"data[{i}]" for i in range(len(m.data)))
-    return labels
-
-
-def _matrix(rows, width) -> np.ndarray:
-    out = np.full((len(rows), width), np.nan)
-    for j, row in enumerate(rows):
-        k = min(len(row), width)
-        out[j, :k] = row[:k]
-    return out
 
 
 def _pairs(rows) -> np.ndarray:

@@ -28,7 +28,7 @@ from rclpy.parameter import Parameter
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriteError, BagWriter
 from delayed_arm_sim.core.params import ParameterError
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.ros import cdr, wire
 from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, LOOP_TOPICS, loop_qos
 from delayed_arm_sim.ros.main import run_node
 
@@ -47,19 +47,19 @@ STAMPED_TYPES = frozenset({
 STOP_POLL = 0.05
 STOP_GRACE = 0.25
 
-_TIME_LE = struct.Struct("<iI").unpack_from
-_TIME_BE = struct.Struct(">iI").unpack_from
-
-
-def cdr_stamp_ns(data: bytes) -> int:
-    """The builtin_interfaces/Time right after the 4-byte CDR encapsulation header.
-
-    An odd second byte of the header (CDR_LE, PL_CDR_LE, CDR2_LE...) means
-    little-endian.  Negative times are clamped to 0 (MCAP times are unsigned).
+def cdr_stamp_ns(data: bytes, type_name: str | None = None) -> int:
+    """The builtin_interfaces/Time a loop message opens with (``cdr.stamp_ns``;
+    another encapsulation through rclpy, given the type).  Negative times, and
+    a buffer that cannot be read, give 0 (MCAP times are unsigned; the message
+    is kept).
     """
-    sec, nanosec = (_TIME_LE if data[1] & 1 else _TIME_BE)(data, 4)
-    t_ns = sec * NS_PER_S + nanosec
-    return t_ns if t_ns > 0 else 0
+    try:
+        t_ns = cdr.stamp_ns(data)
+        if t_ns is None and type_name is not None:
+            t_ns = wire.stamp_ns(data, type_name)
+    except (struct.error, ValueError, AttributeError):
+        t_ns = None
+    return t_ns if t_ns is not None and t_ns > 0 else 0
 
 
 def message_class(type_name: str):
@@ -167,9 +167,10 @@ class Recorder(Node):
     def _callback(self, topic: str):
         """A lean per-topic callback: parse the stamp, append the bytes."""
         lock, write, clock, stamp = self._lock, self._writer.write, time.monotonic, cdr_stamp_ns
+        type_name = LOOP_TOPICS[topic]
 
         def record(data: bytes) -> None:
-            t_ns = stamp(data)
+            t_ns = stamp(data, type_name)
             with lock:
                 if self._writer is None:
                     return

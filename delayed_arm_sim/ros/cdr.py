@@ -443,6 +443,24 @@ def read_joint_trajectory(data: bytes, accelerations: bool = False):
     return t, names, points
 
 
+def read_float64_multi_array(data: bytes):
+    """std_msgs/Float64MultiArray: (dimension labels, data), or None if not plain CDR."""
+    try:
+        r = _Reader(data)
+    except _NotPlainCDR:
+        return None
+    count = r.u32()
+    if count > len(data):
+        raise ValueError("sequence longer than the buffer")
+    labels = []
+    for _ in range(count):
+        labels.append(r.string())
+        r.u32()                            # size
+        r.u32()                            # stride
+    r.u32()                                # data_offset
+    return tuple(labels), r.doubles()
+
+
 def read_clock(data: bytes):
     """Clock stamp in ns, or None."""
     try:

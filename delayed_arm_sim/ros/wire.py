@@ -7,6 +7,7 @@ read raises ``MalformedMessage``, which the nodes count as a bad message.
 
 from __future__ import annotations
 
+import importlib
 import struct
 
 from rclpy.serialization import deserialize_message
@@ -53,6 +54,47 @@ def _joint_trajectory_values(m):
 
 def _clock_values(m):
     return stamp_to_ns(m.clock)
+
+
+def _float64_multi_array_values(m):
+    return tuple(dim.label for dim in m.layout.dim), tuple(m.data)
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the generated Python class; ``MalformedMessage`` if unknown."""
+    parts = type_name.split("/")
+    try:
+        package, namespace, name = parts
+        return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise MalformedMessage(f"{type_name}: message type not installed") from None
+
+
+_VALUES = {
+    "sensor_msgs/msg/JointState": _joint_state_values,
+    "trajectory_msgs/msg/JointTrajectory": lambda m: (
+        stamp_to_ns(m.header.stamp), tuple(m.joint_names),
+        [(stamp_to_ns(p.time_from_start), tuple(p.positions), tuple(p.velocities),
+          tuple(p.accelerations)) for p in m.points]),
+    "std_msgs/msg/Float64MultiArray": _float64_multi_array_values,
+    "rosgraph_msgs/msg/Clock": _clock_values,
+}
+
+
+def values(data: bytes, type_name: str):
+    """A buffer in any encoding rclpy reads, as the values ``cdr``'s readers give
+    (``read_joint_state``, ``read_joint_trajectory(accelerations=True)``,
+    ``read_float64_multi_array``, ``read_clock``)."""
+    return _VALUES[type_name](_fallback(data, message_class(type_name)))
+
+
+def stamp_ns(data: bytes, type_name: str) -> int:
+    """The stamp a Clock or a Header-carrying message opens with, ns, in any encoding."""
+    stamp = cdr.stamp_ns(data)
+    if stamp is not None:
+        return stamp
+    m = _fallback(data, message_class(type_name))
+    return stamp_to_ns(m.clock if hasattr(m, "clock") else m.header.stamp)
 
 
 def joint_state(reader: cdr.JointStateReader, data: bytes):
