@@ -179,3 +179,39 @@ def test_damaged_chunk_in_finished_file_is_one_line_error(full_bag):
     with pytest.raises(BagError) as err:
         list(bag.messages())
     assert str(err.value).startswith(f"{path}: damaged chunk at byte ")
+
+
+def _flip(path, offset):
+    data = bytearray(path.read_bytes())
+    data[offset] ^= 0xFF
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("which", [0, 3, -1])
+def test_recover_reads_every_intact_chunk_of_a_finished_file(full_bag, which):
+    """issue 13 item 12: one flipped byte inside one chunk loses that chunk only."""
+    path = full_bag / "full_0.mcap"
+    layout = chunk_layout(path)
+    end, lost = layout[which]
+    _flip(path, end - 5)                           # inside that chunk's compressed records
+    starts = [0] + [sum(c for _, c in layout[:i + 1]) for i in range(len(layout))]
+    first = starts[which if which >= 0 else len(layout) - 1]
+    expected = [k * T_S for k in range(N) if not first <= k < first + lost]
+    bag = open_bag(full_bag, recover=True)
+    assert [m.log_time_ns for m in bag.messages()] == expected
+    assert len(bag.damaged) == 1
+    assert bag.note.startswith(f"damaged: recovered {N - lost} messages")
+    assert "1 damaged chunk skipped (at byte " in bag.note
+    assert bag.topics == {"/clock": ("rosgraph_msgs/msg/Clock", N - lost)}
+
+
+def test_truncated_file_with_a_damaged_chunk_keeps_the_others(full_bag, tmp_path):
+    path = full_bag / "full_0.mcap"
+    layout = chunk_layout(path)
+    _flip(path, layout[1][0] - 5)                  # chunk 1 damaged
+    bag_dir = truncated_copy(full_bag, tmp_path, layout[4][0] + 10)   # cut inside chunk 5
+    bag = open_bag(bag_dir, recover=True)
+    kept = sum(c for _, c in layout[:5]) - layout[1][1]
+    assert bag.truncated and bag.note.startswith(f"truncated: recovered {kept} messages")
+    assert "1 damaged chunk skipped" in bag.note
+    assert len(list(bag.messages())) == kept

@@ -158,3 +158,31 @@ def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     check_outputs(bag)
+
+
+def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
+    """issue 13 item 12: report refuses a damaged chunk in one line, and with
+    --recover reports every other chunk (metrics: damaged_chunks)."""
+    from mcap.reader import make_reader
+
+    from delayed_arm_sim.bag.headless_bag import _Synthetic, write_headless_bag
+    from delayed_arm_sim.core.params import experiment_configs, parameter_tree
+
+    bag = tmp_path / "run"
+    write_headless_bag(bag, _Synthetic(5000, 200_000, 5, 17),
+                       *experiment_configs(parameter_tree()), "", 1.0)
+    (path,) = bag.glob("*.mcap")
+    with open(path, "rb") as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    assert len(chunks) > 3
+    data = bytearray(path.read_bytes())
+    data[chunks[2].chunk_start_offset + chunks[2].chunk_length - 7] ^= 0x55
+    path.write_bytes(bytes(data))
+    assert_one_line_error(capsys, run_cli([str(bag)]), "damaged chunk at byte")
+    assert run_cli([str(bag), "--recover"]) == 0
+    _, err = capsys.readouterr()
+    assert "warning" in err and "1 damaged chunk skipped" in err
+    metrics = json.loads((bag / "metrics.json").read_text())
+    assert metrics["damaged_chunks"] == 1
+    assert 4000 < metrics["joint_state_samples"] < 5000

@@ -138,7 +138,10 @@ def compute_metrics(recording) -> dict:
     if foreign:                  # skipped as not the loop's: other joints, a stamp taken twice
         m["foreign_messages"] = {topic: int(n) for topic, n in sorted(foreign.items())}
     m["truncated"] = bool(getattr(rec, "truncated", False))
-    if m["truncated"]:
+    damaged = int(getattr(rec, "damaged_chunks", 0) or 0)
+    if damaged:                  # report --recover read every other chunk
+        m["damaged_chunks"] = damaged
+    if m["truncated"] or damaged:
         m["bag_note"] = getattr(rec, "note", None)
     return m
 

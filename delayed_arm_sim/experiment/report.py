@@ -69,7 +69,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", metavar="DIR", default=None,
                         help="where metrics.json and the figures go (default: the bag directory)")
     parser.add_argument("--recover", action="store_true",
-                        help="report a truncated bag from what its complete chunks hold")
+                        help="report a truncated or damaged bag from what its intact chunks hold")
 
 
 def _one_line(err) -> str:
@@ -85,7 +85,7 @@ def main_from_args(args) -> int:
         print(f"{PROG}: {_one_line(err)}", file=sys.stderr)
         return 1
     out = default_out_dir(args.bag) if args.out is None else Path(args.out)
-    if metrics.get("truncated"):
+    if metrics.get("truncated") or metrics.get("damaged_chunks"):
         note = metrics.get("bag_note") or "truncated"
         print(f"{PROG}: warning: {args.bag}: {note}; reported what was recovered",
               file=sys.stderr)

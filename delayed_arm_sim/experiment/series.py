@@ -78,6 +78,7 @@ class Recording:
     metadata: dict = field(default_factory=dict)      # bag metadata name -> {key: value}
     truncated: bool = False                           # read from a file cut short
     note: str | None = None                           # the reader's word on what was recovered
+    damaged_chunks: int = 0                           # chunks of the file skipped as unreadable
     foreign_messages: dict = field(default_factory=dict)  # topic -> messages skipped as
     #                           not the loop's (other joints, a stamp already taken)
 
@@ -123,6 +124,7 @@ def load_recording(bag_dir, *, required=REQUIRED_TOPICS, recover: bool = False) 
                                         metadata=metadata, required=required)
     recording.topic_counts = {topic: count for topic, (_, count) in bag.topics.items()}
     recording.truncated = bool(getattr(bag, "truncated", False))
+    recording.damaged_chunks = len(getattr(bag, "damaged", None) or ())
     recording.note = getattr(bag, "note", None)
     return recording
 
