@@ -81,3 +81,21 @@ def test_missing_definition_is_one_line(name):
         full_definition(name)
     assert "\n" not in str(err.value)
     assert name.split("/")[-1] in str(err.value) or name in str(err.value)
+
+
+def test_vendored_type_hashes_equal_the_shipped_ones():
+    """issue 12 item 5: the RIHS01 hashes of the loop types, as rosidl ships them in
+    share/<pkg>/msg/<Type>.json, are what the bag records (and the fallback table)."""
+    import json
+    import sys
+    from pathlib import Path
+
+    from delayed_arm_sim.bag.msgdefs import JAZZY_TYPE_HASHES, type_description_hash
+
+    for type_name, vendored in JAZZY_TYPE_HASHES.items():
+        package, _, name = type_name.split("/")
+        shipped = json.loads((Path(sys.prefix) / "share" / package / "msg" / f"{name}.json")
+                             .read_text())["type_hashes"]
+        (expected,) = [h["hash_string"] for h in shipped if h["type_name"] == type_name]
+        assert vendored == expected
+        assert type_description_hash(type_name) == expected

@@ -113,3 +113,111 @@ def test_malformed_and_foreign_buffers():
         wire.joint_state(reader, b"\x00\x01\x00\x00\x01")
     # XCDR2 encapsulation (0x0007... not plain CDR): handed to rclpy, which rejects junk
     assert cdr.read_joint_state(b"\x00\x07\x00\x00" + b"\x00" * 8) is None
+
+
+# ---------------------------------------------------------------- columns
+
+
+def test_encoded_column_rows_are_read_by_rclpy():
+    import numpy as np
+
+    t = np.array([0, 1, 999_999_999, 10**9, 12 * 10**9 + 345], dtype=np.int64)
+    q = np.arange(10, dtype=float).reshape(5, 2) * 0.5
+    qd, e = -q, q + 0.25
+    rows = cdr.JointStateEncoder(NAMES).encode_column(t, q, qd, e)
+    for k in range(5):
+        m = deserialize_message(rows[k].tobytes(), JointState)
+        assert m == joint_state(NAMES, divmod(int(t[k]), 10**9), q[k], qd[k], e[k])
+    diag = np.arange(5 * 17, dtype=float).reshape(5, 17)
+    rows = cdr.JointStateEncoder(LABELS, True, False, False).encode_column(t, position=diag)
+    assert deserialize_message(rows[3].tobytes(), JointState) == joint_state(
+        LABELS, (1, 0), diag[3])
+    offsets = [0, 200_000, 1_500_000_000]
+    y = np.arange(5 * 3 * 2, dtype=float).reshape(5, 3, 2)
+    rows = cdr.JointTrajectoryEncoder(NAMES, offsets).encode_column(t, y, 2 * y, 3 * y)
+    m = deserialize_message(rows[4].tobytes(), JointTrajectory)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec) == (12, 345)
+    assert [list(p.positions) for p in m.points] == y[4].tolist()
+    assert [list(p.accelerations) for p in m.points] == (3 * y[4]).tolist()
+    assert [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
+            for p in m.points] == offsets
+    clocks = cdr.ClockEncoder().encode_column(t)
+    assert [cdr.read_clock(r.tobytes()) for r in clocks] == t.tolist()
+
+
+def test_decode_column_takes_rclpy_bytes_and_leaves_other_layouts():
+    import numpy as np
+
+    datas = [serialize_message(joint_state(NAMES, (k, 7), (k, -k), (), (0.5 * k, 1.0)))
+             for k in range(30)]
+    datas[4] = serialize_message(joint_state(("joint2", "joint1"), (4, 7), (4, -4), (),
+                                             (2.0, 1.0)))
+    datas[9] = serialize_message(joint_state(NAMES, (9, 7), (9, -9), (1.0, 1.0), (4.5, 1.0)))
+    layout = cdr.layout_of_joint_state(datas[0])
+    assert layout.sizes == (2, 0, 2) and layout.names == NAMES
+    column = layout.decode_column(datas)
+    rows = [k for k in range(30) if k not in (4, 9)]
+    assert column.rows.tolist() == rows
+    assert cdr.stamps_ns(column.values).tolist() == [k * 10**9 + 7 for k in rows]
+    assert column.values["position"].tolist() == [[k, -k] for k in rows]
+    assert column.values["effort"][:, 0].tolist() == [0.5 * k for k in rows]
+    # the same numbers as one message at a time
+    for i, k in enumerate(rows):
+        t, names, p, v, e = cdr.read_joint_state(datas[k])
+        assert (t, names, p, e) == (int(cdr.stamps_ns(column.values)[i]), NAMES,
+                                    tuple(column.values["position"][i]),
+                                    tuple(column.values["effort"][i]))
+        assert v == ()
+    assert np.isfinite(column.values["effort"]).all()
+
+
+def test_trajectory_layout_from_rclpy_bytes():
+    m = JointTrajectory()
+    m.header.stamp.sec = 3
+    m.joint_names = list(NAMES)
+    for j in range(4):
+        p = JointTrajectoryPoint(positions=[j, -j], velocities=[2.0 * j, 0.0],
+                                 accelerations=[0.0, 3.0 * j])
+        p.time_from_start = Duration(sec=0, nanosec=j * 200_000)
+        m.points.append(p)
+    data = serialize_message(m)
+    layout = cdr.layout_of_joint_trajectory(data)
+    column = layout.decode_column([data, data])
+    assert column.rows.tolist() == [0, 1]
+    assert column.values["p3.positions"].tolist() == [[3.0, -3.0]] * 2
+    assert cdr.stamps_ns(column.values, "p2.").tolist() == [400_000] * 2
+    ours = layout.encode(3 * 10**9, [((j, -j), (2.0 * j, 0.0), (0.0, 3.0 * j))
+                                     for j in range(4)])
+    assert deserialize_message(ours, JointTrajectory) == m   # padding aside, the same
+
+
+def test_float64_multi_array_reader():
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    d = Float64MultiArray()
+    d.layout.dim = [MultiArrayDimension(label=label, size=1, stride=1) for label in ("a", "bc")]
+    d.layout.data_offset = 3
+    d.data = [0.5, -1.25]
+    assert cdr.read_float64_multi_array(serialize_message(d)) == (("a", "bc"), (0.5, -1.25))
+
+
+def test_cdr_module_imports_no_ros(tmp_path):
+    """ros/cdr.py, the interfaces, the bag code and the report's decoding import no rclpy."""
+    import subprocess
+    import sys
+
+    code = ("import sys\n"
+            "class Block:\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name.split('.')[0] in ('rclpy', 'rosgraph_msgs', 'sensor_msgs'):\n"
+            "            raise ImportError('no ROS here: ' + name)\n"
+            "sys.meta_path.insert(0, Block())\n"
+            "import delayed_arm_sim.ros.cdr, delayed_arm_sim.ros.interfaces\n"
+            "import delayed_arm_sim.bag.headless_bag, delayed_arm_sim.experiment.series\n"
+            "import delayed_arm_sim.experiment.report\n"
+            "print(sorted(m for m in sys.modules if m.startswith(('rclpy', 'sensor_msgs'))))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=str(tmp_path.parent), env={"PYTHONPATH": str(
+                              __import__("pathlib").Path(__file__).resolve().parents[1])})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
