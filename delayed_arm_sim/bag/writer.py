@@ -25,8 +25,11 @@ footer are the library's own.
 
 from __future__ import annotations
 
+import os
 import struct
 import zlib
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Mapping
 
@@ -48,6 +51,8 @@ SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
 #: ~0.08 s of the 5 kHz loop (about 650 bytes of records per step).
 CHUNK_SIZE = 256 * 1024
+#: Threads compressing the chunks of ``write_columns`` in parallel.
+PACK_THREADS = 4
 #: What rmw reports for an unset (infinite) duration: RMW_DURATION_INFINITE.
 DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}
 
@@ -136,15 +141,16 @@ ZSTD_LEVEL = 1
 
 
 def _compressor(kind: CompressionType):
+    """(MCAP compression name, a function making a compress function; one per thread)."""
     if kind == CompressionType.ZSTD:
         import zstandard
 
-        return "zstd", zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
+        return "zstd", lambda: zstandard.ZstdCompressor(level=ZSTD_LEVEL).compress
     if kind == CompressionType.LZ4:
         import lz4.frame
 
-        return "lz4", lz4.frame.compress
-    return "", bytes
+        return "lz4", lambda: lz4.frame.compress
+    return "", lambda: bytes
 
 
 class _ChunkWriter(Writer):
@@ -161,24 +167,34 @@ class _ChunkWriter(Writer):
 
     def __init__(self, stream, compression: CompressionType):
         super().__init__(stream, compression=compression, use_chunking=False)
-        self._kind, self._compress = _compressor(compression)
+        self._kind, self._make_compress = _compressor(compression)
+        self._compress = self._make_compress()
+
+    def pack(self, records) -> tuple:
+        """(records, compressed, CRC) of one chunk; thread-safe (the codecs and
+        zlib release the GIL, so chunks can be packed in parallel)."""
+        data = bytes(records)
+        return data, self._make_compress()(data), zlib.crc32(data)
 
     def add_chunk(self, records, channels: np.ndarray, log_times: np.ndarray,
-                  offsets: np.ndarray) -> None:
+                  offsets: np.ndarray, packed: tuple | None = None) -> None:
         """One chunk: ``records`` the concatenated Message records, and per message
-        its channel id, log time and offset in ``records``, in record order."""
+        its channel id, log time and offset in ``records``, in record order
+        (``packed``: what ``pack(records)`` gave, if done already)."""
         if len(channels) == 0:
             return
         stats = self._Writer__statistics
         builder = self._Writer__record_builder
         flush = self._Writer__flush
         stream = self._Writer__stream
-        data = bytes(records)
+        if packed is None:
+            data = bytes(records)
+            packed = data, self._compress(data), zlib.crc32(data)
+        data, compressed, crc = packed
         start_time, end_time = int(log_times.min()), int(log_times.max())
-        compressed = self._compress(data)
         chunk = Chunk(compression=self._kind, data=compressed,
                       message_start_time=start_time, message_end_time=end_time,
-                      uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data))
+                      uncompressed_crc=crc, uncompressed_size=len(data))
         flush()
         chunk_start = stream.tell()
         chunk.write(builder)
@@ -271,12 +287,25 @@ def _pieces(records, column_of, row_of, block):
 def _assemble(records, sequence, rows, group, pieces):
     """Blocks ``group`` (all of column sequence ``sequence``; ``rows`` (blocks, messages))
     as one array, then one bytes piece per block."""
-    table = np.concatenate([records[c][rows[:, j]] for j, c in enumerate(sequence.tolist())],
-                           axis=1)
-    blob = table.tobytes()
+    widths = [records[c].shape[1] for c in sequence.tolist()]
+    table = np.empty((len(group), sum(widths)), dtype=np.uint8)
+    at = 0
+    for j, (c, width) in enumerate(zip(sequence.tolist(), widths)):
+        table[:, at:at + width] = _rows(records[c], rows[:, j])
+        at += width
+    blob = memoryview(table.tobytes())
     width = table.shape[1]
     for i, b in enumerate(group.tolist()):
         pieces[b] = blob[i * width:(i + 1) * width]
+
+
+def _rows(array: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """array[index], as a strided view when the index is an arithmetic progression."""
+    if len(index) > 1:
+        step = int(index[1] - index[0])
+        if step > 0 and np.array_equal(index, index[0] + step * np.arange(len(index))):
+            return array[int(index[0])::step][:len(index)]
+    return array[index]
 
 
 class BagWriter:
@@ -423,21 +452,40 @@ class BagWriter:
         pieces, piece_last = _pieces([p[2] for p in parts], column_of, row_of, block)
         piece_ends = ends[piece_last]
         total, first_piece, begin, done = len(pieces), 0, 0, 0
-        while first_piece < total:
-            # the library's rule: a chunk ends with the piece that takes it past chunk_size
-            last = int(np.searchsorted(piece_ends, done + self.chunk_size, side="right"))
-            stop_piece = min(last + 1, total)
-            stop = int(piece_last[stop_piece - 1]) + 1
-            offsets = ends[begin:stop] - lengths[begin:stop] - done
-            self._mcap.add_chunk(b"".join(pieces[first_piece:stop_piece]),
-                                 channels[begin:stop], times[begin:stop], offsets)
-            done = int(ends[stop - 1])
-            begin, first_piece = stop, stop_piece
+        workers = min(PACK_THREADS, os.cpu_count() or 1)
+        pending: deque = deque()         # chunks being compressed, written in order
+        with ThreadPoolExecutor(workers) as pool:
+            try:
+                while first_piece < total:
+                    # the library's rule: a chunk ends with the piece that takes it
+                    # past chunk_size
+                    last = int(np.searchsorted(piece_ends, done + self.chunk_size,
+                                               side="right"))
+                    stop_piece = min(last + 1, total)
+                    stop = int(piece_last[stop_piece - 1]) + 1
+                    offsets = ends[begin:stop] - lengths[begin:stop] - done
+                    records = b"".join(pieces[first_piece:stop_piece])
+                    pending.append((pool.submit(self._mcap.pack, records), channels[begin:stop],
+                                    times[begin:stop], offsets))
+                    if len(pending) > 2 * workers:
+                        self._add_packed(pending.popleft())
+                    done = int(ends[stop - 1])
+                    begin, first_piece = stop, stop_piece
+                while pending:
+                    self._add_packed(pending.popleft())
+            finally:
+                for future, *_ in pending:
+                    future.cancel()
         for topic, log_times, _ in parts:
             self._counts[topic] += len(log_times)
             lo, hi = int(log_times.min()), int(log_times.max())
             self._start_ns = lo if self._start_ns is None else min(self._start_ns, lo)
             self._end_ns = hi if self._end_ns is None else max(self._end_ns, hi)
+
+    def _add_packed(self, item) -> None:
+        future, channels, times, offsets = item
+        packed = future.result()
+        self._mcap.add_chunk(packed[0], channels, times, offsets, packed=packed)
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """An MCAP metadata record (string keys and values), written at once."""
