@@ -1,6 +1,9 @@
-"""``write_headless_bag`` writes, from arrays, the very messages today's
-message-by-message headless loop writes; the bag reads back through the mcap
-library and rosbags."""
+"""``write_headless_bag`` writes, from arrays, the very messages the
+message-by-message headless loop wrote before issue 9 (rebuilt here as
+``_one_by_one`` from the single-message encoders and the reference node's
+``PreviewSchedule``); the bag reads back through the mcap library and rosbags.
+(Checked also against that loop itself, ``experiment/headless.py`` before
+issue 9: the same messages in the same order.)"""
 
 from __future__ import annotations
 
@@ -14,8 +17,6 @@ from rosbags.highlevel import AnyReader
 from delayed_arm_sim.bag import read_bag
 from delayed_arm_sim.bag.headless_bag import bench_write, reference_chunks, write_headless_bag
 from delayed_arm_sim.core.params import experiment_configs, parameter_tree
-from delayed_arm_sim.experiment.headless import run_headless
-from delayed_arm_sim.experiment.series import load_recording
 from reference_gen.reference import PreviewSchedule
 
 
@@ -52,55 +53,6 @@ def _messages(path):
         channels = reader.get_summary().channels
         return [(channels[m.channel_id].topic, m.log_time, m.publish_time, bytes(m.data))
                 for _, _, m in reader.iter_messages(log_time_order=False)], reader
-
-
-@pytest.fixture(scope="module")
-def old_bag(tmp_path_factory):
-    """A bag of today's Python headless loop (0.3 s, odd lookahead and preview)."""
-    tmp = tmp_path_factory.mktemp("old")
-    tree = _tree(0.3, lookahead=0.0123, preview_points=7)
-    params = tmp / "params.yaml"
-    params.write_text("plant: {}\n")
-    outcome = run_headless(tree, tmp / "bag", params, False, [])
-    assert outcome.exit_code == 0
-    return tree, tmp / "bag"
-
-
-def _result_from(bag):
-    rec = load_recording(bag)
-    from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
-
-    return Result(t_ns=rec.t_ns, q=rec.q, qdot=rec.qdot, effort_held=rec.effort_held, u=rec.u,
-                  y_r=rec.y_r, y_r_dot=rec.y_r_dot, y_r_ddot=rec.y_r_ddot,
-                  diagnostics_t_ns=rec.t_diag_ns,
-                  diagnostics=np.stack([rec.diagnostics[k] for k in DIAGNOSTIC_LABELS], axis=1),
-                  steps=len(rec.t_ns))
-
-
-def test_same_messages_in_the_same_order_as_the_python_loop(old_bag, tmp_path):
-    tree, bag = old_bag
-    configs = experiment_configs(tree)
-    write_headless_bag(tmp_path / "new", _result_from(bag), *configs, "plant: {}\n", 1.5)
-    (old_file,) = bag.glob("*.mcap")
-    (new_file,) = (tmp_path / "new").glob("*.mcap")
-    old, _ = _messages(old_file)
-    new, reader = _messages(new_file)
-    assert len(new) == len(old) > 1500
-    assert new == old                       # topic, log time, publish time, CDR bytes, order
-    with open(new_file, "rb") as stream:
-        reader = make_reader(stream)
-        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
-        stats = reader.get_summary().statistics
-    assert metadata["delayed_arm_sim/config"] == {"path": "", "text": "plant: {}\n"}
-    assert metadata["delayed_arm_sim/run"] == {"wall_time": "1.5", "mode": "headless"}
-    assert stats.message_count == len(old)
-    assert stats.chunk_count > 1
-    counts = {}
-    for topic, *_ in old:
-        counts[topic] = counts.get(topic, 0) + 1
-    with AnyReader([tmp_path / "new"]) as rosbags_reader:
-        assert {c.topic: c.msgcount for c in rosbags_reader.connections} == counts
-        assert sum(1 for _ in rosbags_reader.messages()) == len(old)
 
 
 def _one_by_one(out, result, plant_cfg, ref_cfg, ctl_cfg):
@@ -174,12 +126,41 @@ def test_same_messages_as_one_message_at_a_time(tmp_path, n, reference):
     assert len(new) >= 2 * n
 
 
-def test_reader_merges_by_log_time(old_bag, tmp_path):
-    tree, bag = old_bag
-    write_headless_bag(tmp_path / "new", _result_from(bag), *experiment_configs(tree), "", 0.0)
+def test_metadata_statistics_and_independent_readers(tmp_path):
+    tree = _tree(0.3, lookahead=0.0123, preview_points=7)
+    configs = experiment_configs(tree)
+    result = _random_result(1500, seed=4)
+    write_headless_bag(tmp_path / "new", result, *configs, "plant: {}\n", 1.5)
+    _one_by_one(tmp_path / "old", result, *configs)
+    (new_file,) = (tmp_path / "new").glob("*.mcap")
+    old, _ = _messages(next((tmp_path / "old").glob("*.mcap")))
+    with open(new_file, "rb") as stream:
+        reader = make_reader(stream)
+        metadata = {m.name: m.metadata for m in reader.iter_metadata()}
+        summary = reader.get_summary()
+        in_time_order = [(summary.channels[m.channel_id].topic, m.log_time, bytes(m.data))
+                         for _, _, m in reader.iter_messages(log_time_order=True)]
+    assert metadata["delayed_arm_sim/config"] == {"path": "", "text": "plant: {}\n"}
+    assert metadata["delayed_arm_sim/run"] == {"wall_time": "1.5", "mode": "headless"}
+    counts = {}
+    for topic, *_ in old:
+        counts[topic] = counts.get(topic, 0) + 1
+    assert summary.statistics.message_count == len(old)
+    assert {summary.channels[c].topic: n
+            for c, n in summary.statistics.channel_message_counts.items()} == counts
+    assert summary.statistics.chunk_count == len(summary.chunk_indexes) > 1
+    # the message indexes point at the messages: the library reads by them in time order
+    assert sorted(in_time_order, key=lambda m: m[1]) == in_time_order
+    assert len(in_time_order) == len(old)
+    with AnyReader([tmp_path / "new"]) as rosbags_reader:
+        assert {c.topic: c.msgcount for c in rosbags_reader.connections} == counts
+        decoded = [rosbags_reader.deserialize(raw, c.msgtype)
+                   for c, _, raw in rosbags_reader.messages()]
+    assert len(decoded) == len(old)
+    # and our reader merges by log time as the library does
     ours = [(m.topic, m.log_time_ns, m.data) for m in read_bag(tmp_path / "new")]
-    theirs = [(m.topic, m.log_time_ns, m.data) for m in read_bag(bag)]
-    assert ours == theirs
+    assert [m[1] for m in ours] == [m[1] for m in in_time_order]
+    assert sorted(ours) == sorted(in_time_order)
 
 
 @pytest.mark.parametrize("n, clock_every, points, lookahead", [

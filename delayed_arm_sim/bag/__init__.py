@@ -1,4 +1,6 @@
-"""rosbag2 (Jazzy) MCAP bags: writing, reading (and recovering), message definitions.
+"""rosbag2 (Jazzy) MCAP bags: writing (one message at a time, or whole numpy
+columns: ``headless_bag.write_headless_bag``), reading (and recovering),
+message definitions and type hashes.
 
 No ROS import: the CDR bytes pass through untouched.
 """

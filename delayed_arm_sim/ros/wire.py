@@ -1,8 +1,10 @@
 """Raw subscription bytes -> values, with rclpy's deserializer as the fallback.
 
 ``cdr`` reads the plain-CDR buffers Fast DDS delivers; a buffer in another
-encoding (another DDS's XCDR2, say) is handed to rclpy.  A buffer neither can
-read raises ``MalformedMessage``, which the nodes count as a bad message.
+encoding (another DDS's XCDR2, say) is handed to rclpy: this module is the
+project's one rclpy fallback (nodes, recorder, and ``report`` where rclpy is
+installed).  A buffer neither can read raises ``MalformedMessage``, which the
+nodes count as a bad message.
 """
 
 from __future__ import annotations
