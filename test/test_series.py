@@ -233,3 +233,43 @@ def test_columns_takes_one_layout_and_refuses_two():
     rec = Recording.from_messages(messages, required=())
     assert rec.t_ns.tolist() == [k for k in range(20) if k != 10]
     assert rec.foreign_messages == {"/joint_states": 1}
+
+
+def test_foreign_loop_messages_are_skipped_and_counted(tmp_path):
+    """issue 13 item 6: messages that are not the loop's no longer refuse the bag:
+    another joint set, a stamp between two steps, a second message at a taken stamp
+    (a NaN one loses to the finite one whichever came first); metrics count them."""
+    import json
+
+    from delayed_arm_sim.bag import BagWriter
+    from delayed_arm_sim.experiment.metrics import compute_metrics
+
+    period = rh.T_S_NS
+    good = rh.bag_messages()
+    foreign = [
+        rh.Message("/effort_command", JS, 2 * period, _serialize(
+            rh.joint_state(2 * period, effort=(float("nan"), 1.0)))),          # NaN twin, first
+        rh.Message("/joint_states", JS, period + 7, _serialize(
+            rh.joint_state(period + 7, (1.0, 1.0), (0.0, 0.0), (0.0, 0.0)))),   # off the grid
+        rh.Message("/joint_states", JS, 3 * period, _serialize(
+            rh.joint_state(3 * period, (9.0, 9.0), (0.0, 0.0), (0.0, 0.0),
+                           names=("a", "b")))),                              # other joints
+        rh.Message("/effort_command", JS, 4 * period, _serialize(
+            rh.joint_state(4 * period, effort=(123.0, 456.0)))),             # later twin
+    ]
+    messages = sorted(foreign[:1] + good + foreign[1:], key=lambda m: m.log_time_ns)
+    bag = tmp_path / "bag"
+    with BagWriter(bag) as writer:
+        for topic in dict.fromkeys(m.topic for m in messages):
+            writer.add_topic(topic, next(m.type_name for m in messages if m.topic == topic))
+        writer.add_metadata("delayed_arm_sim/config", {"path": "", "text": json.dumps(
+            {"/**": {"ros__parameters": {"control_period": period / 1e9}}})})
+        for m in messages:
+            writer.write(m.topic, m.data, m.log_time_ns)
+    rec = load_recording(bag)
+    _check_table(rec)
+    assert rec.foreign_messages == {"/joint_states": 2, "/effort_command": 2}
+    assert compute_metrics(rec)["foreign_messages"] == rec.foreign_messages
+    # without the run's control period (no config in the bag) the grid is not checked
+    rec = Recording.from_messages(messages)
+    assert rec.foreign_messages == {"/joint_states": 1, "/effort_command": 2}

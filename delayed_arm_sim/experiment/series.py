@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from delayed_arm_sim.bag import RUN_METADATA
+from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros import cdr
 from delayed_arm_sim.ros.interfaces import (
@@ -84,10 +84,17 @@ class Recording:
 
     @classmethod
     def from_messages(cls, messages, *, wall_time=None, metadata=None,
-                      required=REQUIRED_TOPICS) -> "Recording":
-        """Series from an iterable of ``BagMessage`` (topic, type_name, log_time_ns, data)."""
-        return _Decoder().run(messages, wall_time=wall_time,
-                              metadata=metadata or {}, required=required)
+                      required=REQUIRED_TOPICS, grid_ns: int | None = None) -> "Recording":
+        """Series from an iterable of ``BagMessage`` (topic, type_name, log_time_ns, data).
+
+        Messages that are not the loop's are skipped and counted per topic in
+        ``foreign_messages``: /joint_states and /effort_command naming other
+        joints, repeating a stamp (the first, or the first with finite values,
+        is kept) or, given the control period ``grid_ns``, stamped off its grid;
+        /reference naming other joints.
+        """
+        return _Decoder(grid_ns).run(messages, wall_time=wall_time,
+                                     metadata=metadata or {}, required=required)
 
     @property
     def control_period_ns(self) -> int | None:
@@ -121,12 +128,36 @@ def load_recording(bag_dir, *, required=REQUIRED_TOPICS, recover: bool = False) 
                 for name, values in (getattr(bag, "metadata", None) or {}).items()}
     recording = Recording.from_messages(bag.messages(wanted),
                                         wall_time=wall_time_from_metadata(metadata),
-                                        metadata=metadata, required=required)
+                                        metadata=metadata, required=required,
+                                        grid_ns=control_period_from_metadata(metadata))
     recording.topic_counts = {topic: count for topic, (_, count) in bag.topics.items()}
     recording.truncated = bool(getattr(bag, "truncated", False))
     recording.damaged_chunks = len(getattr(bag, "damaged", None) or ())
     recording.note = getattr(bag, "note", None)
     return recording
+
+
+def control_period_from_metadata(metadata: dict) -> int | None:
+    """T_s (ns) of the parameter YAML the bag holds ('delayed_arm_sim/config'), None if
+    absent or unreadable (then stamps are not checked against a grid)."""
+    import yaml
+
+    text = metadata.get(CONFIG_METADATA, {}).get("text")
+    try:
+        tree = yaml.safe_load(text) if text else None
+        periods = {section["ros__parameters"]["control_period"]
+                   for name, section in tree.items()
+                   if name in ("/**", "plant", "/plant")
+                   and "control_period" in (section.get("ros__parameters") or {})}
+    except (yaml.YAMLError, AttributeError, TypeError, KeyError):
+        return None
+    if len(periods) != 1:
+        return None
+    (period,) = periods
+    if isinstance(period, bool) or not isinstance(period, (int, float)) or not period > 0:
+        return None
+    ns = round(period * NS_PER_S)
+    return ns if ns > 0 and abs(ns - period * NS_PER_S) < 1e-3 else None
 
 
 def wall_time_from_metadata(metadata: dict) -> float | None:
@@ -275,8 +306,9 @@ class _Decoder:
         DIAGNOSTICS: None,
     }
 
-    def __init__(self):
+    def __init__(self, grid_ns: int | None = None):
         self.foreign: dict = {}           # topic -> messages skipped as not the loop's
+        self.grid_ns = grid_ns            # T_s: loop stamps are multiples of it
 
     def run(self, messages, *, wall_time, metadata, required) -> Recording:
         counts: dict = {}
@@ -353,16 +385,21 @@ class _Decoder:
             t_ns[i] = t
             for name in names:
                 arrays[name][i] = _pick(values[_ARRAYS.index(name)], order)
-        keep &= self._first_of_each_stamp(t_ns, keep)
+        grid = self.grid_ns
+        if grid:                                 # a stamp between two steps of the run
+            keep &= t_ns % grid == 0
+        finite = np.all([np.isfinite(a).all(axis=1) for a in arrays.values()], axis=0)
+        keep &= self._first_of_each_stamp(t_ns, keep, finite)
         if not keep.all():
             self._skip(topic, int((~keep).sum()))
         return _sorted(t_ns[keep], [arrays[name][keep] for name in names])
 
     @staticmethod
-    def _first_of_each_stamp(t_ns, keep):
-        """False for a message whose stamp an earlier kept message of the topic has."""
+    def _first_of_each_stamp(t_ns, keep, finite):
+        """False for a message whose stamp another kept message of the topic has that
+        came earlier, or that holds only finite values where this one does not."""
         idx = np.flatnonzero(keep)
-        order = idx[np.argsort(t_ns[idx], kind="stable")]
+        order = idx[np.lexsort((idx, ~finite[idx], t_ns[idx]))]
         later = np.zeros(len(t_ns), dtype=bool)
         same = t_ns[order][1:] == t_ns[order][:-1]
         later[order[1:][same]] = True
