@@ -156,19 +156,23 @@ def _compressor(kind: CompressionType):
 class _ChunkWriter(Writer):
     """The mcap library's Writer, taking whole chunks built outside it.
 
-    Made with ``use_chunking=False``, so schemas and channels go to the data
-    section as records of their own; ``add_chunk`` writes one chunk of ready
-    Message records through the library's ``Chunk`` record, its MessageIndex
-    records, and books the chunk index and statistics that ``finish`` writes
-    into the summary.  (The library keeps that state in private attributes;
+    Schemas and channels the library puts into its chunk builder, as usual;
+    ``take_registered`` hands them out, to open the next chunk built outside.
+    ``add_chunk`` writes one chunk of ready records through the library's
+    ``Chunk`` record, its MessageIndex records, and books the chunk index and
+    statistics that ``finish`` writes into the summary.  (The library keeps that state in private attributes;
     ``test_bag_roundtrip`` reads the result with the library's and rosbags'
     readers, so a library change that breaks this fails there.)
     """
 
     def __init__(self, stream, compression: CompressionType):
-        super().__init__(stream, compression=compression, use_chunking=False)
+        super().__init__(stream, compression=compression)
         self._kind, self._make_compress = _compressor(compression)
         self._compress = self._make_compress()
+
+    def take_registered(self) -> bytes:
+        """The Schema and Channel records registered since the last call."""
+        return self._Writer__chunk_builder.end()
 
     def pack(self, records) -> tuple:
         """(records, compressed, CRC) of one chunk; thread-safe (the codecs and
@@ -368,6 +372,8 @@ class BagWriter:
             topic, MESSAGE_ENCODING, schema_id,
             {"offered_qos_profiles": _dump(profiles).rstrip("\n"),
              "topic_type_hash": type_hash})
+        # schema and channel open the next chunk, as the library writes them
+        self._chunk += self._mcap.take_registered()
         self._topics.append({
             "name": topic,
             "type": type_name,
@@ -425,6 +431,8 @@ class BagWriter:
         progress is written first.
         """
         self.flush_chunk()
+        prefix = bytes(self._chunk)               # schemas and channels not yet written
+        self._chunk = bytearray()
         parts, keys, block_ids = [], [], []
         for c, (topic, log_times, payloads, order_keys) in enumerate(columns):
             log_times = np.asarray(log_times, dtype=np.int64)
@@ -437,6 +445,7 @@ class BagWriter:
             block_ids.append(np.arange(len(log_times), dtype=np.int64) if blocks is None
                              else np.asarray(blocks[c], dtype=np.int64))
         if not parts:
+            self._chunk = bytearray(prefix)
             return
         column_of = np.concatenate([np.full(len(p[1]), c, dtype=np.int64)
                                     for c, p in enumerate(parts)])
@@ -463,8 +472,9 @@ class BagWriter:
                                                side="right"))
                     stop_piece = min(last + 1, total)
                     stop = int(piece_last[stop_piece - 1]) + 1
-                    offsets = ends[begin:stop] - lengths[begin:stop] - done
-                    records = b"".join(pieces[first_piece:stop_piece])
+                    offsets = ends[begin:stop] - lengths[begin:stop] - done + len(prefix)
+                    records = prefix + b"".join(pieces[first_piece:stop_piece])
+                    prefix = b""
                     pending.append((pool.submit(self._mcap.pack, records), channels[begin:stop],
                                     times[begin:stop], offsets))
                     if len(pending) > 2 * workers:
