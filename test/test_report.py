@@ -134,3 +134,55 @@ def test_unwritable_out_dir(tmp_path, capsys):
     blocker.write_text("")
     assert_one_line_error(capsys, run_cli([str(bag), "--out", str(blocker)]),
                           "cannot write report", str(blocker))
+
+
+def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
+    """issue 9: report decodes with the project's own CDR readers, no rclpy.  The
+    installed ``delayed-arm`` runs with an ``rclpy`` package first on the path whose
+    import fails; the metrics are the hand-derived ones."""
+    import os
+    import subprocess
+
+    blocker = tmp_path / "no_rclpy" / "rclpy"
+    blocker.mkdir(parents=True)
+    (blocker / "__init__.py").write_text(
+        'raise ImportError("rclpy is made unimportable by this test")\n')
+    bag = tmp_path / "run"
+    rh.write_bag(bag)
+    env = dict(os.environ, PYTHONPATH=str(blocker.parent))
+    probe = subprocess.run([sys.executable, "-c", "import rclpy"], env=env,
+                           capture_output=True, text=True)
+    assert "made unimportable" in probe.stderr           # the blocker works
+    delayed_arm = Path(__file__).resolve().parents[1] / ".venv" / "bin" / "delayed-arm"
+    done = subprocess.run([str(delayed_arm), "report", str(bag)], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    check_outputs(bag)
+
+
+def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
+    """issue 13 item 12: report refuses a damaged chunk in one line, and with
+    --recover reports every other chunk (metrics: damaged_chunks)."""
+    from mcap.reader import make_reader
+
+    from delayed_arm_sim.bag.headless_bag import _Synthetic, write_headless_bag
+    from delayed_arm_sim.core.params import experiment_configs, parameter_tree
+
+    bag = tmp_path / "run"
+    write_headless_bag(bag, _Synthetic(5000, 200_000, 5, 17),
+                       *experiment_configs(parameter_tree()), "", 1.0)
+    (path,) = bag.glob("*.mcap")
+    with open(path, "rb") as stream:
+        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    assert len(chunks) > 3
+    data = bytearray(path.read_bytes())
+    data[chunks[2].chunk_start_offset + chunks[2].chunk_length - 7] ^= 0x55
+    path.write_bytes(bytes(data))
+    assert_one_line_error(capsys, run_cli([str(bag)]), "damaged chunk at byte")
+    assert run_cli([str(bag), "--recover"]) == 0
+    _, err = capsys.readouterr()
+    assert "warning" in err and "1 damaged chunk skipped" in err
+    metrics = json.loads((bag / "metrics.json").read_text())
+    assert metrics["damaged_chunks"] == 1
+    assert 4000 < metrics["joint_state_samples"] < 5000

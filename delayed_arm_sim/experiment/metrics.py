@@ -134,8 +134,14 @@ def compute_metrics(recording) -> dict:
     m["diagnostics_labels"] = sorted(rec.diagnostics)
 
     m["topic_counts"] = {topic: int(n) for topic, n in sorted(rec.topic_counts.items())}
+    foreign = getattr(rec, "foreign_messages", None)
+    if foreign:                  # skipped as not the loop's: other joints, a stamp taken twice
+        m["foreign_messages"] = {topic: int(n) for topic, n in sorted(foreign.items())}
     m["truncated"] = bool(getattr(rec, "truncated", False))
-    if m["truncated"]:
+    damaged = int(getattr(rec, "damaged_chunks", 0) or 0)
+    if damaged:                  # report --recover read every other chunk
+        m["damaged_chunks"] = damaged
+    if m["truncated"] or damaged:
         m["bag_note"] = getattr(rec, "note", None)
     return m
 

@@ -1,6 +1,10 @@
 """What every node of the loop shares: topic names, types, QoS, stamps.
 
 The contract is ``docs/INTERFACES.md``; this module is its single copy in code.
+No ROS import (the bag code, ``report`` and the headless run use it where
+rclpy is absent): the QoS is data here (``LOOP_QOS``, as a bag records it), and
+``loop_qos()``, the rclpy ``QoSProfile``, is built in ``ros/qos.py``.  The
+message layouts are in ``ros/cdr.py``.
 """
 
 from delayed_arm_sim.core.timebase import NS_PER_S
@@ -40,16 +44,23 @@ DELAYED_TOPICS = {
 LOOP_QUEUE_DEPTH = 1000
 
 
+#: The loop's QoS in rosbag2's terms (``offered_qos_profiles``): what
+#: ``loop_qos()`` is, for code without rclpy; ``test_bag_roundtrip`` checks both agree.
+LOOP_QOS = {
+    "history": "keep_last",
+    "depth": LOOP_QUEUE_DEPTH,
+    "reliability": "reliable",
+    "durability": "volatile",
+    "liveliness": "system_default",
+}
+
+
 def loop_qos(depth: int = LOOP_QUEUE_DEPTH):
-    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped.
-    (rclpy is imported here, not above: the names are used where it is absent.)"""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.VOLATILE,
-    )
+    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped
+    (an rclpy ``QoSProfile``; imports rclpy)."""
+    from delayed_arm_sim.ros.qos import loop_qos as profile
+
+    return profile(depth)
 
 
 def stamp_to_ns(stamp) -> int:

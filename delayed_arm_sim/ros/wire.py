@@ -1,12 +1,17 @@
 """Raw subscription bytes -> values, with rclpy's deserializer as the fallback.
 
 ``cdr`` reads the plain-CDR buffers Fast DDS delivers; a buffer in another
-encoding (another DDS's XCDR2, say) is handed to rclpy.  A buffer neither can
-read raises ``MalformedMessage``, which the nodes count as a bad message.
+encoding (another DDS's XCDR2, say) is handed to rclpy: this module is the
+project's one rclpy fallback (nodes, recorder, and ``report`` where rclpy is
+installed).  A buffer neither can read raises ``MalformedMessage``, which the
+nodes count as a bad message.
 """
 
 from __future__ import annotations
 
+import functools
+
+import importlib
 import struct
 
 from rclpy.serialization import deserialize_message
@@ -56,14 +61,58 @@ def _clock_values(m):
     return stamp_to_ns(m.clock)
 
 
+def _float64_multi_array_values(m):
+    return tuple(dim.label for dim in m.layout.dim), tuple(m.data)
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the generated Python class; ``MalformedMessage`` if unknown."""
+    parts = type_name.split("/")
+    try:
+        package, namespace, name = parts
+        return getattr(importlib.import_module(f"{package}.{namespace}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise MalformedMessage(f"{type_name}: message type not installed") from None
+
+
+_VALUES = {
+    "sensor_msgs/msg/JointState": _joint_state_values,
+    "trajectory_msgs/msg/JointTrajectory": lambda m: (
+        stamp_to_ns(m.header.stamp), tuple(m.joint_names),
+        [(stamp_to_ns(p.time_from_start), tuple(p.positions), tuple(p.velocities),
+          tuple(p.accelerations)) for p in m.points]),
+    "std_msgs/msg/Float64MultiArray": _float64_multi_array_values,
+    "rosgraph_msgs/msg/Clock": _clock_values,
+}
+
+
+def values(data: bytes, type_name: str):
+    """A buffer in any encoding rclpy reads, as the values ``cdr``'s readers give
+    (``read_joint_state``, ``read_joint_trajectory(accelerations=True)``,
+    ``read_float64_multi_array``, ``read_clock``)."""
+    return _VALUES[type_name](_fallback(data, message_class(type_name)))
+
+
+def stamp_ns(data: bytes, type_name: str) -> int:
+    """The stamp a Clock or a Header-carrying message opens with, ns, in any encoding."""
+    stamp = cdr.stamp_ns(data)
+    if stamp is not None:
+        return stamp
+    m = _fallback(data, message_class(type_name))
+    return stamp_to_ns(m.clock if hasattr(m, "clock") else m.header.stamp)
+
+
 def joint_state(reader: cdr.JointStateReader, data: bytes):
     """(stamp_ns, names, position, velocity, effort)."""
     return _read(reader.read, data, JointState, _joint_state_values)
 
 
+_read_trajectory = functools.partial(cdr.read_joint_trajectory, accelerations=True)
+
+
 def joint_trajectory(data: bytes):
     """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities, accelerations)])."""
-    return _read(cdr.read_joint_trajectory, data, JointTrajectory, _joint_trajectory_values)
+    return _read(_read_trajectory, data, JointTrajectory, _joint_trajectory_values)
 
 
 def clock(data: bytes) -> int:
