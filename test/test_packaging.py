@@ -143,6 +143,29 @@ def test_colcon_install_runs_a_node(colcon_install, tmp_path):
     assert_refuses_bad_parameter([sys.executable, "-c", ROS2_RUN, PACKAGE], env, tmp_path)
 
 
+def test_colcon_install_caches_the_compiled_cores_in_the_install(colcon_install, tmp_path):
+    """A node's core compiled once in the colcon install is loaded from there next time."""
+    env = sourced_environment(colcon_install)
+    env.pop("NUMBA_CACHE_DIR", None)
+    env["XDG_CACHE_HOME"] = str(tmp_path / "user-cache")      # must stay unused
+    script = ("import os\n"
+              "from delayed_arm_sim.core.params import experiment_configs, parameter_tree\n"
+              "from delayed_arm_sim.core import simulator\n"
+              "simulator.PlantSimulator(experiment_configs(parameter_tree())[0])\n"
+              "print(os.environ['NUMBA_CACHE_DIR'], simulator.__file__)\n"
+              "print(sum(simulator.plant_step.stats.cache_hits.values()))\n")
+    runs = [subprocess.run([sys.executable, "-c", script], env=env, cwd=tmp_path,
+                           capture_output=True, text=True, timeout=600, check=True).stdout.split()
+            for _ in range(2)]
+    cache, module, _ = runs[0]
+    (site_packages,) = (colcon_install / PACKAGE).glob("lib/python3*/site-packages")
+    assert Path(module).resolve().is_relative_to(site_packages.resolve())
+    assert Path(cache).parent == site_packages / PACKAGE / "__pycache__"
+    assert any(Path(cache).rglob("*.nbi"))
+    assert int(runs[1][2]) > 0                                  # loaded, not compiled
+    assert not (tmp_path / "user-cache").exists()
+
+
 @pytest.fixture
 def venv_prefix() -> Path:
     prefix = Path(sys.prefix)

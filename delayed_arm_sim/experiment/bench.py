@@ -120,8 +120,15 @@ def pingpong(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS) -> flo
             raise RuntimeError("ping-pong peers did not match")
         spin_until(executor, lambda: False, timeout_sec=0.3)
         pinger.send()
-        spin_until(executor, lambda: pinger.elapsed is not None, timeout_sec=120)
+        deadline = time.monotonic() + 120
+        while pinger.elapsed is None and time.monotonic() < deadline:
+            left = pinger.left
+            spin_until(executor, lambda: pinger.elapsed is not None, timeout_sec=2.0)
+            if pinger.left == left and pinger.elapsed is None:
+                pinger.send()         # the first ping can be lost before matching completes
         executor.shutdown()
+        if pinger.elapsed is None:
+            raise RuntimeError("ping-pong did not complete within 120 s")
         return pinger.elapsed / rounds * 1e6
     finally:
         for node in nodes:
