@@ -40,7 +40,8 @@ def test_bench_quick_prints_every_figure():
     assert paper["steps"] == 100_000 and positive(paper["real_time_factor"])
     # cold (empty numba cache) and warm start of a node and of a short headless run
     for name in ("node_plant", "run_headless_no_bag"):
-        assert positive(result["start_s"][name]["cold"]) and positive(result["start_s"][name]["warm"])
+        start = result["start_s"][name]
+        assert positive(start["cold"]) and positive(start["warm"])
     split = result["step_split_us"]
     assert positive(split["plant_core"]) and positive(split["controller_core"])
     # a whole in-process step holds its two cores and more (messaging, recording)

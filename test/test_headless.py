@@ -99,7 +99,8 @@ def test_evaluate_and_no_bag_run_without_rclpy(tmp_path):
         "m = evaluate(parameter_tree(), 0.2)\n"
         "code = main(['run', '--headless', '--no-bag', '--duration', '0.2', '--out', 'run',\n"
         "             '--no-progress'])\n"
-        "loaded = [name for name in sys.modules if name.startswith('rclpy') and sys.modules[name]]\n"
+        "loaded = [name for name in sys.modules\n"
+        "          if name.startswith('rclpy') and sys.modules[name]]\n"
         "print(json.dumps({'code': code, 'steps': m['steps'], 'loaded': loaded}))\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, env=env,

@@ -32,7 +32,12 @@ from delayed_arm_sim.core.arm_model import (
     exogenous,
     plant_params,
 )
-from delayed_arm_sim.core.delay_line import VariableDelayLine, delay_push, history_size, init_history
+from delayed_arm_sim.core.delay_line import (
+    VariableDelayLine,
+    delay_push,
+    history_size,
+    init_history,
+)
 from delayed_arm_sim.core.dynamics import inertia_matrix
 from delayed_arm_sim.core.jit import njit
 from delayed_arm_sim.core.timebase import NS_PER_S
