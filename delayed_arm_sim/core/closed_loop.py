@@ -35,9 +35,10 @@ from reference_gen.reference import reference_at_step
 CHUNK_STEPS = 50_000
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SimulationResult:
-    """The series of a closed-loop run, one row per sample t_k (k = 0 .. steps − 1)."""
+    """The series of a closed-loop run, one row per sample t_k (k = 0 .. steps − 1).
+    (Compared and hashed by identity: its fields are arrays.)"""
 
     t_ns: np.ndarray              # int64 [N], k · T_s
     q: np.ndarray                 # float64 [N, 2], q(t_k)
