@@ -12,9 +12,9 @@ invocation, so comparisons between them are fair:
   its bag, and ``headless_no_bag`` without (``run --headless --no-bag``);
 - ``start_s``: the start-up cost of the compiled cores, cold (an empty
   numba cache, ``NUMBA_CACHE_DIR`` pointed at a fresh directory) and warm
-  (the cache that cold run left): a node process (the plant executable, to
-  its "plant ready" line, its core compiled or loaded) and a whole
-  ``run --headless --no-bag`` of 0.1 s;
+  (the cache that cold run left; median of at least 3): a node process
+  (the plant executable, to its "plant ready" line, its core compiled or
+  loaded) and a whole ``run --headless --no-bag`` of 0.1 s;
 - ``step_split_us``: per step, the plant core, the controller core (with the
   reference sample) and the rest of an in-process step (messaging, recording);
 - ``step_over_pingpong``: the three-process step time over the cross-process
@@ -225,9 +225,9 @@ def _process_s(argv, env: dict) -> float:
     return time.monotonic() - started
 
 
-def start_times(tmp: Path) -> dict:
-    """Cold (empty cache) and warm start of the plant node and of a short
-    ``run --headless --no-bag``, s."""
+def start_times(tmp: Path, repeat: int = 3) -> dict:
+    """Cold (empty cache) and warm start (median of ``repeat``) of the plant node
+    and of a short ``run --headless --no-bag``, s."""
     plant = Path(sys.prefix) / "lib" / "delayed_arm_sim" / "plant"
     figures = {}
     for name in ("node_plant", "run_headless_no_bag"):
@@ -243,8 +243,7 @@ def start_times(tmp: Path) -> dict:
                     "--force", "--out", str(tmp / "start_run")]
             measure = lambda: _process_s(argv, env)  # noqa: E731
         cold = measure()
-        warm = measure()
-        figures[name] = {"cold": cold, "warm": warm}
+        figures[name] = {"cold": cold, "warm": _median([measure() for _ in range(repeat)])}
     return figures
 
 
@@ -306,7 +305,7 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
         result["headless_no_bag_paper_20s"] = {
             "real_time_factor": paper["real_time_factor"],
             "us_per_step": paper["wall_time"] / paper["steps"] * 1e6, "steps": paper["steps"]}
-        result["start_s"] = start_times(tmp)
+        result["start_s"] = start_times(tmp, max(repeat, 3))
         result["lockstep"] = lockstep
         split = [step_split(duration) for _ in range(repeat)]
         plant = _median([s["plant"] for s in split])
