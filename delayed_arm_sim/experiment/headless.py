@@ -12,7 +12,10 @@ the nodes call, and hands back arrays.  From them this module writes
   ``series.Recording`` built from them, the very definitions ``report`` uses.
 
 ``evaluate(tree, duration)`` is the same run for a sweep: the metrics as a
-dict, plus ``status`` and ``error``.  Nothing here imports rclpy.
+dict, plus ``status`` and ``error``.  Nothing here imports rclpy.  The wall
+time is the loop's: the kernel is compiled (or loaded from its cache) by a
+one-step run before the clock starts (``bench`` measures that start-up as
+``start_s``).
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
     """The run; with ``bag`` false, metrics.json (and the figures if ``report``)
     in ``out`` (the outcome carries the metrics)."""
     plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree)
+    simulate(plant_cfg, ref_cfg, ctl_cfg, steps=1)   # compile or load the kernel: not timed
     bar = Progress(progress, plant_cfg.duration)
     started = time.monotonic()
     try:
@@ -92,6 +96,7 @@ def evaluate(tree: dict, duration: float) -> dict:
     if plant_cfg.steps < 1:
         raise ParameterError(f"duration: must be at least one control period "
                              f"({plant_cfg.control_period_ns / 1e9:g} s), got {duration!r}")
+    simulate(plant_cfg, ref_cfg, ctl_cfg, steps=1)   # compile or load the kernel: not timed
     started = time.monotonic()
     result = simulate(plant_cfg, ref_cfg, ctl_cfg)
     wall = time.monotonic() - started
