@@ -7,7 +7,9 @@ nodes' encoders (``ros/cdr.py``): /clock every ``clock_every`` samples, the
 before any /clock, then after the /clock that makes them due, reaching
 ``lookahead`` past it, so beyond the last sample), /joint_states and
 /effort_command for every sample, /controller/diagnostics on every
-``diagnostics_every``-th; log time = stamp.  Every topic's messages are
+``diagnostics_every``-th, and the relays' delayed copies where the run had
+relays (``/feedback_delay/joint_states``, ``/command_delay/effort_command``:
+``result.feedback``, ``result.command``); log time = stamp.  Every topic's messages are
 encoded as one numpy column and written with ``BagWriter.write_columns``.
 
 No ROS import.
@@ -27,8 +29,11 @@ from delayed_arm_sim.bag.writer import BagWriter
 from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
+    COMMAND_DELAYED,
+    DELAYED_TOPICS,
     DIAGNOSTICS,
     EFFORT_COMMAND,
+    FEEDBACK_DELAYED,
     JOINT_NAMES,
     JOINT_STATES,
     LOOP_QOS,
@@ -38,7 +43,8 @@ from delayed_arm_sim.ros.interfaces import (
 
 #: Write order within one step k: sort key k * _SLOTS + slot.
 _SLOTS = 8
-_FIRST_REFERENCE, _CLOCK, _REFERENCE, _STATE, _COMMAND, _DIAGNOSTICS = range(6)
+(_FIRST_REFERENCE, _CLOCK, _REFERENCE, _STATE, _FEEDBACK, _COMMAND, _COMMAND_DELAYED,
+ _DIAGNOSTICS) = range(_SLOTS)
 
 
 def _diagnostic_labels():
@@ -115,6 +121,17 @@ def headless_columns(result, plant_cfg, ref_cfg, ctl_cfg):
     effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
     columns.append((EFFORT_COMMAND, t_ns, effort_cdr.encode_column(t_ns, effort=result.u),
                     steps * _SLOTS + _COMMAND))
+    feedback = getattr(result, "feedback", None)
+    if feedback is not None:                 # [q, q̇, effort] the controller was given
+        f = np.asarray(feedback)
+        columns.append((FEEDBACK_DELAYED, t_ns,
+                        state_cdr.encode_column(t_ns, f[:, 0:2], f[:, 2:4], f[:, 4:6]),
+                        steps * _SLOTS + _FEEDBACK))
+    command = getattr(result, "command", None)
+    if command is not None:                  # the torque the plant was given
+        columns.append((COMMAND_DELAYED, t_ns,
+                        effort_cdr.encode_column(t_ns, effort=np.asarray(command)),
+                        steps * _SLOTS + _COMMAND_DELAYED))
 
     diag_t = np.asarray(result.diagnostics_t_ns, dtype=np.int64)
     diag_cdr = JointStateEncoder(_diagnostic_labels(), velocity=False, effort=False)
@@ -129,20 +146,24 @@ def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: st
     """Write the bag of a headless run (``result``: the arrays of ``SimulationResult``)
     into the new directory ``out``; the closed writer, for its counts.
 
-    Raises ``BagWriteError`` (one line) if the bag cannot be written.
+    ``wall_time`` is the loop's; the bag records it plus the time spent writing,
+    so a bag's real-time factor is that of the whole run.  Raises
+    ``BagWriteError`` (one line) if the bag cannot be written.
     """
+    started = time.monotonic()
     writer = BagWriter(out)
     # the schedule repeats every `period` steps (but for the /reference chunks):
     # blocks of that many steps are assembled at once
     period = math.lcm(plant_cfg.clock_every, ctl_cfg.diagnostics_every)
     period = period if period <= 64 else 1
     try:
-        for topic, type_name in LOOP_TOPICS.items():
-            writer.add_topic(topic, type_name, qos=LOOP_QOS)
-        writer.add_metadata(CONFIG_METADATA, {"path": "", "text": params_text})
         columns = headless_columns(result, plant_cfg, ref_cfg, ctl_cfg)
+        for topic in [*LOOP_TOPICS, *(c[0] for c in columns if c[0] in DELAYED_TOPICS)]:
+            writer.add_topic(topic, {**LOOP_TOPICS, **DELAYED_TOPICS}[topic], qos=LOOP_QOS)
+        writer.add_metadata(CONFIG_METADATA, {"path": "", "text": params_text})
         writer.write_columns(columns, blocks=[c[3] // (_SLOTS * period) for c in columns])
-        writer.add_metadata(RUN_METADATA, {"wall_time": repr(wall_time), "mode": "headless"})
+        wall = wall_time + (time.monotonic() - started)
+        writer.add_metadata(RUN_METADATA, {"wall_time": repr(wall), "mode": "headless"})
     finally:
         writer.close()
     return writer

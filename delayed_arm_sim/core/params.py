@@ -93,8 +93,7 @@ def _transport_delay(route: str) -> tuple[Param, ...]:
     return (
         _p("model", "str", "none", f"delay model of {route}", choices=DELAY_MODELS),
         _p("delay", "float", 0.0, "constant: d", "s", low=0.0),
-        _p("amplitude", "float", 0.0, "sinusoid: offset + amplitude sin(frequency t + phase)",
-           "s"),
+        _p("amplitude", "float", 0.0, "sinusoid: offset + amplitude sin(frequency t + phase)", "s"),
         _p("frequency", "float", 0.0, "sinusoid frequency", "rad/s"),
         _p("phase", "float", 0.0, "sinusoid phase", "rad"),
         _p("offset", "float", 0.0, "sinusoid offset", "s"),
@@ -102,10 +101,12 @@ def _transport_delay(route: str) -> tuple[Param, ...]:
         _p("jitter.min", "float", 0.0, "jitter: uniform on [min, max)", "s", low=0.0),
         _p("jitter.max", "float", 0.0, "jitter: upper end", "s", low=0.0),
         _p("jitter.seed", "int", 0, "jitter seed", low=0, high=MAX_SEED),
-        _p("loss.probability", "float", 0.0, "a lost message is never delivered",
-           low=0.0, high=1.0),
+        _p(
+            "loss.probability", "float", 0.0, "a lost message is never delivered", low=0.0, high=1.0
+        ),
         _p("loss.seed", "int", 0, "loss seed", low=0, high=MAX_SEED),
     )
+
 
 _NONNEG = {"low": 0.0}
 _GAIN = {"positive": True, "live": True, "paper": True}
@@ -286,16 +287,50 @@ SCHEMA: dict[str, tuple[Param, ...]] = {
         # Baseline gains: the closed-loop poles of the paper's law linearised at
         # q = 0 without the NN, K_i (s + k1), K_i = k3 + 1/(2 η_i) + 1/(4 ϱ).
         _p("law", "str", "adaptive_nn", "the control law", choices=LAWS),
-        _p("pd_gravity.kp", "pair", [1890.5, 1415.5], "K_p of pd_gravity, K_i k1", "N m/rad",
-           live=True, **_POS),
-        _p("pd_gravity.kd", "pair", [99.5, 74.5], "K_d of pd_gravity, K_i", "N m s/rad",
-           live=True, **_POS),
-        _p("computed_torque.kp", "pair", [6353.0, 37546.0],
-           "K_p of computed_torque, K_i k1 / M_ii(0)", "1/s^2", live=True, **_POS),
-        _p("computed_torque.kd", "pair", [334.4, 1976.1],
-           "K_d of computed_torque, K_i / M_ii(0)", "1/s", live=True, **_POS),
-        _p("nominal.link_mass", "pair", [1.0, 0.7], "m̂_a, m̂_b of the baselines' model "
-           "(unset in a file: the plant's)", "kg", **_POS),
+        _p(
+            "pd_gravity.kp",
+            "pair",
+            [1890.5, 1415.5],
+            "K_p of pd_gravity, K_i k1",
+            "N m/rad",
+            live=True,
+            **_POS,
+        ),
+        _p(
+            "pd_gravity.kd",
+            "pair",
+            [99.5, 74.5],
+            "K_d of pd_gravity, K_i",
+            "N m s/rad",
+            live=True,
+            **_POS,
+        ),
+        _p(
+            "computed_torque.kp",
+            "pair",
+            [6353.0, 37546.0],
+            "K_p of computed_torque, K_i k1 / M_ii(0)",
+            "1/s^2",
+            live=True,
+            **_POS,
+        ),
+        _p(
+            "computed_torque.kd",
+            "pair",
+            [334.4, 1976.1],
+            "K_d of computed_torque, K_i / M_ii(0)",
+            "1/s",
+            live=True,
+            **_POS,
+        ),
+        _p(
+            "nominal.link_mass",
+            "pair",
+            [1.0, 0.7],
+            "m̂_a, m̂_b of the baselines' model (unset in a file: the plant's)",
+            "kg",
+            **_POS,
+        ),
         _p("nominal.link_length", "pair", [0.36, 0.32], "L̂_a, L̂_b", "m", **_POS),
         _p("nominal.link_com", "pair", [0.18, 0.16], "L̂_ca, L̂_cb", "m", **_POS),
         _p("nominal.link_inertia", "pair", [0.05612, 0.01978], "Î_a, Î_b", "kg m^2", **_POS),
@@ -912,13 +947,13 @@ CONFIGS = {
 }
 
 
-def transport_delay_configs(tree: dict) -> dict:
+def transport_delay_configs(tree: dict) -> dict[str, TransportDelayConfig]:
     """{name: TransportDelayConfig} of the relays a tree switches on (model ≠ none),
     each error prefixed with its section's name."""
     out = {}
     for name in DELAY_NODES:
         try:
-            config = CONFIGS[name](node_parameters(tree, name))
+            config = transport_delay_config(node_parameters(tree, name), DELAY_INITIAL[name])
         except ParameterError as exc:
             raise ParameterError(f"{name}.{exc}") from None
         if config.active:

@@ -12,7 +12,10 @@ the nodes call, and hands back arrays.  From them this module writes
   ``series.Recording`` built from them, the very definitions ``report`` uses.
 
 ``evaluate(tree, duration)`` is the same run for a sweep: the metrics as a
-dict, plus ``status`` and ``error``.  Nothing here imports rclpy.
+dict, plus ``status`` and ``error``.  Nothing here imports rclpy.  The wall
+time is the loop's: the kernel is compiled (or loaded from its cache) by a
+one-step run before the clock starts (``bench`` measures that start-up as
+``start_s``).
 """
 
 from __future__ import annotations
@@ -35,13 +38,10 @@ from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, R
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
     COMMAND_DELAYED,
-    DELAYED_TOPICS,
     DIAGNOSTICS,
     EFFORT_COMMAND,
     FEEDBACK_DELAYED,
-    JOINT_NAMES,
     JOINT_STATES,
-    LOOP_TOPICS,
     REFERENCE,
 )
 
@@ -52,6 +52,7 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
     in ``out`` (the outcome carries the metrics)."""
     plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree)
     relays = transport_delay_configs(tree)
+    simulate(plant_cfg, ref_cfg, ctl_cfg, steps=1, relays=relays)   # compile or load: not timed
     bar = Progress(progress, plant_cfg.duration)
     started = time.monotonic()
     try:
@@ -63,9 +64,13 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
     error = INTERRUPTED if result.interrupted else result.error
     code = 130 if result.interrupted else 1 if result.error else 0
     if bag:
-        # the delayed copies (issue 11) are written message by message
-        write = write_bag_by_message if relays else write_headless_bag
-        write(out, result, plant_cfg, ref_cfg, ctl_cfg, Path(params_path).read_text(), wall)
+        from delayed_arm_sim.bag import BagWriteError
+        from delayed_arm_sim.bag.headless_bag import write_headless_bag
+        try:
+            write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg,
+                               Path(params_path).read_text(), wall)
+        except BagWriteError as exc:
+            raise RunError(str(exc)) from None
         return LoopOutcome(code, error)
     from delayed_arm_sim.experiment.metrics import compute_metrics, write_metrics
     from delayed_arm_sim.experiment.layout import METRICS_FILE
@@ -101,8 +106,10 @@ def evaluate(tree: dict, duration: float) -> dict:
     if plant_cfg.steps < 1:
         raise ParameterError(f"duration: must be at least one control period "
                              f"({plant_cfg.control_period_ns / 1e9:g} s), got {duration!r}")
+    relays = transport_delay_configs(tree)
+    simulate(plant_cfg, ref_cfg, ctl_cfg, steps=1, relays=relays)   # compile or load: not timed
     started = time.monotonic()
-    result = simulate(plant_cfg, ref_cfg, ctl_cfg, relays=transport_delay_configs(tree))
+    result = simulate(plant_cfg, ref_cfg, ctl_cfg, relays=relays)
     wall = time.monotonic() - started
     from delayed_arm_sim.experiment.metrics import compute_metrics
     metrics = compute_metrics(recording_from_result(result, plant_cfg, ref_cfg, wall))
@@ -152,82 +159,3 @@ def recording_from_result(result: SimulationResult, plant_cfg, ref_cfg,
         wall_time=wall_time, topic_counts=topic_counts(result, plant_cfg, ref_cfg))
 
 
-# ---------------------------------------------------------------- the bag
-
-
-def write_bag_by_message(out, result: SimulationResult, plant_cfg, ref_cfg, ctl_cfg,
-                         params_text: str, wall_time: float) -> None:
-    """The bag of a headless run, message by message with the nodes' encoders,
-    in the order the loop publishes them.  ``wall_time`` is the loop's; the
-    bag records it plus the time spent writing."""
-    from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriteError, BagWriter
-    from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
-    from delayed_arm_sim.ros.interfaces import loop_qos
-    from reference_gen.reference import PreviewSchedule, ReferenceTrajectory
-
-    started = time.monotonic()
-    try:
-        writer = BagWriter(out)
-    except BagWriteError as exc:
-        raise RunError(str(exc)) from None
-    try:
-        qos = loop_qos()
-    except ImportError:                   # no rclpy here: the writer's default profile
-        qos = None
-    for topic, type_name in LOOP_TOPICS.items():
-        writer.add_topic(topic, type_name, qos=qos)
-    delayed = [t for t, series in ((FEEDBACK_DELAYED, result.feedback),
-                                   (COMMAND_DELAYED, result.command)) if series is not None]
-    for topic in delayed:
-        writer.add_topic(topic, DELAYED_TOPICS[topic], qos=qos)
-    writer.add_metadata(CONFIG_METADATA, {"path": "", "text": params_text})
-    try:
-        period_ns = result.control_period_ns
-        preview = ref_cfg.preview_points
-        clock_every = plant_cfg.clock_every
-        diag_every = ctl_cfg.diagnostics_every
-        reference = ReferenceTrajectory(ref_cfg)
-        schedule = PreviewSchedule(period_ns, preview, ref_cfg.lookahead_ns)
-        clock_cdr = ClockEncoder()
-        state_cdr = JointStateEncoder(JOINT_NAMES)
-        effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
-        diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False)
-        chunk_cdr = JointTrajectoryEncoder(JOINT_NAMES, [j * period_ns for j in range(preview)])
-        write = writer.write
-
-        def publish_reference(clock_ns):
-            for first in schedule.due(clock_ns):
-                write(REFERENCE, chunk_cdr.encode(first * period_ns,
-                                                  reference.chunk(first, preview)),
-                      first * period_ns)
-
-        q, qdot = result.q.tolist(), result.qdot.tolist()
-        effort, u = result.effort_held.tolist(), result.u.tolist()
-        diagnostics = result.diagnostics.tolist()
-        fb = result.feedback.tolist() if result.feedback is not None else None
-        cmd = result.command.tolist() if result.command is not None else None
-        publish_reference(0)              # the node's first messages, before any /clock
-        for k in range(result.steps):
-            t_ns = k * period_ns
-            if k % clock_every == 0:
-                write(CLOCK, clock_cdr.encode(t_ns), t_ns)
-                publish_reference(t_ns)
-            write(JOINT_STATES, state_cdr.encode(t_ns, q[k], qdot[k], effort[k]), t_ns)
-            if fb is not None:
-                f = fb[k]
-                write(FEEDBACK_DELAYED, state_cdr.encode(t_ns, f[0:2], f[2:4], f[4:6]), t_ns)
-            write(EFFORT_COMMAND, effort_cdr.encode(t_ns, effort=u[k]), t_ns)
-            if cmd is not None:
-                write(COMMAND_DELAYED, effort_cdr.encode(t_ns, effort=cmd[k]), t_ns)
-            if k % diag_every == 0:
-                write(DIAGNOSTICS, diag_cdr.encode(t_ns, diagnostics[k // diag_every]), t_ns)
-    finally:
-        wall = wall_time + (time.monotonic() - started)
-        writer.add_metadata(RUN_METADATA, {"wall_time": repr(wall), "mode": "headless"})
-        writer.close()
-
-
-try:                                     # the array encoder, where the bag package has it
-    from delayed_arm_sim.bag.headless_bag import write_headless_bag
-except ImportError:
-    write_headless_bag = write_bag_by_message

@@ -43,8 +43,12 @@ def _quiet():
 def open_client(workers: int | None = None, scheduler: str | None = None):
     """A connected ``distributed.Client``, torn down (with its cluster) on exit."""
     _quiet()
-    import dask
-    from distributed import Client, LocalCluster
+    try:
+        import dask
+        from distributed import Client, LocalCluster
+    except ImportError as exc:   # a ROS workspace without the pip dependencies
+        raise ClusterError(f"sweeps need dask and distributed ({exc}): "
+                           f"pip install dask distributed") from None
 
     with dask.config.set({"logging.distributed": "critical"}):
         if scheduler:
@@ -157,5 +161,3 @@ def _running(client, left, batch) -> int:
     except Exception:                 # a progress figure is not worth failing the sweep
         return 0
     return min(left, tasks * batch)
-def stderr_is_terminal() -> bool:
-    return sys.stderr.isatty()
