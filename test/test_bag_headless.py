@@ -141,7 +141,8 @@ def test_metadata_statistics_and_independent_readers(tmp_path):
         in_time_order = [(summary.channels[m.channel_id].topic, m.log_time, bytes(m.data))
                          for _, _, m in reader.iter_messages(log_time_order=True)]
     assert metadata["delayed_arm_sim/config"] == {"path": "", "text": "plant: {}\n"}
-    assert metadata["delayed_arm_sim/run"] == {"wall_time": "1.5", "mode": "headless"}
+    run = metadata["delayed_arm_sim/run"]          # the loop's 1.5 s, plus the writing
+    assert run["mode"] == "headless" and 1.5 < float(run["wall_time"]) < 60
     counts = {}
     for topic, *_ in old:
         counts[topic] = counts.get(topic, 0) + 1

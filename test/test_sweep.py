@@ -157,8 +157,8 @@ def test_resume_runs_only_the_missing_rows(four_points, tmp_path):
 
 def test_a_killed_sweep_resumes_where_it_stopped(tmp_path):
     spec = write_spec(tmp_path / "k3.yaml", {
-        "duration": 0.3,
-        "grid": {"controller.k3": [[float(k), float(k)] for k in range(20, 60, 5)]}})
+        "duration": 10.0,                         # 40 points of 50,000 steps: long enough
+        "grid": {"controller.k3": [[float(k), float(k)] for k in range(20, 60)]}})
     out = tmp_path / "out"
     proc = start_cli("sweep", spec, "--out", out, "--workers", 1)
     children = []
@@ -182,14 +182,14 @@ def test_a_killed_sweep_resumes_where_it_stopped(tmp_path):
     finally:
         kill_all(proc, children)
     kept = read_table(out)
-    assert 2 <= len(kept) < 8
+    assert 2 <= len(kept) < 40
     done = run_cli("sweep", spec, "--out", out, "--resume", "--workers", 2, timeout=300)
     assert done.returncode == 0, done.stderr
-    assert f"{len(kept)} of 8 points already" in done.stderr
-    assert f"{8 - len(kept)} to run" in done.stderr
+    assert f"{len(kept)} of 40 points already" in done.stderr
+    assert f"{40 - len(kept)} to run" in done.stderr
     rows = read_table(out)
-    assert [r["point"] for r in rows] == [str(i) for i in range(8)]
-    assert all(r["status"] == "ok" and int(r["steps"]) == 1500 for r in rows)
+    assert [r["point"] for r in rows] == [str(i) for i in range(40)]
+    assert all(r["status"] == "ok" and int(r["steps"]) == 50_000 for r in rows)
     by_point = {r["point"]: r for r in rows}
     for row in kept:                      # the same rows, wall time included: not rerun
         assert by_point[row["point"]] == row

@@ -44,7 +44,7 @@ def refusal(tmp_path, doc) -> str:
     ({"grid": {"plant.control_period": [0.0001]}}, ["plant.control_period",
                                                      "/**.control_period"]),
     ({"grid": {"controller.k3": [[1.0, 2.0, 3.0]]}}, ["controller.k3", "list of 2"]),
-    ({"grid": {"controller.k3": [[-1.0, 2.0]]}}, ["controller.k3", "positive"]),
+    ({"grid": {"controller.k3": [[-1.0, 2.0]]}}, ["controller.k3", "> 0"]),
     ({"grid": {"controller.nn.nodes": [10, 2.5]}}, ["controller.nn.nodes", "2.5", "integer"]),
     ({"grid": {"/**.control_period": [0.0002, "fast"]}}, ["control_period", "fast"]),
     ({"grid": {"controller.k3": [20.0, 20.0]}}, ["controller.k3", "20.0"]),

@@ -329,17 +329,36 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
     return result
 
 
+@contextlib.contextmanager
+def _stdout_for_figures_only():
+    """While the bench runs, file descriptor 1 goes to stderr (Fast DDS and the
+    child processes may log to stdout); yields the real stdout, for the JSON."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        with os.fdopen(os.dup(saved), "w") as real:
+            yield real
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def main_from_args(args) -> int:
-    if getattr(args, "sweep", False):
-        from delayed_arm_sim.sweep.bench import sweep_bench
-        figures = sweep_bench(1.0, 2) if args.quick else sweep_bench()
-        print(json.dumps({"machine": {"python": platform.python_version(),
-                                      "cpus": os.cpu_count()}, "sweep": figures}, indent=2))
-        return 0
-    memory = tuple(args.memory) if args.memory else (4.0, 20.0) if args.quick else (20.0, 100.0)
-    repeat = 1 if args.quick else args.repeat
-    duration = min(args.duration, 1.0) if args.quick else args.duration
-    print(json.dumps(bench(repeat, duration, memory), indent=2))
+    with _stdout_for_figures_only() as stdout:
+        if getattr(args, "sweep", False):
+            from delayed_arm_sim.sweep.bench import sweep_bench
+            figures = {"machine": {"python": platform.python_version(),
+                                   "cpus": os.cpu_count()},
+                       "sweep": sweep_bench(1.0, 2) if args.quick else sweep_bench()}
+        else:
+            memory = (tuple(args.memory) if args.memory
+                      else (4.0, 20.0) if args.quick else (20.0, 100.0))
+            repeat = 1 if args.quick else args.repeat
+            duration = min(args.duration, 1.0) if args.quick else args.duration
+            figures = bench(repeat, duration, memory)
+        print(json.dumps(figures, indent=2), file=stdout)
     return 0
 
 
