@@ -21,6 +21,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, AdaptiveNNController
+from delayed_arm_sim.core.params import MAX_REFERENCE_AHEAD
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
@@ -37,8 +38,11 @@ from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 
 _ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0)}
-#: Reference samples kept ahead of the loop at most (a few seconds at 5 kHz).
-_MAX_REFERENCE_SAMPLES = 50_000
+#: Reference samples kept ahead of the loop at most: what the reference may
+#: publish ahead (its lookahead and one message, both bounded by
+#: ``MAX_REFERENCE_AHEAD``) with room to spare.  Past it, the samples farthest
+#: in the future go first: the loop needs the earliest.
+_MAX_REFERENCE_SAMPLES = 3 * MAX_REFERENCE_AHEAD
 
 
 class ControllerNode(Node):
@@ -58,6 +62,7 @@ class ControllerNode(Node):
         self.reference = {}                 # t_ns -> (y_r, ẏ_r)
         self.pending = deque()              # samples waiting for their reference / the gate
         self.dropped = Counter()
+        self.dropped_reference = 0          # /reference samples dropped past the store's bound
         self.last_stamp = None
         self.steps = 0
         self._diag_every = c.diagnostics_every
@@ -88,13 +93,19 @@ class ControllerNode(Node):
                                    f"{list(joint_names)}", throttle_duration_sec=1.0)
             return
         i, j = order
+        past = -1 if self.last_stamp is None else self.last_stamp
         for offset, y, yd in points:
-            if len(y) != 2 or len(yd) != 2:
-                continue
+            if len(y) != 2 or len(yd) != 2 or t0 + offset <= past:
+                continue                  # a sample of a step already taken is never used
             self.reference[t0 + offset] = ((y[i], y[j]), (yd[i], yd[j]))
-        if len(self.reference) > _MAX_REFERENCE_SAMPLES:
-            for t in sorted(self.reference)[:len(self.reference) - _MAX_REFERENCE_SAMPLES]:
+        excess = len(self.reference) - _MAX_REFERENCE_SAMPLES
+        if excess > 0:
+            for t in sorted(self.reference)[-excess:]:
                 del self.reference[t]
+            self.dropped_reference += excess
+            self.get_logger().warn(f"more than {_MAX_REFERENCE_SAMPLES:,} /reference samples "
+                                   f"ahead; dropped the {excess} latest",
+                                   throttle_duration_sec=1.0)
         if self.pending:
             self._drain()
 

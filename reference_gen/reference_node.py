@@ -6,6 +6,13 @@ preview (INTERFACES.md).  The node keeps the published samples at least
 ``lookahead`` of simulated time ahead of ``/clock``, so in lockstep the
 controller finds the sample for every tick already there and the reference
 is off the loop's critical path.
+
+One ``/clock`` message causes a bounded amount of work: the clock the node
+catches up to is held within ``lookahead`` of what it has already published,
+so a ``/clock`` far in the future (another node's, say ``sec = 2**31 - 1``)
+publishes at most ``2 * lookahead`` of samples, and the rest of the executor
+(timers, the stop flag) runs between messages.  Such a clock is counted in
+``clock_ahead``.
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ class ReferenceNode(Node):
         self._gate = SubscriberGate([(self._pub, 1 + c.expected_recorders)])
         self.schedule = PreviewSchedule(c.control_period_ns, c.preview_points, c.lookahead_ns)
         self.clock_ns = 0
+        self.clock_ahead = 0                # /clock messages beyond what was published + lookahead
         self.started = False
         self.done = False
         self.exit_code = None
@@ -62,8 +70,18 @@ class ReferenceNode(Node):
         return self.schedule.next_step
 
     def _publish_ahead(self):
-        """Publish chunks until the samples reach lookahead past /clock."""
-        for first_step in self.schedule.due(self.clock_ns):
+        """Publish chunks until the samples reach lookahead past /clock, at most
+        2 * lookahead of them per call (see the module docstring)."""
+        published_ns = self.schedule.next_step * self.config.control_period_ns
+        clock_ns = self.clock_ns
+        if clock_ns > published_ns + self.config.lookahead_ns:
+            self.clock_ahead += 1
+            self.get_logger().warn(
+                f"/clock {clock_ns / 1e9:.4f} s is beyond the published samples "
+                f"({published_ns / 1e9:.4f} s); catching up by at most lookahead per message "
+                f"({self.clock_ahead} so far)", throttle_duration_sec=1.0)
+            clock_ns = published_ns + self.config.lookahead_ns
+        for first_step in self.schedule.due(clock_ns):
             self._pub.publish(self.chunk(first_step))
 
     def chunk(self, first_step: int) -> bytes:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -106,9 +107,6 @@ def test_steps_only_on_the_command_stamped_with_the_awaited_sample(h):
 def test_bad_commands_are_dropped_counted_by_reason_and_the_plant_runs_on(h):
     loop = Loop(h)
     bad = [
-        ((math.nan, 1.0), ("joint1", "joint2")),
-        ((1.0, math.inf), ("joint1", "joint2")),
-        ((-math.inf, 0.0), ("joint1", "joint2")),
         ((1.0, 2.0, 3.0), ("joint1", "joint2", "joint3")),
         ((1.0,), ("joint1",)),
         ((), ()),
@@ -119,7 +117,6 @@ def test_bad_commands_are_dropped_counted_by_reason_and_the_plant_runs_on(h):
         loop.send_and_await_drop(0, effort, names)
     assert loop.plant.sim.k == 0 and len(loop.states) == 1
     assert loop.plant.dropped == {
-        "non-finite effort": 3,
         "3 efforts, expected 2": 1,
         "1 efforts, expected 2": 1,
         "0 efforts, expected 2": 1,
@@ -131,7 +128,21 @@ def test_bad_commands_are_dropped_counted_by_reason_and_the_plant_runs_on(h):
     assert stamp_to_ns(s1.header.stamp) == T_S_NS and list(s1.effort) == [1.5, -2.5]
     s2 = loop.step((7.0, 4.0), names=("joint2", "joint1"))   # u2 = 7, u1 = 4
     assert stamp_to_ns(s2.header.stamp) == 2 * T_S_NS and list(s2.effort) == [4.0, 7.0]
-    assert sum(loop.plant.dropped.values()) == 8
+    assert sum(loop.plant.dropped.values()) == 5
+
+
+@pytest.mark.parametrize("effort", [(math.nan, 1.0), (1.0, math.inf), (-math.inf, 0.0)])
+def test_a_non_finite_awaited_command_is_divergence_not_bad_input(h, effort):
+    """The command the loop waits for, not finite: the law diverged (issue 13, item 5)."""
+    loop = Loop(h)
+    loop.step((1.0, 2.0))
+    loop.send(T_S_NS, effort)
+    h.spin_until(lambda: loop.plant.done, "the plant to stop")
+    assert loop.plant.exit_code == 1
+    assert "diverged at t = 0.0002 s" in loop.plant.error
+    assert "not finite" in loop.plant.error
+    assert loop.plant.sim.k == 1 and len(loop.states) == 2
+    assert not loop.plant.dropped
 
 
 def test_node_state_equals_the_core_stepped_with_the_same_commands(h):

@@ -359,6 +359,12 @@ def plant_config(params: dict) -> PlantConfig:
     )
 
 
+#: Samples the reference may keep published ahead of /clock (lookahead over
+#: T_s), and points per message: bounds that the controller's store of
+#: reference samples (twice this plus one message) always holds.
+MAX_REFERENCE_AHEAD = 200_000
+
+
 @dataclass(frozen=True)
 class ReferenceConfig:
     control_period_ns: int
@@ -371,13 +377,23 @@ class ReferenceConfig:
 def reference_config(params: dict) -> ReferenceConfig:
     """Check the reference's parameters (MODEL.md: reference, assumption 1)."""
     p = params
-    return ReferenceConfig(
+    config = ReferenceConfig(
         control_period_ns=_period_ns("control_period", p["control_period"]),
         signal=_sinusoidal("", p),
         preview_points=_integer("preview_points", p["preview_points"]),
         lookahead_ns=seconds_to_ns(_number("lookahead", p["lookahead"], positive=True)),
         expected_recorders=_integer("expected_recorders", p["expected_recorders"], minimum=0),
     )
+    if config.preview_points > MAX_REFERENCE_AHEAD:
+        raise ParameterError(f"preview_points: must be at most {MAX_REFERENCE_AHEAD:,}, "
+                             f"got {config.preview_points}")
+    ahead = config.lookahead_ns // config.control_period_ns
+    if ahead > MAX_REFERENCE_AHEAD:
+        raise ParameterError(
+            f"lookahead: must be at most {MAX_REFERENCE_AHEAD:,} control periods "
+            f"({MAX_REFERENCE_AHEAD * config.control_period_ns / 1e9:g} s at this "
+            f"control_period), got {config.lookahead_ns / 1e9:g} s")
+    return config
 
 
 def _nodes(value) -> int:

@@ -6,10 +6,16 @@ start in a session of their own, so a Ctrl-C at the terminal reaches only this
 process, which then stops them in order: the loop first, the recorder last,
 so the bag is always finalised.  The recorder stops by itself once it holds
 every step (``stop_after_steps``).
+
+Children die with this process: each asks the kernel for a signal when its
+parent dies (``PR_SET_PDEATHSIG``: SIGKILL for the loop nodes, SIGTERM for
+the recorder, which then finishes its bag), and each inherits the run's
+domain-id lock, so the id stays claimed until the last of them has ended.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -57,16 +63,34 @@ def find_executable(name: str, env: dict) -> str:
     return str(path)
 
 
-class Child:
-    """One node process with its log file."""
+_PR_SET_PDEATHSIG = 1
 
-    def __init__(self, name: str, argv: list, env: dict, log_dir: Path):
+
+def _die_with_parent(signum: int, parent: int):
+    """A ``preexec_fn``: the kernel sends ``signum`` when the parent dies; a
+    parent already gone (between fork and this call) means exit at once."""
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def preexec():
+        if libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) != 0:
+            os._exit(125)
+        if os.getppid() != parent:
+            os._exit(125)
+    return preexec
+
+
+class Child:
+    """One node process with its log file; it dies when this process dies."""
+
+    def __init__(self, name: str, argv: list, env: dict, log_dir: Path,
+                 keep_fds=(), death_signal: int = signal.SIGKILL):
         self.name = name
         self.log_path = log_dir / f"{name}.log"
         self._log = open(self.log_path, "wb")
         self.proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
                                      stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+                                     start_new_session=True, pass_fds=tuple(keep_fds),
+                                     preexec_fn=_die_with_parent(death_signal, os.getpid()))
 
     def poll(self):
         return self.proc.poll()
@@ -94,7 +118,8 @@ class Child:
         return lines[-1].strip() if lines else ""
 
 
-def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
+def run_processes(tree, out, params_path, env, progress, stop, keep_fds=()) -> LoopOutcome:
+    """``keep_fds``: descriptors every child inherits (the domain-id lock)."""
     env = environment_for_children(env)
     steps = planned_steps(tree)
     ros_args = ["--ros-args", "--params-file", str(params_path)]
@@ -115,7 +140,9 @@ def run_processes(tree, out, params_path, env, progress, stop) -> LoopOutcome:
             for name in ("recorder", "controller", "reference", "plant"):
                 argv = [executables[name], *ros_args,
                         *(recorder_args if name == "recorder" else [])]
-                children[name] = Child(name, argv, env, Path(logs))
+                children[name] = Child(
+                    name, argv, env, Path(logs), keep_fds,
+                    signal.SIGTERM if name == "recorder" else signal.SIGKILL)
             return _supervise(children, stop, bar, clock)
         finally:
             for name in ("plant", "controller", "reference"):

@@ -160,7 +160,8 @@ def _drive(options, tree, params_path, progress) -> LoopOutcome:
             env = ros_environment(claim.domain_id, options.open_network)
             if options.processes:
                 from delayed_arm_sim.experiment.processes import run_processes
-                return run_processes(tree, options.out, params_path, env, progress, stop)
+                return run_processes(tree, options.out, params_path, env, progress, stop,
+                                     keep_fds=(claim.fileno(),))
             from delayed_arm_sim.experiment.in_process import run_in_process
             return run_in_process(tree, options.out, params_path, env, progress, stop)
 

@@ -133,14 +133,20 @@ class PlantNode(Node):
         if order is None:
             return self._drop(f"unknown joint names {list(names)}")
         u1, u2 = effort[order[0]], effort[order[1]]
-        if not (math.isfinite(u1) and math.isfinite(u2)):
-            return self._drop("non-finite effort")
+        finite = math.isfinite(u1) and math.isfinite(u2)
         if not self.config.lockstep:
+            if not finite:
+                return self._drop("non-finite effort")
             self._u = (u1, u2)
             return
         if not self._awaiting or stamp != self.sim.t_ns:
             return self._drop(f"stamp {stamp} ns, awaiting {self.sim.t_ns} ns")
+        # the command the loop waits for: a non-finite one means the law has
+        # diverged, which the simulator reports as divergence (not bad input)
         self._awaiting = False
+        if not finite:
+            return self._finish(1, f"the control law diverged at t = {self.sim.t:.4f} s: "
+                                   f"/effort_command u = ({u1}, {u2}) is not finite")
         self._advance(u1, u2)
 
     def _check_timeout(self):
