@@ -74,11 +74,12 @@ def run_in_process(tree, out, params_path, env, progress, stop) -> LoopOutcome:
         finally:
             recorder.close()
             executor.shutdown()
+        steps = plant.sim.k
         if stop:
-            return LoopOutcome(130, INTERRUPTED)
+            return LoopOutcome(130, INTERRUPTED, steps)
         if recorder.failure:
-            return LoopOutcome(1, recorder.failure)
-        return LoopOutcome(plant.exit_code or 0, plant.error)
+            return LoopOutcome(1, recorder.failure, steps)
+        return LoopOutcome(plant.exit_code or 0, plant.error, steps)
     finally:
         bar.close()
         for node in nodes:

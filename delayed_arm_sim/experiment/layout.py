@@ -7,7 +7,12 @@ figures beside them.
 
 from __future__ import annotations
 
+import ctypes
+import errno
+import os
 import shutil
+import stat
+import tempfile
 from pathlib import Path
 
 import yaml
@@ -24,11 +29,78 @@ class OutputError(OSError):
     """The output directory cannot be used; its text is one line."""
 
 
-def prepare_output(out: Path, replace: bool) -> None:
-    """Make sure ``out`` can take a new run's files.
+class OutputPlan:
+    """Where a run writes (``write_dir``) and how it lands in ``--out``.
+
+    A new or empty ``--out`` is written in place (an empty directory keeps its
+    mode and owner).  A run that replaces another (``--force``) is written
+    beside it, in a staging directory of the same parent, and ``commit()``
+    swaps the two atomically (``renameat2(RENAME_EXCHANGE)``) before removing
+    the old run; until then nothing of the old run is touched.  A symlink
+    ``--out`` is followed: the run it points to is replaced.
+    """
+
+    def __init__(self, out: Path, write_dir: Path, staging: Path | None = None):
+        self.out = out
+        self.write_dir = write_dir
+        self._staging = staging           # the directory holding write_dir, if replacing
+
+    @property
+    def replacing(self) -> bool:
+        return self._staging is not None
+
+    def commit(self) -> None:
+        """Put the new run in place of the old one (a no-op when written in place)."""
+        if self._staging is None:
+            return
+        target = self.out.resolve()
+        try:
+            mode = stat.S_IMODE(os.stat(target).st_mode)
+            os.chmod(self.write_dir, mode)
+            _exchange(self.write_dir, target)
+        except OSError as exc:
+            raise OutputError(f"{self.out}: cannot put the new run in place "
+                              f"({exc.strerror}); it is in {self.write_dir}") from None
+        self.write_dir = target
+        self._remove_staging()            # now holds the old run
+
+    def abort(self) -> None:
+        """Nothing was recorded: drop the staging directory, keep the old run."""
+        if self._staging is not None:
+            self._remove_staging()
+
+    def _remove_staging(self) -> None:
+        shutil.rmtree(self._staging, ignore_errors=True)
+        self._staging = None
+
+
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+def _exchange(a: Path, b: Path) -> None:
+    """Swap two directories atomically (Linux renameat2), else by two renames."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    renameat2 = getattr(libc, "renameat2", None)
+    if renameat2 is not None:
+        if renameat2(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b),
+                     _RENAME_EXCHANGE) == 0:
+            return
+        err = ctypes.get_errno()
+        if err not in (errno.ENOSYS, errno.EINVAL):
+            raise OSError(err, os.strerror(err))
+    aside = b.with_name(f".{b.name}.old-{os.getpid()}")
+    os.rename(b, aside)
+    os.rename(a, b)
+    os.rename(aside, a)
+
+
+def prepare_output(out: Path, replace: bool) -> OutputPlan:
+    """Make sure ``out`` can take a new run's files; returns where to write them.
 
     An existing run there is kept unless ``replace``; anything else in the
-    directory is never touched, and makes the run refuse to start.
+    directory is never touched, and makes the run refuse to start.  Nothing is
+    removed here: a replaced run goes only on ``OutputPlan.commit()``.
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -43,23 +115,37 @@ def prepare_output(out: Path, replace: bool) -> None:
                               f"choose an empty or new --out")
         if ours and not replace:
             raise OutputError(f"{out}: already holds a run; pass --force to replace it")
-        for p in ours:
-            p.unlink()
-        try:
-            out.rmdir()        # the bag writer creates it afresh
-        except OSError as exc:
-            raise OutputError(f"{out}: cannot be replaced ({exc.strerror})") from None
+        if ours:
+            return _staged(out)
+        _probe(out, out)                  # empty: written in place, mode kept
+        return OutputPlan(out, out)
     parent = out.resolve().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"{out}: cannot create ({exc.strerror})") from None
-    probe = parent / f".{out.name}.probe"
+    _probe(out, parent)
+    return OutputPlan(out, out)
+
+
+def _probe(out: Path, directory: Path) -> None:
+    probe = directory / f".{out.name or 'out'}.probe-{os.getpid()}"
     try:
         probe.write_text("")
         probe.unlink()
     except OSError as exc:
         raise OutputError(f"{out}: not writable ({exc.strerror})") from None
+
+
+def _staged(out: Path) -> OutputPlan:
+    target = out.resolve()
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.new-", dir=target.parent))
+    except OSError as exc:
+        raise OutputError(f"{out}: cannot be replaced: nothing can be written beside it in "
+                          f"{target.parent} ({exc.strerror}); the old run is kept") from None
+    # the bag names its file after its directory: the new one gets the same name
+    return OutputPlan(out, staging / target.name, staging)
 
 
 def parameter_file_text(tree: dict) -> str:
@@ -72,11 +158,19 @@ def parameter_file_text(tree: dict) -> str:
 
 
 def install_file(src: Path, dst: Path) -> None:
+    """Copy ``src`` to ``dst`` through a file beside it and a rename: ``dst`` is
+    either whole or absent, never empty (a full disk)."""
+    part = dst.with_name(f".{dst.name}.part-{os.getpid()}")
     try:
-        shutil.copyfile(src, dst)
+        shutil.copyfile(src, part)
+        os.replace(part, dst)
     except OSError as exc:
+        try:
+            part.unlink()
+        except OSError:
+            pass
         raise OutputError(f"{dst}: cannot write ({exc.strerror})") from None
 
 
-__all__ = ["OutputError", "ParameterError", "prepare_output", "parameter_file_text",
+__all__ = ["OutputError", "OutputPlan", "ParameterError", "prepare_output", "parameter_file_text",
            "install_file", "PARAMS_FILE", "METRICS_FILE"]

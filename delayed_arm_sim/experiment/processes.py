@@ -35,8 +35,10 @@ from delayed_arm_sim.experiment.run import (
 )
 
 PACKAGE = "delayed_arm_sim"
-#: Wall seconds the recorder may take to catch up once the plant has finished.
-DRAIN_TIMEOUT = 30.0
+#: Wall seconds the recorder may take to catch up once the plant has finished
+#: (it holds every message by then unless one was lost, which the completeness
+#: check then names).
+DRAIN_TIMEOUT = 10.0
 #: Wall seconds a child gets to end after SIGINT before it is killed.
 STOP_TIMEOUT = 10.0
 
@@ -107,7 +109,7 @@ class Child:
         return self.proc.returncode
 
     def last_error(self) -> str:
-        """The last error line it logged (or its last line)."""
+        """The last error line it logged, or ""."""
         try:
             lines = self.log_path.read_text(errors="replace").splitlines()
         except OSError:
@@ -115,7 +117,18 @@ class Child:
         for line in reversed(lines):
             if "ERROR" in line or "error" in line:
                 return line.split("]: ", 1)[-1].strip()
-        return lines[-1].strip() if lines else ""
+        return ""
+
+    def exit_text(self, code: int) -> str:
+        """Why it ended, in one line: a signal by name, or its status and last error."""
+        if code < 0:
+            try:
+                name = signal.Signals(-code).name
+            except ValueError:
+                name = f"signal {-code}"
+            return f"{self.name} was killed by {name}"
+        error = self.last_error()
+        return f"{self.name} exited with status {code}" + (f": {error}" if error else "")
 
 
 def run_processes(tree, out, params_path, env, progress, stop, keep_fds=()) -> LoopOutcome:
@@ -143,7 +156,7 @@ def run_processes(tree, out, params_path, env, progress, stop, keep_fds=()) -> L
                 children[name] = Child(
                     name, argv, env, Path(logs), keep_fds,
                     signal.SIGTERM if name == "recorder" else signal.SIGKILL)
-            return _supervise(children, stop, bar, clock)
+            return _supervise(children, stop, bar, clock, steps)
         finally:
             for name in ("plant", "controller", "reference"):
                 if name in children:
@@ -155,7 +168,7 @@ def run_processes(tree, out, params_path, env, progress, stop, keep_fds=()) -> L
             bar.close()
 
 
-def _supervise(children, stop, bar, clock) -> LoopOutcome:
+def _supervise(children, stop, bar, clock, steps) -> LoopOutcome:
     plant, recorder = children["plant"], children["recorder"]
     drain_deadline = None
     while True:
@@ -169,26 +182,26 @@ def _supervise(children, stop, bar, clock) -> LoopOutcome:
         for name, child in children.items():
             other = child.poll()
             if name not in ("plant", "recorder") and other is not None:
-                return LoopOutcome(1, f"{name} exited with status {other}: "
-                                         f"{child.last_error()}")
+                return LoopOutcome(1, child.exit_text(other))
         rec = recorder.poll()
         if code is None:
             if rec is not None:
-                return LoopOutcome(1, f"recorder exited with status {rec}: "
-                                         f"{recorder.last_error()}")
+                return LoopOutcome(1, recorder.exit_text(rec))
             continue
         if code != 0:
-            return LoopOutcome(1, plant.last_error() or f"plant exited with status {code}")
+            return LoopOutcome(1, (plant.last_error() if code > 0 else "")
+                               or plant.exit_text(code))
         # the plant finished: let the recorder take the last messages and stop
         if rec is not None:
             if rec != 0:
-                return LoopOutcome(1, f"recorder exited with status {rec}: "
-                                         f"{recorder.last_error()}")
-            return LoopOutcome(0, None)
+                return LoopOutcome(1, recorder.exit_text(rec), steps)
+            return LoopOutcome(0, None, steps)
         drain_deadline = drain_deadline or time.monotonic() + DRAIN_TIMEOUT
         if time.monotonic() > drain_deadline:
-            return LoopOutcome(1, f"recorder did not receive every step within "
-                                     f"{DRAIN_TIMEOUT} s after the plant finished")
+            # stopped (and its bag finished) by the caller; the completeness
+            # check then names what it lacks
+            return LoopOutcome(1, f"the recorder had not received every step "
+                                  f"{DRAIN_TIMEOUT:g} s after the plant finished", steps)
 
 
 class _ClockWatch:

@@ -57,12 +57,31 @@ class RunOptions:
 
 
 INTERRUPTED = "interrupted; the bag holds what was recorded"
+INTERRUPTED_NO_BAG = "interrupted before the recorder had started; no bag was written"
+
+#: ROS stamps hold int32 seconds: no run may reach past them.
+MAX_DURATION_S = 2**31 - 1
+
+#: Parameters ``delayed-arm run`` sets itself, and what to use instead.
+RUN_SETS = {
+    ("plant", "duration"): "set the run's length with --duration",
+    ("plant", "lockstep"): "delayed-arm run is always lockstep; remove it",
+    (None, "expected_recorders"): "delayed-arm run sets it (its one recorder); remove it",
+}
 
 
 @dataclass
 class LoopOutcome:
     exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
     error: str | None = None
+    steps: int | None = None           # commands the plant took, when known
+
+
+def interrupted_text(bag_dir: Path) -> str:
+    """What an interrupted run says, depending on whether a bag exists."""
+    if Path(bag_dir).is_dir() and any(Path(bag_dir).glob("*.mcap")):
+        return INTERRUPTED
+    return INTERRUPTED_NO_BAG
 
 
 class RunError(RuntimeError):
@@ -99,18 +118,46 @@ class StopRequest:
             signal.signal(sig, handler)
 
 
+def _refuse_run_parameters(path: Path) -> None:
+    """A config that sets what ``run`` sets itself is refused, naming the key."""
+    import yaml
+    try:
+        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return                                    # load_parameter_file has said why
+    if not isinstance(doc, dict):
+        return
+    for section, body in doc.items():
+        params = body.get("ros__parameters") if isinstance(body, dict) else None
+        if not isinstance(params, dict):
+            continue
+        for (node, key), instead in RUN_SETS.items():
+            if key in params and (node is None or section == node):
+                raise ParameterError(f"{path}: {section}.{key}: {instead}")
+
+
 def experiment_tree(options: RunOptions) -> dict:
     """The parameter tree of a run: the file's values over the paper's, plus the run's."""
     tree = load_parameter_file(options.config) if options.config else parameter_tree()
-    if not options.duration > 0:
-        raise ParameterError(f"--duration: must be positive, got {options.duration}")
+    if options.config:
+        _refuse_run_parameters(options.config)
+    if not 0 < options.duration <= MAX_DURATION_S:
+        raise ParameterError(f"--duration: must be positive and at most {MAX_DURATION_S} s "
+                             f"(a ROS stamp's seconds), got {options.duration:g}")
     tree["plant"]["duration"] = float(options.duration)
     tree["plant"]["lockstep"] = True
     tree[SHARED]["expected_recorders"] = 1
     plant = experiment_configs(tree)[0]          # every value checked before anything starts
-    if options.duration * 1e9 < plant.control_period_ns:
+    period_ns = plant.control_period_ns
+    if options.duration * 1e9 < period_ns:
         raise ParameterError(f"--duration: must be at least one control period "
-                             f"({plant.control_period_ns / 1e9:g} s), got {options.duration}")
+                             f"({period_ns / 1e9:g} s), got {options.duration}")
+    duration_ns = round(options.duration * 1e9)
+    if duration_ns % period_ns:
+        below = duration_ns // period_ns * period_ns
+        raise ParameterError(f"--duration: {options.duration:g} s is not a whole number of "
+                             f"control periods ({period_ns / 1e9:g} s); use "
+                             f"{below / 1e9:g} or {(below + period_ns) / 1e9:g}")
     return tree
 
 
@@ -118,40 +165,88 @@ def run(options: RunOptions) -> int:
     """Carry out a run; returns the exit status (0 success)."""
     try:
         tree = experiment_tree(options)
-        prepare_output(options.out, options.force)
+        plan = prepare_output(options.out, options.force)
     except (ParameterError, OutputError) as exc:
         print(f"delayed-arm run: {exc}", file=sys.stderr)
         return 2
     progress = sys.stderr.isatty() if options.progress is None else options.progress
+    bag_dir = plan.write_dir
     with tempfile.TemporaryDirectory(prefix="delayed_arm_run-") as tmp:
         params_path = Path(tmp) / PARAMS_FILE
-        params_path.write_text(parameter_file_text(tree))
         try:
-            outcome = _drive(options, tree, params_path, progress)
-            if options.out.is_dir():
-                install_file(params_path, options.out / PARAMS_FILE)
+            params_path.write_text(parameter_file_text(tree))
+        except OSError as exc:
+            plan.abort()
+            print(f"delayed-arm run: cannot write the run's parameters to {tmp} "
+                  f"({exc.strerror}); nothing was run", file=sys.stderr)
+            return 1
+        try:
+            outcome = _drive(options, tree, params_path, progress, bag_dir)
         except (RunError, OutputError) as exc:
+            if plan.replacing:
+                plan.abort()
             print(f"delayed-arm run: {exc}", file=sys.stderr)
             return 1
-    if outcome.error:
-        print(f"delayed-arm run: {outcome.error}", file=sys.stderr)
-    if not options.report or not (options.out / "metadata.yaml").exists():
-        return outcome.exit_code or (1 if outcome.error else 0)
+        except BaseException:
+            if plan.replacing and not any(bag_dir.glob("*.mcap")):
+                plan.abort()
+            raise
+        recorded = bag_dir.is_dir() and any(bag_dir.glob("*.mcap"))
+        if not recorded:
+            if plan.replacing:
+                plan.abort()                     # nothing new: the old run stays
+            if outcome.exit_code == 130:
+                outcome.error = interrupted_text(bag_dir)
+            print(f"delayed-arm run: {outcome.error or 'no bag was written'}", file=sys.stderr)
+            return outcome.exit_code or 1
+        errors = [outcome.error] if outcome.error else []
+        gap = _check_complete(bag_dir, tree, outcome) if (bag_dir / "metadata.yaml").exists() \
+            else None
+        if gap:
+            errors.append(gap)
+        try:
+            install_file(params_path, bag_dir / PARAMS_FILE)
+        except OutputError as exc:
+            errors.append(str(exc))
+        try:
+            plan.commit()
+        except OutputError as exc:
+            errors.append(str(exc))
+    code = outcome.exit_code or (1 if errors else 0)
+    for error in errors:
+        print(f"delayed-arm run: {error}", file=sys.stderr)
+    if not options.report or code == 130 or not (options.out / "metadata.yaml").exists():
+        return code
     from delayed_arm_sim.experiment.report import report
     try:
         metrics = report(options.out)
     except (ValueError, OSError) as exc:
         print(f"delayed-arm run: report: {exc}", file=sys.stderr)
-        return outcome.exit_code or 1
+        return code or 1
     print(summary_table(metrics, options.out))
-    return outcome.exit_code
+    return code
 
 
-def _drive(options, tree, params_path, progress) -> LoopOutcome:
+def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | None:
+    """The recording against the loop's own counts; one line naming any gap."""
+    from delayed_arm_sim.experiment.completeness import gaps
+    planned = planned_steps(tree)
+    steps = outcome.steps
+    if steps is None:
+        if outcome.exit_code != 0:
+            return None                          # how far the loop got is not known
+        steps = planned
+    try:
+        return gaps(bag_dir, tree, steps, finished=steps >= planned)
+    except Exception as exc:                     # a bag that cannot be read back
+        return f"cannot check the recording in {bag_dir}: {exc}"
+
+
+def _drive(options, tree, params_path, progress, bag_dir) -> LoopOutcome:
     with StopRequest() as stop:
         if options.headless:
             from delayed_arm_sim.experiment.headless import run_headless
-            return run_headless(tree, options.out, params_path, progress, stop)
+            return run_headless(tree, bag_dir, params_path, progress, stop)
         try:
             claim = claim_domain_id()
         except (OSError, RuntimeError) as exc:
@@ -160,10 +255,10 @@ def _drive(options, tree, params_path, progress) -> LoopOutcome:
             env = ros_environment(claim.domain_id, options.open_network)
             if options.processes:
                 from delayed_arm_sim.experiment.processes import run_processes
-                return run_processes(tree, options.out, params_path, env, progress, stop,
+                return run_processes(tree, bag_dir, params_path, env, progress, stop,
                                      keep_fds=(claim.fileno(),))
             from delayed_arm_sim.experiment.in_process import run_in_process
-            return run_in_process(tree, options.out, params_path, env, progress, stop)
+            return run_in_process(tree, bag_dir, params_path, env, progress, stop)
 
 
 def planned_steps(tree) -> int:
