@@ -10,9 +10,22 @@ Subcommands import their modules only when chosen, so ``--help`` is quick.
 
 from __future__ import annotations
 
-import argparse
+import os
+import signal
 import sys
-from pathlib import Path
+
+
+def _interrupted_at_start(signum, frame):
+    """Ctrl-C while this module is still being imported: nothing is open yet."""
+    os.write(2, b"delayed-arm: interrupted\n")
+    os._exit(130)
+
+
+if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+    signal.signal(signal.SIGINT, _interrupted_at_start)
+
+import argparse  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 
 def positive_float(text: str) -> float:
@@ -113,8 +126,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    # from here on Ctrl-C is a KeyboardInterrupt again (the run installs its own
+    # handler); building the parser imports the subcommands' modules
+    if signal.getsignal(signal.SIGINT) is _interrupted_at_start:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except KeyboardInterrupt:
         print("delayed-arm: interrupted", file=sys.stderr)

@@ -163,12 +163,21 @@ def experiment_tree(options: RunOptions) -> dict:
 
 def run(options: RunOptions) -> int:
     """Carry out a run; returns the exit status (0 success)."""
+    with StopRequest() as stop:              # from the start: no Ctrl-C traceback
+        return _run(options, stop)
+
+
+def _run(options: RunOptions, stop: "StopRequest") -> int:
     try:
         tree = experiment_tree(options)
         plan = prepare_output(options.out, options.force)
     except (ParameterError, OutputError) as exc:
         print(f"delayed-arm run: {exc}", file=sys.stderr)
         return 2
+    if stop:
+        plan.abort()
+        print(f"delayed-arm run: {INTERRUPTED_NO_BAG}", file=sys.stderr)
+        return 130
     progress = sys.stderr.isatty() if options.progress is None else options.progress
     bag_dir = plan.write_dir
     with tempfile.TemporaryDirectory(prefix="delayed_arm_run-") as tmp:
@@ -181,7 +190,7 @@ def run(options: RunOptions) -> int:
                   f"({exc.strerror}); nothing was run", file=sys.stderr)
             return 1
         try:
-            outcome = _drive(options, tree, params_path, progress, bag_dir)
+            outcome = _drive(options, tree, params_path, progress, bag_dir, stop)
         except (RunError, OutputError) as exc:
             if plan.replacing:
                 plan.abort()
@@ -242,23 +251,22 @@ def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | No
         return f"cannot check the recording in {bag_dir}: {exc}"
 
 
-def _drive(options, tree, params_path, progress, bag_dir) -> LoopOutcome:
-    with StopRequest() as stop:
-        if options.headless:
-            from delayed_arm_sim.experiment.headless import run_headless
-            return run_headless(tree, bag_dir, params_path, progress, stop)
-        try:
-            claim = claim_domain_id()
-        except (OSError, RuntimeError) as exc:
-            raise RunError(f"cannot claim a ROS domain id: {exc}") from None
-        with claim:
-            env = ros_environment(claim.domain_id, options.open_network)
-            if options.processes:
-                from delayed_arm_sim.experiment.processes import run_processes
-                return run_processes(tree, bag_dir, params_path, env, progress, stop,
-                                     keep_fds=(claim.fileno(),))
-            from delayed_arm_sim.experiment.in_process import run_in_process
-            return run_in_process(tree, bag_dir, params_path, env, progress, stop)
+def _drive(options, tree, params_path, progress, bag_dir, stop) -> LoopOutcome:
+    if options.headless:
+        from delayed_arm_sim.experiment.headless import run_headless
+        return run_headless(tree, bag_dir, params_path, progress, stop)
+    try:
+        claim = claim_domain_id()
+    except (OSError, RuntimeError) as exc:
+        raise RunError(f"cannot claim a ROS domain id: {exc}") from None
+    with claim:
+        env = ros_environment(claim.domain_id, options.open_network)
+        if options.processes:
+            from delayed_arm_sim.experiment.processes import run_processes
+            return run_processes(tree, bag_dir, params_path, env, progress, stop,
+                                 keep_fds=(claim.fileno(),))
+        from delayed_arm_sim.experiment.in_process import run_in_process
+        return run_in_process(tree, bag_dir, params_path, env, progress, stop)
 
 
 def planned_steps(tree) -> int:

@@ -17,12 +17,17 @@ from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.executor import make_executor, spin_until
 
 RCLError = _rclpy.RCLError
+UnknownROSArgsError = _rclpy.UnknownROSArgsError
 
 
 def run_node(node_class, args=None) -> int:
     name = getattr(node_class, "NODE_NAME", node_class.__name__)
     try:
         rclpy.init(args=args)
+    except UnknownROSArgsError as exc:   # e.g. `--ros-args --foo`
+        unknown = " ".join(exc.args[0]) if exc.args and isinstance(exc.args[0], list) else exc
+        print(f"{name}: cannot start: unknown ROS arguments: {unknown}", file=sys.stderr)
+        return 2
     except RCLError as exc:       # e.g. --params-file that is missing or not YAML
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"{name}: cannot start: {reason}", file=sys.stderr)
