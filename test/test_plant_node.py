@@ -303,3 +303,19 @@ def test_effort_limit_clamps_the_held_torque_per_joint(h):
         q1, q2, v1, v2 = sim.step(*u)
         assert list(sample.effort) == held
         assert list(sample.position) == [q1, q2] and list(sample.velocity) == [v1, v2]
+
+
+def test_a_flood_of_foreign_commands_does_not_push_out_the_awaited_one(h):
+    """10,000 commands at other stamps right after the real one, all queued
+    before the plant runs: the real one is still taken (issue 13, item 5)."""
+    loop = Loop(h)
+    flood = h.publisher(JointState, EFFORT_COMMAND)
+    h.wait_matched(flood)
+    loop.send(0, (1.0, 2.0))                           # the awaited command, first
+    junk = serialize_message(command(7 * T_S_NS, (9.0, 9.0)))
+    for _ in range(10_000):                            # nothing spins meanwhile
+        flood.publish(junk)
+    h.spin_until(lambda: len(loop.states) >= 2, "sample 1 after the flood", timeout=20)
+    assert list(loop.states[1].effort) == [1.0, 2.0]
+    h.spin_until(lambda: loop.dropped_total() > 0, "the flood dropped")
+    assert set(loop.plant.dropped) == {f"stamp {7 * T_S_NS} ns, awaiting {T_S_NS} ns"}

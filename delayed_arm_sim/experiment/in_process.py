@@ -15,7 +15,7 @@ from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, R
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from delayed_arm_sim.nodes.recorder_node import Recorder
 from delayed_arm_sim.ros.executor import make_executor, spin_until
-from delayed_arm_sim.ros.interfaces import DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
+from delayed_arm_sim.ros.interfaces import CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
 from reference_gen.reference_node import ReferenceNode
 
 #: Wall seconds the recorder may take to catch up once the plant has finished,
@@ -24,10 +24,11 @@ DRAIN_TIMEOUT = 30.0
 DRAIN_QUIET = 0.1
 
 
-def recorded_all(recorder, steps: int, diagnostics_every: int) -> bool:
+def recorded_all(recorder, steps: int, diagnostics_every: int, clock_every: int) -> bool:
     counts = recorder.counts()
     return (counts.get(JOINT_STATES, 0) >= steps and counts.get(EFFORT_COMMAND, 0) >= steps
-            and counts.get(DIAGNOSTICS, 0) >= -(-steps // diagnostics_every))
+            and counts.get(DIAGNOSTICS, 0) >= -(-steps // diagnostics_every)
+            and counts.get(CLOCK, 0) >= -(-steps // clock_every))
 
 
 def run_in_process(tree, out, params_path, env, progress, stop) -> LoopOutcome:
@@ -62,7 +63,8 @@ def run_in_process(tree, out, params_path, env, progress, stop) -> LoopOutcome:
 
         def drained():
             return stop or recorder.done or (recorded_all(
-                recorder, plant.sim.k, controller.config.diagnostics_every)
+                recorder, plant.sim.k, controller.config.diagnostics_every,
+                plant.config.clock_every)
                 and recorder.idle_for(DRAIN_QUIET))
 
         try:

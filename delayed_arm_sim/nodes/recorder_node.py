@@ -29,7 +29,14 @@ from rclpy.parameter import Parameter
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriteError, BagWriter
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.core.timebase import NS_PER_S
-from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, LOOP_TOPICS, loop_qos
+from delayed_arm_sim.ros.interfaces import (
+    CLOCK,
+    DIAGNOSTICS,
+    EFFORT_COMMAND,
+    JOINT_STATES,
+    LOOP_TOPICS,
+    loop_qos,
+)
 from delayed_arm_sim.ros.main import run_node
 
 #: Types whose CDR body starts with a builtin_interfaces/Time (own or header's).
@@ -142,6 +149,7 @@ class Recorder(Node):
             for topic in dict.fromkeys(topics)
         }
         self._stop_after = stop_after
+        self._stop_counts = self._lockstep_counts(config_text, stop_after) if stop_after else {}
         if stop_after:
             self._stop_timer = self.create_timer(STOP_POLL, self._check_stop)
         self.get_logger().info(
@@ -153,11 +161,28 @@ class Recorder(Node):
         if self.done:
             return
         counts = self.counts()
-        if (min(counts.get(JOINT_STATES, 0), counts.get(EFFORT_COMMAND, 0)) >= self._stop_after
+        if (all(counts.get(topic, 0) >= n for topic, n in self._stop_counts.items())
                 and self.idle_for(STOP_GRACE)):
             self.close()
             self.exit_code = 0
             self.done = True
+
+    def _lockstep_counts(self, config_text: str, steps: int) -> dict[str, int]:
+        """What a lockstep loop of ``steps`` steps sends on each recorded topic
+        (the run's parameters fix /clock's and the diagnostics' rates), so that
+        ``stop_after_steps`` waits for all of it, not only for the two lockstep
+        topics (it used to close with the last /clock messages still to come)."""
+        counts = {JOINT_STATES: steps, EFFORT_COMMAND: steps}
+        try:
+            import yaml
+
+            from delayed_arm_sim.core.params import experiment_configs, parameter_tree
+            plant, _, controller = experiment_configs(parameter_tree(yaml.safe_load(config_text)))
+        except Exception:                 # no or another config: the two lockstep topics
+            return {t: n for t, n in counts.items() if t in self._subscriptions_by_topic}
+        counts[CLOCK] = -(-steps // plant.clock_every)
+        counts[DIAGNOSTICS] = -(-steps // controller.diagnostics_every)
+        return {t: n for t, n in counts.items() if t in self._subscriptions_by_topic}
 
     def idle_for(self, seconds: float) -> bool:
         """Whether no message has come for ``seconds`` (wall) or more."""

@@ -33,6 +33,11 @@ LOOP_TOPICS = {
 #: but the recorder may lag the loop by many messages; 1000 is ~0.2 s of the
 #: 5 kHz loop, more than a recorder that keeps up ever needs.
 LOOP_QUEUE_DEPTH = 1000
+#: Depth of the loop nodes' own input queues (the plant's /effort_command, the
+#: controller's /joint_states and /reference): a burst of other messages on
+#: them (10,000 foreign commands, say) must not push out the one the loop
+#: awaits.  The queue grows only as far as it is filled.
+LOOP_INPUT_DEPTH = 100_000
 
 
 def loop_qos(depth: int = LOOP_QUEUE_DEPTH) -> QoSProfile:
