@@ -12,6 +12,7 @@ waits for it.  Bad samples are dropped, counted, and warned about.
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from collections import Counter, deque
@@ -44,6 +45,8 @@ _ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0)}
 #: ``MAX_REFERENCE_AHEAD``) with room to spare.  Past it, the samples farthest
 #: in the future go first: the loop needs the earliest.
 _MAX_REFERENCE_SAMPLES = 3 * MAX_REFERENCE_AHEAD
+#: Samples waiting for their reference at most.
+_MAX_PENDING = 10_000
 
 
 class ControllerNode(Node):
@@ -125,15 +128,32 @@ class ControllerNode(Node):
         q, qdot = (pos[i], pos[j]), (vel[i], vel[j])
         if not all(math.isfinite(v) for v in (*q, *qdot)):
             return self._drop("non-finite position or velocity")
-        newest = self.pending[-1][0] if self.pending else self.last_stamp
-        if newest is not None and stamp <= newest:
-            return self._drop(f"stamp {stamp} ns not after {newest} ns")
+        if self.last_stamp is not None and stamp <= self.last_stamp:
+            return self._drop(f"stamp {stamp} ns not after {self.last_stamp} ns")
         if not self.pending and self._gate.is_open:
             ref = self.reference.pop(stamp, None)
             if ref is not None:               # the lockstep case: answer at once
                 return self._control(stamp, q, qdot, ref)
-        self.pending.append((stamp, q, qdot))
+        self._queue(stamp, q, qdot)
         self._drain()
+
+    def _queue(self, stamp, q, qdot):
+        """Keep the waiting samples in stamp order, one per stamp (the latest),
+        at most ``_MAX_PENDING``: a sample stamped in the future (another
+        node's) waits at the back and never blocks the loop's own samples."""
+        pending = self.pending
+        if not pending or pending[-1][0] < stamp:
+            pending.append((stamp, q, qdot))
+        else:
+            i = bisect.bisect_left([s for s, _, _ in pending], stamp)
+            if i < len(pending) and pending[i][0] == stamp:
+                pending[i] = (stamp, q, qdot)
+            else:
+                pending.insert(i, (stamp, q, qdot))
+        if len(pending) > _MAX_PENDING:
+            dropped = pending.pop()
+            self._drop(f"more than {_MAX_PENDING} samples waiting; "
+                       f"dropped the latest, stamped {dropped[0]} ns")
 
     # -- the law ----------------------------------------------------------------
 

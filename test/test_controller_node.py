@@ -281,3 +281,22 @@ def test_malformed_sample_bytes_are_dropped_and_never_reach_the_law(h):
     loop.states.publish(good)
     loop.await_efforts(1)
     loop.expect(0, 0)
+
+
+def test_a_sample_stamped_in_the_future_does_not_block_the_loop(h):
+    """Another node's /joint_states far ahead waits at the back of the queue;
+    the plant's samples after it are still answered in order (issue 13, item 5)."""
+    loop = Loop(h)
+    q, qdot = SAMPLES[0]
+    future = joint_state(0, q, qdot)
+    set_stamp(future.header.stamp, 10**18)
+    loop.states.publish(future)
+    h.spin_until(lambda: len(loop.ctrl.pending) == 1, "the future sample queued")
+    loop.refs.publish(reference(0, REFS))
+    for k in range(3):
+        q, qdot = SAMPLES[k]
+        loop.states.publish(joint_state(k, q, qdot))
+        loop.await_efforts(k + 1)
+        loop.expect(k, k)
+    assert [s for s, _, _ in loop.ctrl.pending] == [10**18]
+    assert not loop.ctrl.dropped
