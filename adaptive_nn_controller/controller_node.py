@@ -32,7 +32,6 @@ from delayed_arm_sim.ros.interfaces import (
     EFFORT_COMMAND,
     JOINT_NAMES,
     JOINT_STATES,
-    LOOP_INPUT_DEPTH,
     REFERENCE,
     loop_qos,
 )
@@ -59,9 +58,8 @@ class ControllerNode(Node):
         qos = loop_qos()
         self._effort_pub = self.create_publisher(JointState, EFFORT_COMMAND, qos)
         self._diag_pub = self.create_publisher(JointState, DIAGNOSTICS, qos)
-        inputs = loop_qos(LOOP_INPUT_DEPTH)
-        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, inputs, raw=True)
-        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, inputs, raw=True)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, qos, raw=True)
+        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos, raw=True)
         self._gate = SubscriberGate([(self._effort_pub, 1 + c.expected_recorders),
                                      (self._diag_pub, c.expected_recorders)])
         self.reference = {}                 # t_ns -> (y_r, ẏ_r)

@@ -184,6 +184,14 @@ def _supervise(children, stop, bar, clock, steps) -> LoopOutcome:
             if name not in ("plant", "recorder") and other is not None:
                 return LoopOutcome(1, child.exit_text(other))
         rec = recorder.poll()
+        if code is None and rec == 0:
+            # the recorder holds every step (stop_after_steps): the plant has
+            # finished and is waiting for its last messages' acknowledgements
+            try:
+                code = plant.proc.wait(STOP_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                return LoopOutcome(1, f"plant did not end {STOP_TIMEOUT:g} s after the "
+                                      f"recorder had every step", steps)
         if code is None:
             if rec is not None:
                 return LoopOutcome(1, recorder.exit_text(rec))

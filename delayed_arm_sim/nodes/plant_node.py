@@ -26,7 +26,6 @@ from delayed_arm_sim.ros.interfaces import (
     EFFORT_COMMAND,
     JOINT_NAMES,
     JOINT_STATES,
-    LOOP_INPUT_DEPTH,
     loop_qos,
 )
 from delayed_arm_sim.ros.main import run_node
@@ -45,8 +44,7 @@ class PlantNode(Node):
         qos = loop_qos()
         self._clock_pub = self.create_publisher(Clock, CLOCK, qos)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, qos)
-        self.create_subscription(JointState, EFFORT_COMMAND, self._on_command,
-                                 loop_qos(LOOP_INPUT_DEPTH), raw=True)
+        self.create_subscription(JointState, EFFORT_COMMAND, self._on_command, qos, raw=True)
         self._gate = SubscriberGate([(self._state_pub, 1 + c.expected_recorders),
                                      (self._clock_pub, c.expected_recorders)])
         self._clock_every = c.clock_every

@@ -29,15 +29,15 @@ LOOP_TOPICS = {
     DIAGNOSTICS: "sensor_msgs/msg/JointState",     # name: signal labels, position: values
 }
 
-#: Depth of every loop queue.  Lockstep keeps at most one sample in flight,
-#: but the recorder may lag the loop by many messages; 1000 is ~0.2 s of the
-#: 5 kHz loop, more than a recorder that keeps up ever needs.
-LOOP_QUEUE_DEPTH = 1000
-#: Depth of the loop nodes' own input queues (the plant's /effort_command, the
-#: controller's /joint_states and /reference): a burst of other messages on
-#: them (10,000 foreign commands, say) must not push out the one the loop
-#: awaits.  The queue grows only as far as it is filled.
-LOOP_INPUT_DEPTH = 100_000
+#: Depth of every loop queue (writers' and readers' histories).  Lockstep
+#: keeps at most one sample in flight, but a recorder process starved of CPU
+#: on a loaded machine falls far behind: with 1000, its reader dropped the
+#: oldest unread samples and the writers dropped unacknowledged ones, for good
+#: (issue 13).  100,000 is 20 s of the 5 kHz loop; a history grows only as
+#: far as it is filled.  It also keeps a burst of 10,000 foreign commands from
+#: pushing out the one the plant awaits.  (KEEP_ALL is no alternative: Fast
+#: DDS caps it at 5,000 samples and then fails the publish.)
+LOOP_QUEUE_DEPTH = 100_000
 
 
 def loop_qos(depth: int = LOOP_QUEUE_DEPTH) -> QoSProfile:

@@ -8,8 +8,10 @@ finished by setting ``done`` and ``exit_code``.
 from __future__ import annotations
 
 import sys
+import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
@@ -17,7 +19,26 @@ from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.executor import make_executor, spin_until
 
 RCLError = _rclpy.RCLError
+#: Wall seconds a finished node waits for its readers to acknowledge what it
+#: published (Fast DDS repairs a lost sample on its next heartbeat, ~3 s).
+FLUSH_TIMEOUT = 15.0
 UnknownROSArgsError = _rclpy.UnknownROSArgsError
+
+
+def flush_publishers(node, timeout: float = FLUSH_TIMEOUT) -> bool:
+    """Wait until every reliable reader has acknowledged every message ``node``
+    published, in short waits so that a signal (which shuts the context down)
+    cuts it short.  A node that ends on its own (the plant at its duration)
+    must not take its writers away while a lagging recorder still has to have
+    a lost sample repaired: that sample would be lost for good."""
+    deadline = time.monotonic() + timeout
+    pending = list(node.publishers)
+    while pending and node.context.ok() and time.monotonic() < deadline:
+        try:
+            pending = [p for p in pending if not p.wait_for_all_acked(Duration(seconds=0.1))]
+        except Exception:                 # a publisher gone with the context
+            return False
+    return not pending
 
 
 def run_node(node_class, args=None) -> int:
@@ -38,6 +59,7 @@ def run_node(node_class, args=None) -> int:
         node = node_class()
         executor = make_executor([node])
         spin_until(executor, lambda: node.done)
+        flush_publishers(node)
         executor.shutdown()
     except ParameterError as exc:
         print(f"{name}: bad parameter: {exc}", file=sys.stderr)
