@@ -8,11 +8,13 @@ controller finds the sample for every tick already there and the reference
 is off the loop's critical path.
 
 One ``/clock`` message causes a bounded amount of work: the clock the node
-catches up to is held within ``lookahead`` of what it has already published,
+catches up to is held within ``CATCH_UP`` of what it has already published,
 so a ``/clock`` far in the future (another node's, say ``sec = 2**31 - 1``)
-publishes at most ``2 * lookahead`` of samples, and the rest of the executor
-(timers, the stop flag) runs between messages.  Such a clock is counted in
-``clock_ahead``.
+publishes at most ``lookahead + CATCH_UP`` of samples, and the rest of the
+executor (timers, the stop flag) runs between messages.  Such a clock is
+counted in ``clock_ahead``.  (In lockstep /clock never passes the published
+samples; a free-running plant that outran the reference catches up over a
+few messages.)
 """
 
 from __future__ import annotations
@@ -28,6 +30,9 @@ from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE, loop_q
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 from reference_gen.reference import PreviewSchedule, ReferenceTrajectory
+
+#: Simulated ns past the published samples that one /clock may move the node.
+CATCH_UP_NS = 100_000_000
 
 
 class ReferenceNode(Node):
@@ -71,16 +76,16 @@ class ReferenceNode(Node):
 
     def _publish_ahead(self):
         """Publish chunks until the samples reach lookahead past /clock, at most
-        2 * lookahead of them per call (see the module docstring)."""
+        lookahead + CATCH_UP of them per call (see the module docstring)."""
         published_ns = self.schedule.next_step * self.config.control_period_ns
         clock_ns = self.clock_ns
-        if clock_ns > published_ns + self.config.lookahead_ns:
+        if clock_ns > published_ns + CATCH_UP_NS:
             self.clock_ahead += 1
             self.get_logger().warn(
                 f"/clock {clock_ns / 1e9:.4f} s is beyond the published samples "
-                f"({published_ns / 1e9:.4f} s); catching up by at most lookahead per message "
-                f"({self.clock_ahead} so far)", throttle_duration_sec=1.0)
-            clock_ns = published_ns + self.config.lookahead_ns
+                f"({published_ns / 1e9:.4f} s); catching up by at most {CATCH_UP_NS / 1e9:g} s "
+                f"per message ({self.clock_ahead} so far)", throttle_duration_sec=1.0)
+            clock_ns = published_ns + CATCH_UP_NS
         for first_step in self.schedule.due(clock_ns):
             self._pub.publish(self.chunk(first_step))
 

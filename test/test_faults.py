@@ -48,7 +48,7 @@ def node_lines(stderr: str) -> list[str]:
 
 def test_a_clock_far_in_the_future_costs_the_reference_a_bounded_number_of_messages(tmp_path):
     """/clock with sec = 2**31 - 1 from another node: the reference publishes at
-    most 2 * lookahead of samples more, and still stops on SIGINT at once."""
+    most lookahead + 0.1 s of samples more, and still stops on SIGINT at once."""
     import rclpy
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock
@@ -86,8 +86,9 @@ def test_a_clock_far_in_the_future_costs_the_reference_a_bounded_number_of_messa
         clock.publish(msg)
         spin_until(lambda: False, timeout=1.5)
         extra = len(received) - before
-        # at most 2 * lookahead = 100 samples = 10 messages (plus rounding)
-        assert 0 < extra <= 11, extra
+        # at most lookahead + CATCH_UP = 10 ms + 100 ms = 55 messages of 2 ms (+1 rounding);
+        # before the fix: one message per 2 ms of the 68 years up to 2**31 s
+        assert 0 < extra <= 56, extra
         child.send_signal(signal.SIGINT)
         _, stderr = child.communicate(timeout=10)
         assert child.returncode == 0, stderr
@@ -326,12 +327,11 @@ def test_an_unfinished_run_is_checked_up_to_its_last_sample(tmp_path):
                                                    finished=False)
 
 
-def test_two_processes_runs_at_once_never_exit_0_with_holes(tmp_path):
-    """The load test: two `--processes` runs at once, two rounds.  Each run checks
-    its own recording: one that exits 0 holds every message and gives a lone
-    run's metrics; one that lost messages fails naming the topic and stamps.
-    (On this project's loaded 2-core machine some runs still lose a tail of
-    /clock or /joint_states at the recorder; see the README's fault table.)"""
+def test_two_processes_runs_at_once_record_everything_and_match_a_lone_run(tmp_path):
+    """The load test: two `--processes` runs at once, two rounds.  Every run exits
+    0 (it has checked its own recording against the loop's counts), every
+    recording read back independently holds every stamp, and every metric
+    equals a lone run's."""
     duration = 0.5
     lone = eh.run_cli("run", "--headless", "--duration", duration, "--out", tmp_path / "lone",
                       "--no-progress")
@@ -339,7 +339,6 @@ def test_two_processes_runs_at_once_never_exit_0_with_holes(tmp_path):
     expected = json.loads((tmp_path / "lone" / "metrics.json").read_text())
     keys = ["steps", "rms_tracking_error", "max_tracking_error", "max_abs_effort"]
     steps = eh.steps_of(duration)
-    complete = 0
     for round_ in range(2):
         outs = [tmp_path / f"r{round_}{side}" for side in "AB"]
         procs = [eh.start_cli("run", "--processes", "--duration", duration, "--out", out,
@@ -350,21 +349,14 @@ def test_two_processes_runs_at_once_never_exit_0_with_holes(tmp_path):
             for proc in procs:
                 eh.kill_all(proc)
         for proc, (_, stderr), out in zip(procs, results, outs):
+            assert proc.returncode == 0, stderr
             recorded = eh.read_with_rosbags(out)
-            states = [eh.stamp_ns(m) for _, m in recorded["/joint_states"][1]]
-            clocks = [t for t, _ in recorded["/clock"][1]]
-            whole = (states == [k * T_S for k in range(steps)]
-                     and clocks == [k * T_S for k in range(0, steps, 5)])
-            if proc.returncode == 0:
-                assert whole, f"{out}: exit 0 with an incomplete recording"
-                got = json.loads((out / "metrics.json").read_text())
-                assert {k: got[k] for k in keys} == {k: expected[k] for k in keys}, out
-                complete += 1
-            else:
-                assert not whole, stderr
-                assert "the recording is incomplete: /" in stderr, stderr
-                assert "Traceback" not in stderr
-    print(f"{complete} of 4 concurrent runs recorded completely")
+            for topic, every in (("/joint_states", 1), ("/effort_command", 1), ("/clock", 5),
+                                 ("/controller/diagnostics", eh.DIAGNOSTICS_EVERY)):
+                stamps = [t for t, _ in recorded[topic][1]]
+                assert stamps == [k * T_S for k in range(0, steps, every)], (out, topic)
+            got = json.loads((out / "metrics.json").read_text())
+            assert {k: got[k] for k in keys} == {k: expected[k] for k in keys}, out
 
 
 # ---------------------------------------------------------- 5: no 30 s stalls
