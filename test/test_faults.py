@@ -371,9 +371,10 @@ def test_a_foreign_node_answering_the_plant_fails_the_run_naming_the_surplus(tmp
     from delayed_arm_sim.ros.executor import make_executor, spin_until
     from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, loop_qos
 
-    proc = eh.start_cli("run", "--processes", "--duration", "1", "--out", tmp_path / "o",
+    proc = eh.start_cli("run", "--processes", "--duration", "3", "--out", tmp_path / "o",
                         "--no-progress")
     children, context, executor, node = [], None, None, None
+    sent = []
     try:
         deadline = time.monotonic() + 60
         while not children and time.monotonic() < deadline:
@@ -386,10 +387,14 @@ def test_a_foreign_node_answering_the_plant_fails_the_run_naming_the_surplus(tmp
         reader = JointStateReader(JOINT_NAMES)
         answer = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
         pub = node.create_publisher(JointState, EFFORT_COMMAND, loop_qos())
-        node.create_subscription(
-            JointState, JOINT_STATES,
-            lambda data: pub.publish(answer.encode(reader.read(data)[0], effort=(0.0, 0.0))),
-            loop_qos(), raw=True)
+        def on_state(data):               # 300 answers: enough, and not enough to diverge
+            if len(sent) >= 300:
+                return
+            stamp = reader.read(data)[0]
+            pub.publish(answer.encode(stamp, effort=(0.0, 0.0)))
+            sent.append(stamp)
+
+        node.create_subscription(JointState, JOINT_STATES, on_state, loop_qos(), raw=True)
         executor = make_executor([node], context=context)
         assert spin_until(executor, lambda: proc.poll() is not None, timeout_sec=120)
         _, stderr = proc.communicate(timeout=10)
@@ -401,8 +406,11 @@ def test_a_foreign_node_answering_the_plant_fails_the_run_naming_the_surplus(tmp
             node.destroy_node()
         if context is not None:
             context.try_shutdown()
+    assert len(sent) == 300, f"the intruder answered only {len(sent)} samples"
     assert proc.returncode == 1, stderr
-    (line,) = [ln for ln in node_lines(stderr) if "incomplete" in ln]
+    lines = [ln for ln in node_lines(stderr) if "incomplete" in ln]
+    assert len(lines) == 1, stderr
+    line = lines[0]
     assert "/effort_command holds" in line and "messages the loop did not send" in line, line
 
 
