@@ -13,6 +13,7 @@ waits for it.  Bad samples are dropped, counted, and warned about.
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from collections import Counter, deque
@@ -23,6 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from adaptive_nn_controller.baselines import make_law
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+from delayed_arm_sim.core.params import MAX_REFERENCE_AHEAD
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
@@ -40,8 +42,13 @@ from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 
 _ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0)}
-#: Reference samples kept ahead of the loop at most (a few seconds at 5 kHz).
-_MAX_REFERENCE_SAMPLES = 50_000
+#: Reference samples kept ahead of the loop at most: what the reference may
+#: publish ahead (its lookahead and one message, both bounded by
+#: ``MAX_REFERENCE_AHEAD``) with room to spare.  Past it, the samples farthest
+#: in the future go first: the loop needs the earliest.
+_MAX_REFERENCE_SAMPLES = 3 * MAX_REFERENCE_AHEAD
+#: Samples waiting for their reference at most.
+_MAX_PENDING = 10_000
 
 
 class ControllerNode(Node):
@@ -62,6 +69,7 @@ class ControllerNode(Node):
         self.reference = {}                 # t_ns -> (y_r, ẏ_r, ÿ_r)
         self.pending = deque()              # samples waiting for their reference / the gate
         self.dropped = Counter()
+        self.dropped_reference = 0          # /reference samples dropped past the store's bound
         self.last_stamp = None
         self.steps = 0
         self._diag_every = c.diagnostics_every
@@ -100,14 +108,20 @@ class ControllerNode(Node):
                                    f"{list(joint_names)}", throttle_duration_sec=1.0)
             return
         i, j = order
+        past = -1 if self.last_stamp is None else self.last_stamp
         for offset, y, yd, ydd in points:
-            if len(y) != 2 or len(yd) != 2:
-                continue
+            if len(y) != 2 or len(yd) != 2 or t0 + offset <= past:
+                continue                  # a sample of a step already taken is never used
             ydd = (ydd[i], ydd[j]) if len(ydd) == 2 else (0.0, 0.0)
             self.reference[t0 + offset] = ((y[i], y[j]), (yd[i], yd[j]), ydd)
-        if len(self.reference) > _MAX_REFERENCE_SAMPLES:
-            for t in sorted(self.reference)[:len(self.reference) - _MAX_REFERENCE_SAMPLES]:
+        excess = len(self.reference) - _MAX_REFERENCE_SAMPLES
+        if excess > 0:
+            for t in sorted(self.reference)[-excess:]:
                 del self.reference[t]
+            self.dropped_reference += excess
+            self.get_logger().warn(f"more than {_MAX_REFERENCE_SAMPLES:,} /reference samples "
+                                   f"ahead; dropped the {excess} latest",
+                                   throttle_duration_sec=1.0)
         if self.pending:
             self._drain()
 
@@ -125,15 +139,32 @@ class ControllerNode(Node):
         q, qdot = (pos[i], pos[j]), (vel[i], vel[j])
         if not all(math.isfinite(v) for v in (*q, *qdot)):
             return self._drop("non-finite position or velocity")
-        newest = self.pending[-1][0] if self.pending else self.last_stamp
-        if newest is not None and stamp <= newest:
-            return self._drop(f"stamp {stamp} ns not after {newest} ns")
+        if self.last_stamp is not None and stamp <= self.last_stamp:
+            return self._drop(f"stamp {stamp} ns not after {self.last_stamp} ns")
         if not self.pending and self._gate.is_open:
             ref = self.reference.pop(stamp, None)
             if ref is not None:               # the lockstep case: answer at once
                 return self._control(stamp, q, qdot, ref)
-        self.pending.append((stamp, q, qdot))
+        self._queue(stamp, q, qdot)
         self._drain()
+
+    def _queue(self, stamp, q, qdot):
+        """Keep the waiting samples in stamp order, one per stamp (the latest),
+        at most ``_MAX_PENDING``: a sample stamped in the future (another
+        node's) waits at the back and never blocks the loop's own samples."""
+        pending = self.pending
+        if not pending or pending[-1][0] < stamp:
+            pending.append((stamp, q, qdot))
+        else:
+            i = bisect.bisect_left([s for s, _, _ in pending], stamp)
+            if i < len(pending) and pending[i][0] == stamp:
+                pending[i] = (stamp, q, qdot)
+            else:
+                pending.insert(i, (stamp, q, qdot))
+        if len(pending) > _MAX_PENDING:
+            dropped = pending.pop()
+            self._drop(f"more than {_MAX_PENDING} samples waiting; "
+                       f"dropped the latest, stamped {dropped[0]} ns")
 
     # -- the law ----------------------------------------------------------------
 

@@ -35,6 +35,10 @@ SHARED = "/**"
 #: Upper bounds that keep a mistyped value from exhausting memory or time.
 MAX_DELAY_SAMPLES = 10_000_000
 MAX_NN_NODES = 10_000
+#: Samples the reference may keep published ahead of /clock (lookahead over
+#: T_s), and points per message: bounds that the controller's store of
+#: reference samples (twice this plus one message) always holds.
+MAX_REFERENCE_AHEAD = 200_000
 
 
 @dataclass(frozen=True)
@@ -232,16 +236,17 @@ SCHEMA: dict[str, tuple[Param, ...]] = {
             100,
             "points per /reference message, T_s apart",
             low=1,
-            high=10_000,
+            high=MAX_REFERENCE_AHEAD,
         ),
         _p(
             "lookahead",
             "float",
             0.05,
-            "simulated time published ahead of /clock",
+            "simulated time published ahead of /clock, at most "
+            f"{MAX_REFERENCE_AHEAD:,} control periods",
             "s",
             positive=True,
-            high=2.0,
+            high=1e6,
         ),
     ),
     "controller": (
@@ -781,13 +786,21 @@ class ReferenceConfig:
 def reference_config(params: dict) -> ReferenceConfig:
     """Check the reference's parameters (docs/MODEL.md: reference, assumption 1)."""
     p = params
-    return ReferenceConfig(
+    config = ReferenceConfig(
         control_period_ns=_period_ns("control_period", p["control_period"]),
         signal=_sinusoidal("reference", p),
         preview_points=_value("reference", p, "preview_points"),
         lookahead_ns=seconds_to_ns(_value("reference", p, "lookahead")),
         expected_recorders=_value("reference", p, "expected_recorders"),
     )
+    ahead = config.lookahead_ns // config.control_period_ns
+    if ahead > MAX_REFERENCE_AHEAD:
+        raise ParameterError(
+            f"lookahead: must be at most {MAX_REFERENCE_AHEAD:,} control periods "
+            f"({MAX_REFERENCE_AHEAD * config.control_period_ns / 1e9:g} s at this "
+            f"control_period), got {config.lookahead_ns / 1e9:g} s"
+        )
+    return config
 
 
 @dataclass(frozen=True)

@@ -6,10 +6,16 @@ start in a session of their own, so a Ctrl-C at the terminal reaches only this
 process, which then stops them in order: the loop first, the recorder last,
 so the bag is always finalised.  The recorder stops by itself once it holds
 every step (``stop_after_steps``).
+
+Children die with this process: each asks the kernel for a signal when its
+parent dies (``PR_SET_PDEATHSIG``: SIGKILL for the loop nodes, SIGTERM for
+the recorder, which then finishes its bag), and each inherits the run's
+domain-id lock, so the id stays claimed until the last of them has ended.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import subprocess
@@ -30,8 +36,10 @@ from delayed_arm_sim.experiment.run import (
 )
 
 PACKAGE = "delayed_arm_sim"
-#: Wall seconds the recorder may take to catch up once the plant has finished.
-DRAIN_TIMEOUT = 30.0
+#: Wall seconds the recorder may take to catch up once the plant has finished
+#: (it holds every message by then unless one was lost, which the completeness
+#: check then names).
+DRAIN_TIMEOUT = 10.0
 #: Wall seconds a child gets to end after SIGINT before it is killed.
 STOP_TIMEOUT = 10.0
 
@@ -58,16 +66,34 @@ def find_executable(name: str, env: dict) -> str:
     return str(path)
 
 
-class Child:
-    """One node process with its log file."""
+_PR_SET_PDEATHSIG = 1
 
-    def __init__(self, name: str, argv: list, env: dict, log_dir: Path):
+
+def _die_with_parent(signum: int, parent: int):
+    """A ``preexec_fn``: the kernel sends ``signum`` when the parent dies; a
+    parent already gone (between fork and this call) means exit at once."""
+    libc = ctypes.CDLL(None, use_errno=True)
+
+    def preexec():
+        if libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) != 0:
+            os._exit(125)
+        if os.getppid() != parent:
+            os._exit(125)
+    return preexec
+
+
+class Child:
+    """One node process with its log file; it dies when this process dies."""
+
+    def __init__(self, name: str, argv: list, env: dict, log_dir: Path,
+                 keep_fds=(), death_signal: int = signal.SIGKILL):
         self.name = name
         self.log_path = log_dir / f"{name}.log"
         self._log = open(self.log_path, "wb")
         self.proc = subprocess.Popen(argv, env=env, stdin=subprocess.DEVNULL,
                                      stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+                                     start_new_session=True, pass_fds=tuple(keep_fds),
+                                     preexec_fn=_die_with_parent(death_signal, os.getpid()))
 
     def poll(self):
         return self.proc.poll()
@@ -84,7 +110,7 @@ class Child:
         return self.proc.returncode
 
     def last_error(self) -> str:
-        """The last error line it logged (or its last line)."""
+        """The last error line it logged, or ""."""
         try:
             lines = self.log_path.read_text(errors="replace").splitlines()
         except OSError:
@@ -92,10 +118,23 @@ class Child:
         for line in reversed(lines):
             if "ERROR" in line or "error" in line:
                 return line.split("]: ", 1)[-1].strip()
-        return lines[-1].strip() if lines else ""
+        return ""
+
+    def exit_text(self, code: int) -> str:
+        """Why it ended, in one line: a signal by name, or its status and last error."""
+        if code < 0:
+            try:
+                name = signal.Signals(-code).name
+            except ValueError:
+                name = f"signal {-code}"
+            return f"{self.name} was killed by {name}"
+        error = self.last_error()
+        return f"{self.name} exited with status {code}" + (f": {error}" if error else "")
 
 
-def run_processes(tree, out, params_path, env, progress, stop, view=None) -> LoopOutcome:
+def run_processes(tree, out, params_path, env, progress, stop, view=None,
+                  keep_fds=()) -> LoopOutcome:
+    """``keep_fds``: descriptors every child inherits (the domain-id lock)."""
     env = environment_for_children(env)
     steps = planned_steps(tree)
     ros_args = ["--ros-args", "--params-file", str(params_path)]
@@ -125,8 +164,10 @@ def run_processes(tree, out, params_path, env, progress, stop, view=None) -> Loo
                 else:
                     argv = [executables[name], *ros_args, *remappings(relays, name),
                             *(recorder_args if name == "recorder" else [])]
-                children[name] = Child(name, argv, env, Path(logs))
-            return _supervise(children, stop, bar, clock)
+                children[name] = Child(
+                    name, argv, env, Path(logs), keep_fds,
+                    signal.SIGTERM if name == "recorder" else signal.SIGKILL)
+            return _supervise(children, stop, bar, clock, steps)
         finally:
             for name in ("plant", "controller", "reference", *relays):
                 if name in children:
@@ -140,9 +181,9 @@ def run_processes(tree, out, params_path, env, progress, stop, view=None) -> Loo
             bar.close()
 
 
-def _supervise(children, stop, bar, clock) -> LoopOutcome:
+def _supervise(children, stop, bar, clock, steps) -> LoopOutcome:
     plant, recorder = children["plant"], children["recorder"]
-    drain_deadline = exit_deadline = None
+    drain_deadline = None
     while True:
         if stop:
             return LoopOutcome(130, INTERRUPTED)
@@ -154,33 +195,34 @@ def _supervise(children, stop, bar, clock) -> LoopOutcome:
         for name, child in children.items():
             other = child.poll()
             if name not in ("plant", "recorder") and other is not None:
-                return LoopOutcome(1, f"{name} exited with status {other}: "
-                                         f"{child.last_error()}")
+                return LoopOutcome(1, child.exit_text(other))
         rec = recorder.poll()
+        if code is None and rec == 0:
+            # the recorder holds every step (stop_after_steps): the plant has
+            # finished and is waiting for its last messages' acknowledgements
+            try:
+                code = plant.proc.wait(STOP_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                return LoopOutcome(1, f"plant did not end {STOP_TIMEOUT:g} s after the "
+                                      f"recorder had every step", steps)
         if code is None:
-            if rec is not None and rec != 0:
-                return LoopOutcome(1, f"recorder exited with status {rec}: "
-                                         f"{recorder.last_error()}")
             if rec is not None:
-                # the recorder has every step and stopped: the plant is on its way out
-                # (a process with compiled cores takes a moment to exit)
-                exit_deadline = exit_deadline or time.monotonic() + DRAIN_TIMEOUT
-                if time.monotonic() > exit_deadline:
-                    return LoopOutcome(1, f"recorder exited with status {rec}: "
-                                             f"{recorder.last_error()}")
+                return LoopOutcome(1, recorder.exit_text(rec))
             continue
         if code != 0:
-            return LoopOutcome(1, plant.last_error() or f"plant exited with status {code}")
+            return LoopOutcome(1, (plant.last_error() if code > 0 else "")
+                               or plant.exit_text(code))
         # the plant finished: let the recorder take the last messages and stop
         if rec is not None:
             if rec != 0:
-                return LoopOutcome(1, f"recorder exited with status {rec}: "
-                                         f"{recorder.last_error()}")
-            return LoopOutcome(0, None)
+                return LoopOutcome(1, recorder.exit_text(rec), steps)
+            return LoopOutcome(0, None, steps)
         drain_deadline = drain_deadline or time.monotonic() + DRAIN_TIMEOUT
         if time.monotonic() > drain_deadline:
-            return LoopOutcome(1, f"recorder did not receive every step within "
-                                     f"{DRAIN_TIMEOUT} s after the plant finished")
+            # stopped (and its bag finished) by the caller; the completeness
+            # check then names what it lacks
+            return LoopOutcome(1, f"the recorder had not received every step "
+                                  f"{DRAIN_TIMEOUT:g} s after the plant finished", steps)
 
 
 class _ClockWatch:

@@ -43,6 +43,7 @@ from delayed_arm_sim.experiment.layout import (
     prepare_output,
 )
 from delayed_arm_sim.ros.isolation import claim_domain_id, ros_environment
+from delayed_arm_sim.viewer import ViewerError
 
 
 @dataclass
@@ -62,13 +63,32 @@ class RunOptions:
 
 
 INTERRUPTED = "interrupted; the bag holds what was recorded"
+INTERRUPTED_NO_BAG = "interrupted before the recorder had started; no bag was written"
+
+#: ROS stamps hold int32 seconds: no run may reach past them.
+MAX_DURATION_S = 2**31 - 1
+
+#: Parameters ``delayed-arm run`` sets itself, and what to use instead.
+RUN_SETS = {
+    ("plant", "duration"): "set the run's length with --duration",
+    ("plant", "lockstep"): "delayed-arm run is always lockstep; remove it",
+    (None, "expected_recorders"): "delayed-arm run sets it (its one recorder); remove it",
+}
 
 
 @dataclass
 class LoopOutcome:
     exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
     error: str | None = None
+    steps: int | None = None           # commands the plant took, when known
     metrics: dict | None = None        # already computed (run --headless --no-bag)
+
+
+def interrupted_text(bag_dir: Path) -> str:
+    """What an interrupted run says, depending on whether a bag exists."""
+    if Path(bag_dir).is_dir() and any(Path(bag_dir).glob("*.mcap")):
+        return INTERRUPTED
+    return INTERRUPTED_NO_BAG
 
 
 class RunError(RuntimeError):
@@ -105,95 +125,189 @@ class StopRequest:
             signal.signal(sig, handler)
 
 
+def _refuse_run_parameters(path: Path) -> None:
+    """A config that sets what ``run`` sets itself is refused, naming the key."""
+    import yaml
+    try:
+        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return                                    # load_parameter_file has said why
+    if not isinstance(doc, dict):
+        return
+    for section, body in doc.items():
+        params = body.get("ros__parameters") if isinstance(body, dict) else None
+        if not isinstance(params, dict):
+            continue
+        for (node, key), instead in RUN_SETS.items():
+            if key in params and (node is None or section == node):
+                raise ParameterError(f"{path}: {section}.{key}: {instead}")
+
+
 def experiment_tree(options: RunOptions) -> dict:
     """The parameter tree of a run: the file's values over the paper's, plus the run's."""
     tree = load_parameter_file(options.config) if options.config else parameter_tree()
-    if not options.duration > 0:
-        raise ParameterError(f"--duration: must be positive, got {options.duration}")
+    if options.config:
+        _refuse_run_parameters(options.config)
+    if not 0 < options.duration <= MAX_DURATION_S:
+        raise ParameterError(f"--duration: must be positive and at most {MAX_DURATION_S} s "
+                             f"(a ROS stamp's seconds), got {options.duration:g}")
     tree["plant"]["duration"] = float(options.duration)
     tree["plant"]["lockstep"] = True
     tree[SHARED]["expected_recorders"] = 1
     plant = experiment_configs(tree)[0]          # every value checked before anything starts
     transport_delay_configs(tree)                # and the relays' (issue 11)
-    if options.duration * 1e9 < plant.control_period_ns:
+    period_ns = plant.control_period_ns
+    if options.duration * 1e9 < period_ns:
         raise ParameterError(f"--duration: must be at least one control period "
-                             f"({plant.control_period_ns / 1e9:g} s), got {options.duration}")
+                             f"({period_ns / 1e9:g} s), got {options.duration}")
+    duration_ns = round(options.duration * 1e9)
+    if duration_ns % period_ns:
+        below = duration_ns // period_ns * period_ns
+        raise ParameterError(f"--duration: {options.duration:g} s is not a whole number of "
+                             f"control periods ({period_ns / 1e9:g} s); use "
+                             f"{below / 1e9:g} or {(below + period_ns) / 1e9:g}")
     return tree
 
 
 def run(options: RunOptions) -> int:
     """Carry out a run; returns the exit status (0 success)."""
-    from delayed_arm_sim.viewer import run_hooks
-    try:
-        tree = experiment_tree(options)
-        if options.no_bag and not options.headless:
-            raise ParameterError("--no-bag: only with --headless")
-        view = run_hooks.open_view(options.foxglove_port, tree, options.processes)
-    except (ParameterError, run_hooks.ViewerError) as exc:
-        print(f"delayed-arm run: {exc}", file=sys.stderr)
-        return 2
-    with view or contextlib.nullcontext():
-        return _run(options, tree, view)
+    with StopRequest() as stop:              # from the start: no Ctrl-C traceback
+        try:
+            tree = experiment_tree(options)
+            if options.no_bag and not options.headless:
+                raise ParameterError("--no-bag: only with --headless")
+            # a port in use ends the command before anything is written
+            view = _open_view(options, tree)
+        except (ParameterError, ViewerError) as exc:
+            print(f"delayed-arm run: {exc}", file=sys.stderr)
+            return 2
+        with view or contextlib.nullcontext():
+            return _run(options, tree, view, stop)
 
 
-def _run(options: RunOptions, tree, view) -> int:
+def _open_view(options: RunOptions, tree):
+    """The live Foxglove server of ``--foxglove`` (None without it)."""
+    if options.foxglove_port is None:
+        return None
     try:
-        prepare_output(options.out, options.force)
+        from delayed_arm_sim.viewer import run_hooks
+    except ImportError as exc:                   # a ROS workspace without the pip package
+        raise ViewerError(f"--foxglove: needs foxglove-sdk ({exc}): "
+                          f"pip install foxglove-sdk") from None
+    return run_hooks.open_view(options.foxglove_port, tree, options.processes)
+
+
+def _run(options: RunOptions, tree, view, stop: "StopRequest") -> int:
+    try:
+        plan = prepare_output(options.out, options.force)
     except OutputError as exc:
         print(f"delayed-arm run: {exc}", file=sys.stderr)
         return 2
+    if stop:
+        plan.abort()
+        print(f"delayed-arm run: {INTERRUPTED_NO_BAG}", file=sys.stderr)
+        return 130
     progress = sys.stderr.isatty() if options.progress is None else options.progress
+    bag_dir = plan.write_dir
     with tempfile.TemporaryDirectory(prefix="delayed_arm_run-") as tmp:
         params_path = Path(tmp) / PARAMS_FILE
-        params_path.write_text(parameter_file_text(tree))
         try:
-            outcome = _drive(options, tree, params_path, progress, view)
-            from delayed_arm_sim.viewer.run_hooks import add_viewer_topics
-            add_viewer_topics(options.out, options.viewer_topics)
-            if options.out.is_dir():
-                install_file(params_path, options.out / PARAMS_FILE)
+            params_path.write_text(parameter_file_text(tree))
+        except OSError as exc:
+            plan.abort()
+            print(f"delayed-arm run: cannot write the run's parameters to {tmp} "
+                  f"({exc.strerror}); nothing was run", file=sys.stderr)
+            return 1
+        try:
+            outcome = _drive(options, tree, params_path, progress, bag_dir, stop, view)
+            if options.viewer_topics:
+                from delayed_arm_sim.viewer.run_hooks import add_viewer_topics
+                add_viewer_topics(bag_dir, True)
         except (RunError, OutputError) as exc:
+            if plan.replacing:
+                plan.abort()
             print(f"delayed-arm run: {exc}", file=sys.stderr)
             return 1
-    if outcome.error:
-        print(f"delayed-arm run: {outcome.error}", file=sys.stderr)
+        except BaseException:
+            if plan.replacing and not any(bag_dir.glob("*.mcap")):
+                plan.abort()
+            raise
+        recorded = outcome.metrics is not None or (   # --no-bag: metrics.json only
+            bag_dir.is_dir() and any(bag_dir.glob("*.mcap")))
+        if not recorded:
+            if plan.replacing:
+                plan.abort()                     # nothing new: the old run stays
+            if outcome.exit_code == 130:
+                outcome.error = interrupted_text(bag_dir)
+            print(f"delayed-arm run: {outcome.error or 'no bag was written'}", file=sys.stderr)
+            return outcome.exit_code or 1
+        errors = [outcome.error] if outcome.error else []
+        gap = _check_complete(bag_dir, tree, outcome) if (bag_dir / "metadata.yaml").exists() \
+            else None
+        if gap:
+            errors.append(gap)
+        try:
+            install_file(params_path, bag_dir / PARAMS_FILE)
+        except OutputError as exc:
+            errors.append(str(exc))
+        try:
+            plan.commit()
+        except OutputError as exc:
+            errors.append(str(exc))
+    code = outcome.exit_code or (1 if errors else 0)
+    for error in errors:
+        print(f"delayed-arm run: {error}", file=sys.stderr)
     if outcome.metrics is not None:
         print(summary_table(outcome.metrics, options.out))
-        return outcome.exit_code
-    if not options.report or not (options.out / "metadata.yaml").exists():
-        return outcome.exit_code or (1 if outcome.error else 0)
+        return code
+    if not options.report or code == 130 or not (options.out / "metadata.yaml").exists():
+        return code
     from delayed_arm_sim.experiment.report import report
     try:
         metrics = report(options.out)
     except (ValueError, OSError) as exc:
         print(f"delayed-arm run: report: {exc}", file=sys.stderr)
-        return outcome.exit_code or 1
+        return code or 1
     print(summary_table(metrics, options.out))
-    return outcome.exit_code
+    return code
 
 
-def _drive(options, tree, params_path, progress, view=None) -> LoopOutcome:
-    with StopRequest() as stop:
-        if options.headless:
-            from delayed_arm_sim.experiment.headless import run_headless
+def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | None:
+    """The recording against the loop's own counts; one line naming any gap."""
+    from delayed_arm_sim.experiment.completeness import gaps
+    planned = planned_steps(tree)
+    steps = outcome.steps
+    if steps is None:
+        if outcome.exit_code != 0:
+            return None                          # how far the loop got is not known
+        steps = planned
+    try:
+        return gaps(bag_dir, tree, steps, finished=steps >= planned)
+    except Exception as exc:                     # a bag that cannot be read back
+        return f"cannot check the recording in {bag_dir}: {exc}"
+
+
+def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> LoopOutcome:
+    if options.headless:
+        from delayed_arm_sim.experiment.headless import run_headless
+        outcome = run_headless(tree, bag_dir, params_path, progress, stop,
+                               bag=not options.no_bag, report=options.report)
+        if view is not None and not options.no_bag:     # --foxglove: the bag at real time
             from delayed_arm_sim.viewer.run_hooks import serve_recorded
-            outcome = run_headless(tree, options.out, params_path, progress, stop,
-                                   bag=not options.no_bag, report=options.report)
-            serve_recorded(view, options.out, stop)    # --foxglove: at real time
-            return outcome
-        try:
-            claim = claim_domain_id()
-        except (OSError, RuntimeError) as exc:
-            raise RunError(f"cannot claim a ROS domain id: {exc}") from None
-        with claim:
-            env = ros_environment(claim.domain_id, options.open_network)
-            if options.processes:
-                from delayed_arm_sim.experiment.processes import run_processes
-                return run_processes(tree, options.out, params_path, env, progress, stop,
-                                     view=view)
-            from delayed_arm_sim.experiment.in_process import run_in_process
-            return run_in_process(tree, options.out, params_path, env, progress, stop,
-                                  view=view)
+            serve_recorded(view, bag_dir, stop)
+        return outcome
+    try:
+        claim = claim_domain_id()
+    except (OSError, RuntimeError) as exc:
+        raise RunError(f"cannot claim a ROS domain id: {exc}") from None
+    with claim:
+        env = ros_environment(claim.domain_id, options.open_network)
+        if options.processes:
+            from delayed_arm_sim.experiment.processes import run_processes
+            return run_processes(tree, bag_dir, params_path, env, progress, stop,
+                                 view=view, keep_fds=(claim.fileno(),))
+        from delayed_arm_sim.experiment.in_process import run_in_process
+        return run_in_process(tree, bag_dir, params_path, env, progress, stop, view=view)
 
 
 def planned_steps(tree) -> int:

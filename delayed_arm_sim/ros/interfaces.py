@@ -38,10 +38,15 @@ DELAYED_TOPICS = {
     COMMAND_DELAYED: "sensor_msgs/msg/JointState",
 }
 
-#: Depth of every loop queue.  Lockstep keeps at most one sample in flight,
-#: but the recorder may lag the loop by many messages; 1000 is ~0.2 s of the
-#: 5 kHz loop, more than a recorder that keeps up ever needs.
-LOOP_QUEUE_DEPTH = 1000
+#: Depth of every loop queue (writers' and readers' histories).  Lockstep
+#: keeps at most one sample in flight, but a recorder process starved of CPU
+#: on a loaded machine falls far behind: with 1000, its reader dropped the
+#: oldest unread samples and the writers dropped unacknowledged ones, for good
+#: (issue 13).  100,000 is 20 s of the 5 kHz loop; a history grows only as
+#: far as it is filled.  It also keeps a burst of 10,000 foreign commands from
+#: pushing out the one the plant awaits.  (KEEP_ALL is no alternative: Fast
+#: DDS caps it at 5,000 samples and then fails the publish.)
+LOOP_QUEUE_DEPTH = 100_000
 
 
 #: The loop's QoS in rosbag2's terms (``offered_qos_profiles``): what

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import sys
 import tempfile
+import time
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -28,6 +30,10 @@ from delayed_arm_sim.ros.parameters import (
 RCLError = _rclpy.RCLError
 #: rclpy's own refusals of a parameter value (e.g. ``use_sim_time:=1``).
 RCLPY_PARAMETER_ERRORS = (InvalidParameterTypeException, InvalidParameterValueException)
+#: Wall seconds a finished node waits for its readers to acknowledge what it
+#: published (Fast DDS repairs a lost sample on its next heartbeat, ~3 s).
+FLUSH_TIMEOUT = 15.0
+UnknownROSArgsError = _rclpy.UnknownROSArgsError
 
 
 def init(name: str, args=None):
@@ -43,11 +49,31 @@ def init(name: str, args=None):
             return None
         try:
             rclpy.init(args=argv)  # rcl parses the parameter files here
+        except UnknownROSArgsError as exc:  # e.g. `--ros-args --foo`
+            unknown = " ".join(exc.args[0]) if exc.args and isinstance(exc.args[0], list) else exc
+            print(f"{name}: cannot start: unknown ROS arguments: {unknown}", file=sys.stderr)
+            return None
         except RCLError as exc:  # e.g. --params-file that is missing
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             print(f"{name}: cannot start: {reason}", file=sys.stderr)
             return None
     return overrides
+
+
+def flush_publishers(node, timeout: float = FLUSH_TIMEOUT) -> bool:
+    """Wait until every reliable reader has acknowledged every message ``node``
+    published, in short waits so that a signal (which shuts the context down)
+    cuts it short.  A node that ends on its own (the plant at its duration)
+    must not take its writers away while a lagging recorder still has to have
+    a lost sample repaired: that sample would be lost for good."""
+    deadline = time.monotonic() + timeout
+    pending = list(node.publishers)
+    while pending and node.context.ok() and time.monotonic() < deadline:
+        try:
+            pending = [p for p in pending if not p.wait_for_all_acked(Duration(seconds=0.1))]
+        except Exception:  # a publisher gone with the context
+            return False
+    return not pending
 
 
 def run_node(node_class, args=None) -> int:
@@ -61,6 +87,7 @@ def run_node(node_class, args=None) -> int:
         node = node_class(parameter_overrides=overrides)
         executor = make_executor([node])
         spin_until(executor, lambda: node.done)
+        flush_publishers(node)
         executor.shutdown()
     except ParameterError as exc:
         print(f"{name}: bad parameter: {exc}", file=sys.stderr)

@@ -24,6 +24,7 @@ from foxglove import Channel, Schema
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 
 from delayed_arm_sim.bag.msgdefs import DefinitionError, full_definition
+from delayed_arm_sim.viewer import ViewerError
 from delayed_arm_sim.viewer.scene import (
     SCENE_TOPIC,
     SERIES_SCHEMA,
@@ -45,8 +46,6 @@ RATE_HZ = 60.0
 QUEUE_DEPTH = 2048
 
 
-class ViewerError(RuntimeError):
-    """The viewer cannot start; the text is one line."""
 
 
 class _Subscriptions:
