@@ -71,7 +71,7 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
                                Path(params_path).read_text(), wall)
         except BagWriteError as exc:
             raise RunError(str(exc)) from None
-        return LoopOutcome(code, error)
+        return LoopOutcome(code, error, result.steps)
     from delayed_arm_sim.experiment.metrics import compute_metrics, write_metrics
     from delayed_arm_sim.experiment.layout import METRICS_FILE
     recording = recording_from_result(result, plant_cfg, ref_cfg, wall)
@@ -86,7 +86,7 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
     except OSError as exc:
         raise RunError(f"cannot write into {exc.filename or out}: "
                        f"{exc.strerror or type(exc).__name__}") from None
-    return LoopOutcome(code, error, metrics)
+    return LoopOutcome(code, error, result.steps, metrics)
 
 
 def evaluate(tree: dict, duration: float) -> dict:
