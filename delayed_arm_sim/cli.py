@@ -55,8 +55,8 @@ def _add_run(sub):
     p = sub.add_parser("run", help="run the lockstep experiment, record it, report it")
     p.add_argument("--config", type=Path, metavar="FILE",
                    help="ROS 2 parameter YAML (missing keys take the paper's values)")
-    p.add_argument("--duration", type=positive_float, default=20.0, metavar="SECONDS",
-                   help="simulated seconds (default 20)")
+    p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
+                   help="simulated seconds (default: the config's plant.duration, else 20)")
     p.add_argument("--out", type=Path, default=Path("runs/latest"), metavar="DIR",
                    help="output directory: the bag, metrics.json, figures (default runs/latest)")
     mode = p.add_mutually_exclusive_group()

@@ -473,23 +473,50 @@ def test_a_duration_that_is_not_a_multiple_of_t_s_names_the_nearest_ones(tmp_pat
     assert "use 0.0002 or 0.0004" in eh.one_line(result.stderr)
 
 
-@pytest.mark.parametrize("text, needle", [
-    ("plant:\n  ros__parameters:\n    duration: 3.0\n", "plant.duration: set the run's length "
-                                                       "with --duration"),
-    ("plant:\n  ros__parameters:\n    lockstep: false\n", "plant.lockstep: delayed-arm run is "
-                                                         "always lockstep"),
-    ("/**:\n  ros__parameters:\n    expected_recorders: 0\n", "/**.expected_recorders"),
-    ("controller:\n  ros__parameters:\n    expected_recorders: 2\n",
-     "controller.expected_recorders"),
-])
-def test_parameters_the_run_sets_are_refused_in_the_config(tmp_path, text, needle):
-    cfg = write(tmp_path / "c.yaml", text)
+def test_a_config_that_turns_lockstep_off_is_refused(tmp_path):
+    cfg = write(tmp_path / "c.yaml", "plant:\n  ros__parameters:\n    lockstep: false\n")
     result = eh.run_cli("run", "--headless", "--config", cfg, "--duration", "0.1",
                         "--out", tmp_path / "o", "--no-progress")
     assert result.returncode == 2
     line = eh.one_line(result.stderr)
-    assert needle in line and str(cfg) in line
+    assert "plant.lockstep: delayed-arm run is always lockstep" in line and str(cfg) in line
     assert not (tmp_path / "o").exists()
+
+
+def test_the_configs_duration_is_the_runs_unless_duration_is_given(tmp_path):
+    cfg = write(tmp_path / "c.yaml", "plant:\n  ros__parameters:\n    duration: 0.01\n")
+    for extra, steps in (([], 50), (["--duration", "0.02"], 100)):
+        out = tmp_path / f"o{steps}"
+        result = eh.run_cli("run", "--headless", "--no-bag", "--config", cfg, *extra,
+                            "--out", out, "--no-progress")
+        assert result.returncode == 0, result.stderr
+        assert json.loads((out / "metrics.json").read_text())["steps"] == steps
+
+
+@pytest.mark.parametrize("text, where", [
+    ("/**:\n  ros__parameters:\n    expected_recorders: 3\n", "/**.expected_recorders"),
+    ("controller:\n  ros__parameters:\n    expected_recorders: 2\n",
+     "controller.expected_recorders"),
+])
+def test_expected_recorders_in_the_config_is_the_runs_and_a_note_says_so(tmp_path, text, where):
+    cfg = write(tmp_path / "c.yaml", text)
+    result = eh.run_cli("run", "--headless", "--no-bag", "--config", cfg, "--duration", "0.01",
+                        "--out", tmp_path / "o", "--no-progress")
+    assert result.returncode == 0, result.stderr
+    notes = [line for line in result.stderr.splitlines() if "note:" in line]
+    assert len(notes) == 1 and where in notes[0] and "not used" in notes[0]
+
+
+def test_a_runs_own_params_yaml_runs_again(tmp_path):
+    first = eh.run_cli("run", "--headless", "--no-bag", "--duration", "0.01",
+                       "--out", tmp_path / "a", "--no-progress")
+    assert first.returncode == 0, first.stderr
+    again = eh.run_cli("run", "--headless", "--no-bag", "--config", tmp_path / "a" / "params.yaml",
+                       "--out", tmp_path / "b", "--no-progress")
+    assert again.returncode == 0 and "note:" not in again.stderr, again.stderr
+    a, b = (json.loads((tmp_path / d / "metrics.json").read_text()) for d in "ab")
+    assert a["steps"] == b["steps"] == 50
+    assert a["rms_tracking_error"] == b["rms_tracking_error"]
 
 
 def test_unknown_ros_arguments_to_a_node_are_one_line():

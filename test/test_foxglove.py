@@ -256,7 +256,8 @@ def test_viewer_topics_in_the_bag(tmp_path):
     bag = make_bag(tmp_path, "--viewer-topics")
     recorded = by_stamp(read_with_rosbags(bag)["/joint_states"][1])   # rosbags still reads it
     assert len(recorded) == 5000
-    mcap_file = bag / "viewer.mcap"
+    mcap_file = bag / "viewer" / "viewer.mcap"
+    assert len(list(bag.glob("*.mcap"))) == 1          # the bag keeps rosbag2's layout
     tf, series = [], []
     with open(mcap_file, "rb") as handle:
         for schema, channel, message in make_reader(handle).iter_messages(

@@ -28,7 +28,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from delayed_arm_sim.core.params import (
-    SHARED,
     ParameterError,
     experiment_configs,
     load_parameter_file,
@@ -49,7 +48,7 @@ from delayed_arm_sim.viewer import ViewerError
 @dataclass
 class RunOptions:
     config: Path | None = None
-    duration: float = 20.0
+    duration: float | None = None      # None: the config's plant.duration, else 20 s
     out: Path = Path("runs/latest")
     processes: bool = False
     headless: bool = False
@@ -68,12 +67,8 @@ INTERRUPTED_NO_BAG = "interrupted before the recorder had started; no bag was wr
 #: ROS stamps hold int32 seconds: no run may reach past them.
 MAX_DURATION_S = 2**31 - 1
 
-#: Parameters ``delayed-arm run`` sets itself, and what to use instead.
-RUN_SETS = {
-    ("plant", "duration"): "set the run's length with --duration",
-    ("plant", "lockstep"): "delayed-arm run is always lockstep; remove it",
-    (None, "expected_recorders"): "delayed-arm run sets it (its one recorder); remove it",
-}
+#: The length of a run when neither --duration nor the config's plant.duration gives one.
+DEFAULT_DURATION_S = 20.0
 
 
 @dataclass
@@ -125,45 +120,43 @@ class StopRequest:
             signal.signal(sig, handler)
 
 
-def _refuse_run_parameters(path: Path) -> None:
-    """A config that sets what ``run`` sets itself is refused, naming the key."""
-    import yaml
-    try:
-        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return                                    # load_parameter_file has said why
-    if not isinstance(doc, dict):
-        return
-    for section, body in doc.items():
-        params = body.get("ros__parameters") if isinstance(body, dict) else None
-        if not isinstance(params, dict):
-            continue
-        for (node, key), instead in RUN_SETS.items():
-            if key in params and (node is None or section == node):
-                raise ParameterError(f"{path}: {section}.{key}: {instead}")
-
-
 def experiment_tree(options: RunOptions) -> dict:
-    """The parameter tree of a run: the file's values over the paper's, plus the run's."""
+    """The parameter tree of a run: the file's values over the paper's, plus the run's.
+
+    What the run sets itself: the duration (``--duration``, else the config's
+    ``plant.duration``, else 20 s), lockstep (a config that turns it off is
+    refused) and ``expected_recorders`` (its recorder; a config's other value
+    is not used, and a note says so), so a run's own ``params.yaml`` runs again.
+    """
     tree = load_parameter_file(options.config) if options.config else parameter_tree()
-    if options.config:
-        _refuse_run_parameters(options.config)
-    if not 0 < options.duration <= MAX_DURATION_S:
+    duration = options.duration
+    if duration is None:
+        duration = tree["plant"]["duration"] or DEFAULT_DURATION_S
+    if not 0 < duration <= MAX_DURATION_S:
         raise ParameterError(f"--duration: must be positive and at most {MAX_DURATION_S} s "
-                             f"(a ROS stamp's seconds), got {options.duration:g}")
-    tree["plant"]["duration"] = float(options.duration)
+                             f"(a ROS stamp's seconds), got {duration:g}")
+    if tree["plant"]["lockstep"] is not True:
+        raise ParameterError(f"{options.config}: plant.lockstep: delayed-arm run is always "
+                             f"lockstep; remove it or set it true")
+    for section, params in tree.items():
+        given = params.get("expected_recorders")
+        if given not in (None, 0, 1):
+            print(f"delayed-arm run: note: {options.config}: {section}.expected_recorders: "
+                  f"the run sets it (1, its recorder); {given} is not used", file=sys.stderr)
+        if given is not None:
+            params["expected_recorders"] = 1
+    tree["plant"]["duration"] = float(duration)
     tree["plant"]["lockstep"] = True
-    tree[SHARED]["expected_recorders"] = 1
     plant = experiment_configs(tree)[0]          # every value checked before anything starts
     transport_delay_configs(tree)                # and the relays' (issue 11)
     period_ns = plant.control_period_ns
-    if options.duration * 1e9 < period_ns:
+    if duration * 1e9 < period_ns:
         raise ParameterError(f"--duration: must be at least one control period "
-                             f"({period_ns / 1e9:g} s), got {options.duration}")
-    duration_ns = round(options.duration * 1e9)
+                             f"({period_ns / 1e9:g} s), got {duration}")
+    duration_ns = round(duration * 1e9)
     if duration_ns % period_ns:
         below = duration_ns // period_ns * period_ns
-        raise ParameterError(f"--duration: {options.duration:g} s is not a whole number of "
+        raise ParameterError(f"--duration: {duration:g} s is not a whole number of "
                              f"control periods ({period_ns / 1e9:g} s); use "
                              f"{below / 1e9:g} or {(below + period_ns) / 1e9:g}")
     return tree

@@ -3,7 +3,7 @@
 ``/viewer/tf``, ``/viewer/scene`` (protobuf, Foxglove's schemas) and
 ``/viewer/series`` (JSON) are sampled every ``PERIOD_NS`` of simulated time
 from the recorded messages, as the live viewer samples them
-(``scene.ViewState``), and written to ``viewer.mcap`` in the bag directory.
+(``scene.ViewState``), and written to ``viewer/viewer.mcap`` in the bag directory.
 They are not written into the rosbag2 MCAP itself: ROS readers (rosbag2's
 MCAP plugin, rosbags) accept only ros2msg/ros2idl schemas there, and fail on
 a protobuf or JSON one.  ``metadata.yaml`` does not list ``viewer.mcap``, so
@@ -34,17 +34,20 @@ from delayed_arm_sim.viewer.scene import (
     series,
 )
 
-VIEWER_FILE = "viewer.mcap"
+#: Beside the bag, in a folder of its own: the bag directory holds exactly one
+#: ``*.mcap`` (rosbag2's layout, docs/INTERFACES.md).
+VIEWER_FILE = "viewer/viewer.mcap"
 #: 50 samples per simulated second.
 PERIOD_NS = 20_000_000
 
 
 def add_viewer_topics(bag_dir, period_ns: int = PERIOD_NS) -> int:
-    """Write ``bag_dir/viewer.mcap``; returns the samples written."""
+    """Write ``bag_dir/viewer/viewer.mcap``; returns the samples written."""
     bag = open_bag(bag_dir, recover=True)
     text = bag.metadata.get(CONFIG_METADATA, {}).get("text")
     geometry = ArmGeometry.from_config_text(text) if text else ArmGeometry.paper()
     target = Path(bag_dir) / VIEWER_FILE
+    target.parent.mkdir(exist_ok=True)
     partial = target.with_name(target.name + ".tmp")
     state = ViewState(geometry)
     added = 0
