@@ -25,10 +25,10 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from delayed_arm_sim.bag import BagError, open_bag
 from delayed_arm_sim.core.params import ParameterError
-from delayed_arm_sim.nodes.recorder_node import message_class
 from delayed_arm_sim.ros.interfaces import loop_qos
 from delayed_arm_sim.ros.main import init
 from delayed_arm_sim.ros.parameters import refuse_unknown
+from delayed_arm_sim.ros.wire import MalformedMessage, message_class
 
 #: The player's own parameters (README "Parameters").
 PARAMETERS = ("bag", "rate", "topics", "loop", "wait_for_subscribers")
@@ -88,7 +88,7 @@ class Player(Node):
             type_name = self.bag.topics[topic][0]
             try:
                 msg_type = message_class(type_name)
-            except (ImportError, AttributeError, ValueError):
+            except MalformedMessage:
                 raise BagError(f"topic {topic}: message type {type_name!r} is not installed"
                                ) from None
             self._publishers_by_topic[topic] = self.create_publisher(msg_type, topic, qos)

@@ -15,7 +15,6 @@ between first and last message and per-topic counts.  Once subscribed it logs
 
 from __future__ import annotations
 
-import importlib
 import json
 import struct
 import sys
@@ -74,12 +73,6 @@ def cdr_stamp_ns(data: bytes, type_name: str | None = None) -> int:
     except (struct.error, ValueError, AttributeError):
         t_ns = None
     return t_ns if t_ns is not None and t_ns > 0 else 0
-
-
-def message_class(type_name: str):
-    """``pkg/msg/Type`` -> the generated Python class."""
-    package, namespace, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{namespace}"), name)
 
 
 class Recorder(Node):
@@ -154,7 +147,7 @@ class Recorder(Node):
                                       {"path": config_file or "", "text": config_text})
         self._subscriptions_by_topic = {
             topic: self.create_subscription(
-                message_class(_KNOWN[topic]), topic,
+                wire.message_class(_KNOWN[topic]), topic,
                 self._callback(topic), qos, raw=True)
             for topic in dict.fromkeys(topics)
         }
