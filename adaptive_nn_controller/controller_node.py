@@ -33,13 +33,13 @@ from delayed_arm_sim.ros.interfaces import (
     JOINT_NAMES,
     JOINT_STATES,
     REFERENCE,
+    joint_order,
     loop_qos,
 )
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 
-_ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0)}
 #: Reference samples kept ahead of the loop at most (a few seconds at 5 kHz).
 _MAX_REFERENCE_SAMPLES = 50_000
 
@@ -94,7 +94,7 @@ class ControllerNode(Node):
         except wire.MalformedMessage as exc:
             self.get_logger().warn(f"dropped /reference: {exc}", throttle_duration_sec=1.0)
             return
-        order = _ORDERS.get(joint_names)
+        order = joint_order(joint_names) if joint_names else None
         if order is None:
             self.get_logger().warn(f"dropped /reference with joint_names "
                                    f"{list(joint_names)}", throttle_duration_sec=1.0)
@@ -116,7 +116,7 @@ class ControllerNode(Node):
             stamp, names, pos, vel, _ = wire.joint_state(self._state_cdr, data)
         except wire.MalformedMessage as exc:
             return self._drop(str(exc))
-        order = _ORDERS.get(names)
+        order = joint_order(names) if names else None
         if order is None:
             return self._drop(f"joint names {list(names)}")
         if len(pos) != 2 or len(vel) != 2:

@@ -70,6 +70,21 @@ def test_mixed_layouts_and_joint_order():
     _check_table(Recording.from_messages(messages))
 
 
+def test_joint_order_nodes_take_the_two_joints_report_also_more():
+    """Indices of joint1, joint2 in a message's names: the nodes' exact rule and
+    the report's, which also reads a message naming a third joint."""
+    from delayed_arm_sim.ros.interfaces import joint_order
+
+    assert joint_order(("joint1", "joint2")) == (0, 1)
+    assert joint_order(["joint2", "joint1"]) == (1, 0)
+    assert joint_order(()) == (0, 1)                     # unnamed: in order
+    assert joint_order(("joint1", "joint2", "gripper")) is None
+    assert joint_order(("gripper", "joint2", "joint1"), extra_joints=True) == (2, 1)
+    for names in (("joint1",), ("joint1", "elbow"), ("joint1", "joint1")):
+        assert joint_order(names) is None
+        assert joint_order(names, extra_joints=True) is None
+
+
 def test_many_messages_of_one_layout():
     """2000 samples through the columnar path: q1 = sin(k/100), q2 = k / 1000."""
     n = 2000

@@ -36,9 +36,9 @@ from delayed_arm_sim.ros import cdr
 from delayed_arm_sim.ros.interfaces import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
-    JOINT_NAMES,
     JOINT_STATES,
     REFERENCE,
+    joint_order,
 )
 
 #: Topics a report cannot do without.
@@ -186,24 +186,10 @@ _BROKEN = (struct.error, ValueError, IndexError, UnicodeDecodeError)
 _MAX_LAYOUTS = 4
 
 
-def _order(names) -> tuple | None:
-    """Index of each of JOINT_NAMES in a message's names; None: already in order."""
-    names = tuple(names)
-    if names == JOINT_NAMES or not names:
-        return None
-    try:
-        return tuple(names.index(joint) for joint in JOINT_NAMES)
-    except ValueError:
-        return ()  # a joint is missing
-
-
 def _pick(values, order) -> tuple:
-    """Two joint values in JOINT_NAMES order (NaN where the message has none)."""
+    """Two joint values in JOINT_NAMES order (``joint_order``; NaN where the
+    message has none)."""
     n = len(values)
-    if order is None:
-        if n == 2:
-            return values[0], values[1]
-        return (values[0] if n > 0 else NAN, values[1] if n > 1 else NAN)
     return tuple(values[i] if i < n else NAN for i in order)
 
 
@@ -219,9 +205,8 @@ class _Topic:
 def _joint_columns(values: np.ndarray, order) -> np.ndarray:
     """(N, n) columns in a message's order -> (N, 2) in JOINT_NAMES order, NaN where absent."""
     n = values.shape[1]
-    idx = (0, 1) if order is None else order
     out = np.full((values.shape[0], 2), np.nan)
-    for j, i in enumerate(idx):
+    for j, i in enumerate(order):
         if i < n:
             out[:, j] = values[:, i]
     return out
@@ -367,8 +352,8 @@ class _Decoder:
             self._read_once(raw, topic)
         found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
         for layout, column, rows in found:
-            order = _order(layout.names)
-            if order == ():                      # not the loop's joints: not the loop's
+            order = joint_order(layout.names, extra_joints=True)
+            if order is None:                      # not the loop's joints: not the loop's
                 keep[rows] = False
                 continue
             t_ns[rows] = cdr.stamps_ns(column)
@@ -378,8 +363,8 @@ class _Decoder:
                     arrays[name][rows] = _joint_columns(_field(column, name), order)
         for i in left.tolist():
             t, msg_names, *values = _read_one(raw, topic, i)
-            order = _order(msg_names)
-            if order == ():
+            order = joint_order(msg_names, extra_joints=True)
+            if order is None:
                 keep[i] = False
                 continue
             t_ns[i] = t
@@ -418,8 +403,8 @@ class _Decoder:
         found, left = _layouts(raw, topic, cdr.layout_of_joint_trajectory)
         skipped = 0
         for layout, column, rows in found:
-            order = _order(layout.names)
-            if order == ():
+            order = joint_order(layout.names, extra_joints=True)
+            if order is None:
                 skipped += len(rows)
                 continue
             t0 = cdr.stamps_ns(column)
@@ -434,8 +419,8 @@ class _Decoder:
         rows = ([], [], [], [], [], [])
         for k in left.tolist():
             t0, names, points = _read_one(raw, topic, k)
-            order = _order(names)
-            if order == ():
+            order = joint_order(names, extra_joints=True)
+            if order is None:
                 skipped += 1
                 continue
             for j, (tfs, y, yd, ydd) in enumerate(points):

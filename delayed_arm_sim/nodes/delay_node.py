@@ -27,11 +27,10 @@ from delayed_arm_sim.core.transport_delay import TransportDelay
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
 from delayed_arm_sim.ros.gate import SubscriberGate
-from delayed_arm_sim.ros.interfaces import DELAY_ROUTES, JOINT_NAMES, loop_qos
+from delayed_arm_sim.ros.interfaces import DELAY_ROUTES, JOINT_NAMES, joint_order, loop_qos
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 
-_ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0)}
 _FIELDS = ("position", "velocity", "effort")
 
 
@@ -76,7 +75,7 @@ class DelayNode(Node):
         present = tuple(len(a) == 2 for a in arrays)
         if any(len(a) not in (0, 2) for a in arrays):
             return self._drop("arrays of other than 0 or 2 values")
-        order = _ORDERS.get(names) if names else (0, 1)
+        order = joint_order(names)
         if order is None:
             return self._drop(f"joint names {list(names)}")
         if self._present is None:

@@ -26,13 +26,12 @@ from delayed_arm_sim.ros.interfaces import (
     EFFORT_COMMAND,
     JOINT_NAMES,
     JOINT_STATES,
+    joint_order,
     loop_qos,
 )
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
-
-_ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0), (): (0, 1)}
 
 
 class PlantNode(Node):
@@ -130,7 +129,7 @@ class PlantNode(Node):
             return self._drop(str(exc))
         if len(effort) != 2:
             return self._drop(f"{len(effort)} efforts, expected 2")
-        order = _ORDERS.get(names)
+        order = joint_order(names)
         if order is None:
             return self._drop(f"unknown joint names {list(names)}")
         u1, u2 = effort[order[0]], effort[order[1]]

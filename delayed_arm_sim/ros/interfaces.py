@@ -10,6 +10,7 @@ message layouts are in ``ros/cdr.py``.
 from delayed_arm_sim.core.timebase import NS_PER_S
 
 JOINT_NAMES = ("joint1", "joint2")
+_JOINT_ORDERS = {JOINT_NAMES: (0, 1), JOINT_NAMES[::-1]: (1, 0), (): (0, 1)}
 
 CLOCK = "/clock"
 JOINT_STATES = "/joint_states"
@@ -61,6 +62,21 @@ def loop_qos(depth: int = LOOP_QUEUE_DEPTH):
     from delayed_arm_sim.ros.qos import loop_qos as profile
 
     return profile(depth)
+
+
+def joint_order(names, extra_joints: bool = False) -> tuple[int, int] | None:
+    """Where each of JOINT_NAMES stands in a message's ``names``: (0, 1) in
+    order or unnamed, (1, 0) reversed; None when a joint is missing or, unless
+    ``extra_joints`` (the report), ``names`` lists any other."""
+    names = tuple(names)
+    order = _JOINT_ORDERS.get(names)
+    if order is not None or not extra_joints:
+        return order
+    try:
+        first, second = (names.index(joint) for joint in JOINT_NAMES)
+    except ValueError:
+        return None
+    return first, second
 
 
 def stamp_to_ns(stamp) -> int:
