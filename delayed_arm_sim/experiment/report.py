@@ -15,10 +15,10 @@ from pathlib import Path
 
 from delayed_arm_sim.bag.reader import BagError
 from delayed_arm_sim.experiment.figures import write_figures
+from delayed_arm_sim.experiment.layout import METRICS_FILE
 from delayed_arm_sim.experiment.metrics import compute_metrics, write_metrics
 from delayed_arm_sim.experiment.series import SeriesError, load_recording
 
-METRICS_FILE = "metrics.json"
 PROG = "delayed-arm report"
 
 
