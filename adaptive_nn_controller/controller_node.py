@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from adaptive_nn_controller.baselines import make_law
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, carries_diagnostics
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
@@ -164,7 +164,7 @@ class ControllerNode(Node):
 
     def _control(self, stamp: int, q, qdot, ref):
         y_r, y_r_dot, y_r_ddot = ref
-        report = self.steps % self._diag_every == 0
+        report = carries_diagnostics(self.steps, self._diag_every)
         if self._baseline:
             u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report,
                                            y_r_ddot)

@@ -38,6 +38,18 @@ BASIS = 19                                      # S(Z) of the last sample (l), t
 
 
 @njit
+def carries_diagnostics(k, every):
+    """Whether sample k (k = 0, 1, ...) has its diagnostics published: every
+    ``every``-th (``diagnostics_every``), the first one included."""
+    return k % every == 0
+
+
+def diagnostics_count(steps: int, every: int) -> int:
+    """How many of samples 0 .. steps − 1 carry diagnostics: ⌈steps / every⌉."""
+    return (steps + every - 1) // every
+
+
+@njit
 def tracking_error(q, y_r):
     """z1 = x1 − y_r, eq. (5)."""
     return q[0] - y_r[0], q[1] - y_r[1]

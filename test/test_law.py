@@ -412,3 +412,12 @@ def test_without_the_network_u_has_no_nn_term():
         assert u == (approx(-99.5 * d["z2_tilde.joint1"]), approx(-74.5 * d["z2_tilde.joint2"]))
         assert (d["W1_norm"], d["W2_norm"]) == (0.0, 0.0)
     assert not ctl.W.any()
+
+
+def test_diagnostics_on_every_n_th_sample_from_the_first():
+    """diagnostics_every = 4: samples 0, 4, 8 of 0..9 carry them, 3 in all."""
+    from adaptive_nn_controller.law import carries_diagnostics, diagnostics_count
+
+    assert [k for k in range(10) if carries_diagnostics(k, 4)] == [0, 4, 8]
+    assert [diagnostics_count(n, 4) for n in (0, 1, 4, 5, 9, 10)] == [0, 1, 1, 2, 3, 3]
+    assert [k for k in range(3) if carries_diagnostics(k, 1)] == [0, 1, 2]

@@ -20,7 +20,15 @@ from adaptive_nn_controller.baselines import (
     baseline_params,
     baseline_step,
 )
-from adaptive_nn_controller.law import N_DIAGNOSTICS, OUT_SIZE, law_params, law_state, law_step
+from adaptive_nn_controller.law import (
+    N_DIAGNOSTICS,
+    OUT_SIZE,
+    carries_diagnostics,
+    diagnostics_count,
+    law_params,
+    law_state,
+    law_step,
+)
 from delayed_arm_sim.core.arm_model import PERIOD, plant_params
 from delayed_arm_sim.core.jit import njit
 from delayed_arm_sim.core.signals import sinusoid_array
@@ -104,7 +112,7 @@ def _kernel(X, P, S, C, R, period_ns, diag_every, first, last, out, q, qdot, eff
             baseline_step(B, law, x1, x2, v1, v2, y1, y2, yd1, yd2, ydd1, ydd2, out)
         u1, u2 = out[0], out[1]
         u[k, 0], u[k, 1] = u1, u2
-        if k % diag_every == 0:
+        if carries_diagnostics(k, diag_every):
             row = k // diag_every
             for i in range(N_DIAGNOSTICS):
                 diagnostics[row, i] = out[2 + i]
@@ -144,7 +152,7 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
     out = np.zeros(OUT_SIZE)
     pairs = [np.zeros((steps, 2)) for _ in range(7)]
     q, qdot, effort, u, y_r, y_r_dot, y_r_ddot = pairs
-    diagnostics = np.zeros(((steps + diag_every - 1) // diag_every, N_DIAGNOSTICS))
+    diagnostics = np.zeros((diagnostics_count(steps, diag_every), N_DIAGNOSTICS))
     mark = np.zeros(1, dtype=np.int64)
     relays = relays or {}
     law, B = LAW_CODES[ctl_cfg.law], baseline_params(ctl_cfg)
@@ -173,12 +181,11 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
         error = divergence_message(status, X, P, out[0], out[1], overflow_text)
         diverged_at = int(X[K]) * float(P[PERIOD])
     n = done
-    n_diag = (n + diag_every - 1) // diag_every
     t_ns = np.arange(n, dtype=np.int64) * period_ns
     return SimulationResult(
         t_ns=t_ns, q=q[:n], qdot=qdot[:n], effort_held=effort[:n], u=u[:n], y_r=y_r[:n],
         y_r_dot=y_r_dot[:n], y_r_ddot=y_r_ddot[:n],
-        diagnostics_t_ns=t_ns[::diag_every].copy(), diagnostics=diagnostics[:n_diag],
+        diagnostics_t_ns=t_ns[::diag_every].copy(), diagnostics=diagnostics[:diagnostics_count(n, diag_every)],
         steps=n, error=error, diverged_at=diverged_at, control_period_ns=period_ns,
         interrupted=interrupted, feedback=fb_out[:n] if fb_cfg else None,
         command=cmd_out[:n] if cmd_cfg else None)
