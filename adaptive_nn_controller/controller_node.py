@@ -23,7 +23,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from adaptive_nn_controller.baselines import make_law
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, carries_diagnostics
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
 from delayed_arm_sim.ros.gate import SubscriberGate
@@ -160,16 +160,16 @@ class ControllerNode(Node):
             self._stalled_since = now
         elif now - self._stalled_since > 2.0:
             self._stalled_since = now
-            self.get_logger().warn(f"no /reference sample for t = {stamp / NS_PER_S:.4f} s yet")
+            self.get_logger().warn(f"no /reference sample for t = {ns_to_seconds(stamp):.4f} s yet")
 
     def _control(self, stamp: int, q, qdot, ref):
         y_r, y_r_dot, y_r_ddot = ref
         report = carries_diagnostics(self.steps, self._diag_every)
         if self._baseline:
-            u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report,
+            u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report,
                                            y_r_ddot)
         else:
-            u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report)
+            u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report)
         self.last_stamp = stamp
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
         if report:

@@ -26,6 +26,7 @@ import numpy as np
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
 from delayed_arm_sim.bag.writer import BagWriter
+from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
@@ -174,7 +175,7 @@ class _Synthetic:
 
     def __init__(self, steps: int, period_ns: int, diagnostics_every: int, labels: int):
         self.t_ns = np.arange(steps, dtype=np.int64) * period_ns
-        t = self.t_ns / 1e9
+        t = ns_to_seconds(self.t_ns)
         wave = np.stack([np.sin(t), np.cos(t)], axis=1)
         self.q = self.qdot = self.effort_held = self.u = wave
         self.y_r, self.y_r_dot, self.y_r_ddot = 1.5 * wave, -wave, -1.5 * wave

@@ -34,6 +34,8 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.data_stream import ReadDataStream
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
+from delayed_arm_sim.core.timebase import ns_to_seconds
+
 MAGIC = b"\x89MCAP0\r\n"
 _RECORD_HEAD = struct.Struct("<BQ")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")        # channel, sequence, log time, publish time
@@ -291,7 +293,7 @@ class Bag:
         messages = self._scan.messages
         self.recovered = len(messages)
         end_ns = messages[-1][0] if messages else None
-        when = f"up to t={end_ns / 1e9:.3f} s" if messages else "(no complete chunk)"
+        when = f"up to t={ns_to_seconds(end_ns):.3f} s" if messages else "(no complete chunk)"
         what = "truncated" if not self._scan.complete else "damaged"
         self.note = f"{what}: recovered {len(messages)} messages {when}"
         if self.damaged:

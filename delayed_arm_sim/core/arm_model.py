@@ -25,6 +25,7 @@ from delayed_arm_sim.core.signals import (
     sinusoid,
     sinusoid_array,
 )
+from delayed_arm_sim.core.timebase import ns_to_seconds
 
 # Layout of P: the arm's constants first (so P serves as ``arm`` itself), then
 # ϑ(t) and ϑ_max, the delay-term switch, p(t), and the integrator's numbers.
@@ -51,7 +52,7 @@ def plant_params(c) -> np.ndarray:
     p = c.disturbance
     P[DISTURBANCE:DISTURBANCE + SINUSOID_SIZE] = sinusoid_array(
         p.amplitude, p.frequency, p.phase, p.offset)
-    period = c.control_period_ns / 1e9
+    period = ns_to_seconds(c.control_period_ns)
     P[PERIOD] = period
     P[STEP] = period / c.substeps
     P[SUBSTEPS] = c.substeps

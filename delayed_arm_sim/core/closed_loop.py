@@ -41,7 +41,7 @@ from delayed_arm_sim.core.simulator import (
     plant_state,
     plant_step,
 )
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.core.transport_delay import relay_arrays, relay_step
 from reference_gen.reference import reference_at_step
 
@@ -172,7 +172,7 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
             # plain Python (NUMBA_DISABLE_JIT=1) raises where compiled code gives inf/NaN
             done, status, overflow_text = int(mark[0]) + 1, DOMAIN_ERROR, str(exc)
         if progress is not None:
-            progress(done * period_ns / NS_PER_S)
+            progress(ns_to_seconds(done * period_ns))
         if status == OK and done < steps and stop is not None and stop():
             interrupted = True
             break

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import yaml
 
-from delayed_arm_sim.core.timebase import seconds_to_ns
+from delayed_arm_sim.core.timebase import ns_to_seconds, seconds_to_ns
 
 HALF_PI = math.pi / 2
 
@@ -681,7 +681,7 @@ def _delay_max(p, period_ns) -> float:
     """ϑ_max, bounded so that its delay line (ϑ_max / h samples) fits in memory."""
     delay_max = _value("plant", p, "delay.max")
     substeps = p["substeps"]
-    h = period_ns / 1e9 / max(1, substeps if isinstance(substeps, int) else 1)
+    h = ns_to_seconds(period_ns) / max(1, substeps if isinstance(substeps, int) else 1)
     if delay_max / h > MAX_DELAY_SAMPLES:
         raise ParameterError(
             f"delay.max: at most {MAX_DELAY_SAMPLES * h:g} s at this "
@@ -932,7 +932,7 @@ def transport_delay_config(params: dict, initial: str = "first") -> TransportDel
     largest = {"constant": config.delay, "sinusoid": config.max, "jitter": config.jitter_max}
     if largest.get(config.model, 0.0) * 1e9 / period_ns > MAX_DELAY_SAMPLES:
         raise ParameterError(
-            f"delay: at most {MAX_DELAY_SAMPLES * period_ns / 1e9:g} s "
+            f"delay: at most {ns_to_seconds(MAX_DELAY_SAMPLES * period_ns):g} s "
             f"at this control_period, got {largest[config.model]}"
         )
     return config
@@ -985,8 +985,8 @@ def experiment_configs(tree: dict) -> tuple[PlantConfig, ReferenceConfig, Contro
         # the reference publishes up to /clock + lookahead: the loop would starve
         raise ParameterError(
             f"reference.lookahead: must exceed the /clock period "
-            f"{plant.clock_period_ns / 1e9:g} s (plant.clock_rate), "
-            f"got {reference.lookahead_ns / 1e9:g} s"
+            f"{ns_to_seconds(plant.clock_period_ns):g} s (plant.clock_rate), "
+            f"got {ns_to_seconds(reference.lookahead_ns):g} s"
         )
     return out
 

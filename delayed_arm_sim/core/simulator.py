@@ -39,7 +39,7 @@ from delayed_arm_sim.core.delay_line import (
 )
 from delayed_arm_sim.core.dynamics import inertia_matrix
 from delayed_arm_sim.core.jit import njit
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import ns_to_seconds
 
 #: Layout of X: q1, q2, q̇1, q̇2, the held torque (2), k, then the delay line.
 Q1, Q2, V1, V2, EFFORT, K = 0, 1, 2, 3, 4, 6
@@ -59,7 +59,7 @@ class DivergenceError(RuntimeError):
 
 def plant_state(c) -> np.ndarray:
     """X at t_0 = 0 for a ``params.PlantConfig``."""
-    h = c.control_period_ns / NS_PER_S / c.substeps
+    h = ns_to_seconds(c.control_period_ns) / c.substeps
     X = np.zeros(HISTORY + history_size(h, c.delay_max))
     X[Q1], X[Q2] = c.initial_position
     X[V1], X[V2] = c.initial_velocity

@@ -23,6 +23,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from delayed_arm_sim.core.timebase import seconds_to_ns
 from delayed_arm_sim.experiment.metrics import second_half, tracking_error
 
 #: Points drawn per line at most (besides the first and last sample).
@@ -156,7 +157,7 @@ def fig3_control(rec, path) -> Path:
     axes = fig.subplots(2, 2, width_ratios=[3, 1])
     t = rec.t_u
     t0 = t[0] if len(t) else 0.0
-    settled = rec.t_u_ns >= int(round(SETTLED_AFTER * 1e9))
+    settled = rec.t_u_ns >= seconds_to_ns(SETTLED_AFTER)
     start = t <= t0 + SPIKE_WINDOW
     for j in range(2):
         i = j + 1

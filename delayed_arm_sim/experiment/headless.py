@@ -33,7 +33,7 @@ from delayed_arm_sim.core.params import (
     experiment_configs,
     transport_delay_configs,
 )
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, RunError
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
@@ -105,7 +105,7 @@ def evaluate(tree: dict, duration: float) -> dict:
     plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree)
     if plant_cfg.steps < 1:
         raise ParameterError(f"duration: must be at least one control period "
-                             f"({plant_cfg.control_period_ns / 1e9:g} s), got {duration!r}")
+                             f"({ns_to_seconds(plant_cfg.control_period_ns):g} s), got {duration!r}")
     relays = transport_delay_configs(tree)
     simulate(plant_cfg, ref_cfg, ctl_cfg, steps=1, relays=relays)   # compile or load: not timed
     started = time.monotonic()
@@ -146,14 +146,14 @@ def recording_from_result(result: SimulationResult, plant_cfg, ref_cfg,
     bag (the reference as its samples on the control grid)."""
     from delayed_arm_sim.experiment.series import Recording
     t_ns = result.t_ns
-    t = t_ns / NS_PER_S
+    t = ns_to_seconds(t_ns)
     return Recording(
         t_ns=t_ns, t=t, q=result.q, qdot=result.qdot, effort_held=result.effort_held,
         t_u_ns=t_ns, t_u=t, u=result.u,
         t_ref_ns=t_ns, t_ref=t, ref_pos=result.y_r, ref_vel=result.y_r_dot,
         ref_acc=result.y_r_ddot, y_r=result.y_r, y_r_dot=result.y_r_dot,
         y_r_ddot=result.y_r_ddot,
-        t_diag_ns=result.diagnostics_t_ns, t_diag=result.diagnostics_t_ns / NS_PER_S,
+        t_diag_ns=result.diagnostics_t_ns, t_diag=ns_to_seconds(result.diagnostics_t_ns),
         diagnostics={label: result.diagnostics[:, i]
                      for i, label in enumerate(DIAGNOSTIC_LABELS)},
         wall_time=wall_time, topic_counts=topic_counts(result, plant_cfg, ref_cfg))

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds
 from delayed_arm_sim.ros.interfaces import JOINT_NAMES
 
 #: Commands stamped at or after this count for ``max_abs_effort_after_1s``.
@@ -76,14 +76,14 @@ def compute_metrics(recording) -> dict:
     rec = recording
     m: dict = {}
     period_ns = rec.control_period_ns
-    m["control_period"] = None if period_ns is None else period_ns / NS_PER_S
+    m["control_period"] = None if period_ns is None else ns_to_seconds(period_ns)
 
     # -- steps and time
     steps = int(len(rec.t_u_ns))
     m["steps"] = steps
     if steps:
         span_ns = int(rec.t_u_ns[-1] - rec.t_u_ns[0]) + (period_ns or 0)
-        m["sim_duration"] = span_ns / NS_PER_S
+        m["sim_duration"] = ns_to_seconds(span_ns)
     else:
         m["sim_duration"] = 0.0
     m["joint_state_samples"] = int(len(rec.t_ns))

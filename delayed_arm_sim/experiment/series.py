@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds, seconds_to_ns
 from delayed_arm_sim.ros import cdr
 from delayed_arm_sim.ros.interfaces import (
     DIAGNOSTICS,
@@ -156,7 +156,7 @@ def control_period_from_metadata(metadata: dict) -> int | None:
     (period,) = periods
     if isinstance(period, bool) or not isinstance(period, (int, float)) or not period > 0:
         return None
-    ns = round(period * NS_PER_S)
+    ns = seconds_to_ns(period)
     return ns if ns > 0 and abs(ns - period * NS_PER_S) < 1e-3 else None
 
 
@@ -327,12 +327,12 @@ class _Decoder:
         aligned = [_align(t_ns, t_ref_ns, a) for a in ref]
         t_diag_ns, diagnostics = self._diagnostics(topics.get(DIAGNOSTICS, empty))
         return Recording(
-            t_ns=t_ns, t=t_ns / NS_PER_S, q=q, qdot=qdot, effort_held=eff,
-            t_u_ns=t_u_ns, t_u=t_u_ns / NS_PER_S, u=u,
-            t_ref_ns=t_ref_ns, t_ref=t_ref_ns / NS_PER_S,
+            t_ns=t_ns, t=ns_to_seconds(t_ns), q=q, qdot=qdot, effort_held=eff,
+            t_u_ns=t_u_ns, t_u=ns_to_seconds(t_u_ns), u=u,
+            t_ref_ns=t_ref_ns, t_ref=ns_to_seconds(t_ref_ns),
             ref_pos=ref[0], ref_vel=ref[1], ref_acc=ref[2],
             y_r=aligned[0], y_r_dot=aligned[1], y_r_ddot=aligned[2],
-            t_diag_ns=t_diag_ns, t_diag=t_diag_ns / NS_PER_S, diagnostics=diagnostics,
+            t_diag_ns=t_diag_ns, t_diag=ns_to_seconds(t_diag_ns), diagnostics=diagnostics,
             wall_time=wall_time, topic_counts=counts, metadata=metadata,
             foreign_messages={k: v for k, v in self.foreign.items() if v})
 

@@ -18,6 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
+from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointStateReader
 from delayed_arm_sim.ros.gate import SubscriberGate
@@ -62,7 +63,7 @@ class PlantNode(Node):
         self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False)
         self._gate.then(self, self._start)
         self.get_logger().info(
-            f"plant ready: T_s = {c.control_period_ns / 1e9} s, "
+            f"plant ready: T_s = {ns_to_seconds(c.control_period_ns)} s, "
             f"{'lockstep' if c.lockstep else 'free-running'}, "
             f"duration {c.duration or 'unbounded'} s")
 
@@ -75,7 +76,7 @@ class PlantNode(Node):
             self._publish_sample()
         else:
             self._publish_sample()
-            self._step_timer = steady_timer(self, self.config.control_period_ns / 1e9,
+            self._step_timer = steady_timer(self, ns_to_seconds(self.config.control_period_ns),
                                             self._free_step)
 
     def _finish(self, code: int, error: str | None = None):

@@ -40,7 +40,7 @@ from foxglove.messages import (
 
 from delayed_arm_sim.core.kinematics import forward_kinematics
 from delayed_arm_sim.core.signals import ClampedSinusoid, Sinusoid
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds
 from delayed_arm_sim.ros.cdr import read_joint_state, read_joint_trajectory
 
 # The loop topics, by name (docs/INTERFACES.md), without importing rclpy.
@@ -197,7 +197,7 @@ class ViewState:
                 if "W1_norm" in names and "W2_norm" in names:
                     w = (d[2][names.index("W1_norm")], d[2][names.index("W2_norm")])
         return Sample(t_ns, tuple(position[:2]), self._y_r(t_ns), u, w,
-                      self.geometry.exogenous(t_ns / NS_PER_S))
+                      self.geometry.exogenous(ns_to_seconds(t_ns)))
 
 
 def _stamp(t_ns: int) -> Timestamp:
@@ -262,7 +262,7 @@ def scene_update(sample: Sample, geometry: ArmGeometry) -> SceneUpdate:
 
 def series(sample: Sample) -> dict:
     """The scalar series of one sample (fields not yet known are left out)."""
-    out = {"t": sample.t_ns / NS_PER_S, "q1": sample.q[0], "q2": sample.q[1]}
+    out = {"t": ns_to_seconds(sample.t_ns), "q1": sample.q[0], "q2": sample.q[1]}
     if sample.y_r is not None:
         e1, e2 = sample.q[0] - sample.y_r[0], sample.q[1] - sample.y_r[1]
         out.update(y_r1=sample.y_r[0], y_r2=sample.y_r[1], e1=e1, e2=e2,
