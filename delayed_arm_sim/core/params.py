@@ -659,8 +659,9 @@ def _period_ns(name, value) -> int:
 
 
 @dataclass(frozen=True)
-class Sinusoidal:
-    """offset + amplitude sin(frequency t + phase), per joint."""
+class SinusoidParameters:
+    """The parameters of offset + amplitude sin(frequency t + phase), per joint
+    (the signal they give is ``signals.Sinusoid``)."""
 
     amplitude: tuple[float, float]
     frequency: tuple[float, float]
@@ -668,8 +669,8 @@ class Sinusoidal:
     offset: tuple[float, float]
 
 
-def _sinusoidal(section, p, prefix="") -> Sinusoidal:
-    return Sinusoidal(
+def _sinusoid_parameters(section, p, prefix="") -> SinusoidParameters:
+    return SinusoidParameters(
         *(
             _value(section, p, f"{prefix}{key}")
             for key in ("amplitude", "frequency", "phase", "offset")
@@ -701,9 +702,9 @@ class PlantConfig:
     initial_position: tuple[float, float]
     initial_velocity: tuple[float, float]
     delay_term: bool
-    delay: Sinusoidal
+    delay: SinusoidParameters
     delay_max: float
-    disturbance: Sinusoidal
+    disturbance: SinusoidParameters
     lockstep: bool
     substeps: int
     duration: float
@@ -754,9 +755,9 @@ def plant_config(params: dict) -> PlantConfig:
         initial_position=v("initial_position"),
         initial_velocity=v("initial_velocity"),
         delay_term=delay_term == "paper",
-        delay=_sinusoidal("plant", p, "delay."),
+        delay=_sinusoid_parameters("plant", p, "delay."),
         delay_max=_delay_max(p, period_ns),
-        disturbance=_sinusoidal("plant", p, "disturbance."),
+        disturbance=_sinusoid_parameters("plant", p, "disturbance."),
         lockstep=v("lockstep"),
         substeps=v("substeps"),
         duration=v("duration"),
@@ -772,7 +773,7 @@ def plant_config(params: dict) -> PlantConfig:
 @dataclass(frozen=True)
 class ReferenceConfig:
     control_period_ns: int
-    signal: Sinusoidal
+    signal: SinusoidParameters
     preview_points: int
     lookahead_ns: int
     expected_recorders: int
@@ -783,7 +784,7 @@ def reference_config(params: dict) -> ReferenceConfig:
     p = params
     return ReferenceConfig(
         control_period_ns=_period_ns("control_period", p["control_period"]),
-        signal=_sinusoidal("reference", p),
+        signal=_sinusoid_parameters("reference", p),
         preview_points=_value("reference", p, "preview_points"),
         lookahead_ns=seconds_to_ns(_value("reference", p, "lookahead")),
         expected_recorders=_value("reference", p, "expected_recorders"),

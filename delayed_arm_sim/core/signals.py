@@ -58,7 +58,7 @@ class Sinusoid:
 
     @classmethod
     def from_config(cls, c) -> "Sinusoid":
-        """From a ``params.Sinusoidal``."""
+        """From a ``params.SinusoidParameters``."""
         return cls(c.amplitude, c.frequency, c.phase, c.offset)
 
     def value(self, t: float) -> tuple[float, float]:
