@@ -37,14 +37,14 @@ KP, KD, ARM = 0, 2, 4
 B_SIZE = ARM + ARM_SIZE
 
 
-def baseline_params(c) -> np.ndarray:
+def baseline_params(config) -> np.ndarray:
     """B of a ``params.ControllerConfig`` (the gains of its law; zeros for adaptive_nn)."""
     B = np.zeros(B_SIZE)
-    if c.law == "pd_gravity":
-        B[KP:KP + 2], B[KD:KD + 2] = c.pd_kp, c.pd_kd
-    elif c.law == "computed_torque":
-        B[KP:KP + 2], B[KD:KD + 2] = c.ct_kp, c.ct_kd
-    B[ARM:] = ArmParameters(*c.nominal).constants
+    if config.law == "pd_gravity":
+        B[KP:KP + 2], B[KD:KD + 2] = config.pd_kp, config.pd_kd
+    elif config.law == "computed_torque":
+        B[KP:KP + 2], B[KD:KD + 2] = config.ct_kp, config.ct_kd
+    B[ARM:] = ArmParameters(*config.nominal).constants
     return B
 
 

@@ -201,21 +201,24 @@ class RBFNetwork:
 # ---------------------------------------------------------------- one control period
 
 
-def law_params(c) -> np.ndarray:
+def law_params(config) -> np.ndarray:
     """C of a ``params.ControllerConfig``."""
-    nodes = c.nn_nodes
+    nodes = config.nn_nodes
     C = np.zeros(CENTERS + 3 * nodes)
-    C[K1:K1 + 2], C[K2:K2 + 2], C[K3:K3 + 2], C[ETA:ETA + 2] = c.k1, c.k2, c.k3, c.eta
-    C[RHO] = c.rho
-    bg = (c.beta * c.gamma[0], c.beta * c.gamma[1])          # β Γ_i = β γ_i I
+    C[K1:K1 + 2], C[K2:K2 + 2] = config.k1, config.k2
+    C[K3:K3 + 2], C[ETA:ETA + 2] = config.k3, config.eta
+    C[RHO] = config.rho
+    beta, gamma, sigma = config.beta, config.gamma, config.sigma
+    bg = (beta * gamma[0], beta * gamma[1])          # β Γ_i = β γ_i I
     C[BETA_GAMMA:BETA_GAMMA + 2] = bg
-    C[BETA_GAMMA_SIGMA:BETA_GAMMA_SIGMA + 2] = (bg[0] * c.sigma[0], bg[1] * c.sigma[1])
-    C[TOLERANCE] = c.singularity_tolerance
-    C[FILTER_A], C[FILTER_OMEGA], C[FILTER_C] = c.filter_a, c.filter_omega, c.filter_c
-    C[NN_ON] = 1.0 if c.nn_enabled else 0.0
+    C[BETA_GAMMA_SIGMA:BETA_GAMMA_SIGMA + 2] = (bg[0] * sigma[0], bg[1] * sigma[1])
+    C[TOLERANCE] = config.singularity_tolerance
+    C[FILTER_A], C[FILTER_OMEGA] = config.filter_a, config.filter_omega
+    C[FILTER_C] = config.filter_c
+    C[NN_ON] = 1.0 if config.nn_enabled else 0.0
     C[NODES] = nodes
-    centers, two_c, minus_nc2, inv_b2 = rbf_arrays(nodes, c.nn_center_min, c.nn_center_max,
-                                                   c.nn_width)
+    centers, two_c, minus_nc2, inv_b2 = rbf_arrays(
+        nodes, config.nn_center_min, config.nn_center_max, config.nn_width)
     C[INV_B2] = inv_b2
     C[CENTERS:CENTERS + nodes] = centers
     C[CENTERS + nodes:CENTERS + 2 * nodes] = two_c
@@ -223,9 +226,9 @@ def law_params(c) -> np.ndarray:
     return C
 
 
-def law_state(c) -> np.ndarray:
+def law_state(config) -> np.ndarray:
     """S at the start: s2(0) = r1(0) = r2(0) = 0, Ŵ_i(0) = 0, no sample yet."""
-    return np.zeros(BASIS + 3 * c.nn_nodes)
+    return np.zeros(BASIS + 3 * config.nn_nodes)
 
 
 @njit

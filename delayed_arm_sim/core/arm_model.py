@@ -41,24 +41,25 @@ LIMIT = MAX_SPEED + 1                     # |u_i| clamp (2 entries; inf: none)
 PLANT_PARAMS_SIZE = LIMIT + 2
 
 
-def plant_params(c) -> np.ndarray:
+def plant_params(config) -> np.ndarray:
     """P of a ``params.PlantConfig``."""
     P = np.zeros(PLANT_PARAMS_SIZE)
-    P[:ARM_SIZE] = ArmParameters.from_config(c).constants
-    d = c.delay
-    P[DELAY:DELAY + SINUSOID_SIZE] = sinusoid_array(d.amplitude, d.frequency, d.phase, d.offset)
-    P[DELAY_MAX] = c.delay_max
-    P[DELAY_ON] = 1.0 if c.delay_term else 0.0
-    p = c.disturbance
+    P[:ARM_SIZE] = ArmParameters.from_config(config).constants
+    delay = config.delay
+    P[DELAY:DELAY + SINUSOID_SIZE] = sinusoid_array(
+        delay.amplitude, delay.frequency, delay.phase, delay.offset)
+    P[DELAY_MAX] = config.delay_max
+    P[DELAY_ON] = 1.0 if config.delay_term else 0.0
+    disturbance = config.disturbance
     P[DISTURBANCE:DISTURBANCE + SINUSOID_SIZE] = sinusoid_array(
-        p.amplitude, p.frequency, p.phase, p.offset)
-    period = ns_to_seconds(c.control_period_ns)
+        disturbance.amplitude, disturbance.frequency, disturbance.phase, disturbance.offset)
+    period = ns_to_seconds(config.control_period_ns)
     P[PERIOD] = period
-    P[STEP] = period / c.substeps
-    P[SUBSTEPS] = c.substeps
-    P[MAX_SPEED] = c.max_speed
-    P[LIMIT] = c.effort_limit[0] or math.inf
-    P[LIMIT + 1] = c.effort_limit[1] or math.inf
+    P[STEP] = period / config.substeps
+    P[SUBSTEPS] = config.substeps
+    P[MAX_SPEED] = config.max_speed
+    P[LIMIT] = config.effort_limit[0] or math.inf
+    P[LIMIT + 1] = config.effort_limit[1] or math.inf
     return P
 
 
@@ -91,21 +92,28 @@ def derivatives(P, hist, t, q1, q2, v1, v2, u1, u2, th1, th2, p1, p2):
     return v1, v2, qdd1, qdd2
 
 
+def delay_signal(config) -> ClampedSinusoid | None:
+    """ϑ(t) of a ``params.PlantConfig`` (docs/MODEL.md reading 1); None when the
+    delay term is off (ϑ = 0)."""
+    if not config.delay_term:
+        return None
+    delay = config.delay
+    return ClampedSinusoid(delay.amplitude, delay.frequency, delay.phase, delay.offset,
+                           config.delay_max)
+
+
 class DelayedArmModel:
     """ẋ = f(t, x, u, history) with x = (q1, q2, q̇1, q̇2), for Python callers."""
 
     def __init__(self, config):
-        c = config
-        d = c.delay
-        self.params = plant_params(c)
-        self.arm = ArmParameters.from_config(c)
-        self.delays = (ClampedSinusoid(d.amplitude, d.frequency, d.phase, d.offset, c.delay_max)
-                       if c.delay_term else None)          # None: delay term off (T = 0)
-        self.disturbance = Sinusoid.from_config(c.disturbance)
+        self.params = plant_params(config)
+        self.arm = ArmParameters.from_config(config)
+        self.delays = delay_signal(config)                 # None: delay term off (T = 0)
+        self.disturbance = Sinusoid.from_config(config.disturbance)
 
     @classmethod
-    def from_config(cls, c) -> "DelayedArmModel":
-        return cls(c)
+    def from_config(cls, config) -> "DelayedArmModel":
+        return cls(config)
 
     def delayed_positions(self, t, q1, q2, history):
         th1, th2, _, _ = exogenous(self.params, t)

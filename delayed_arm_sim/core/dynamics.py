@@ -37,11 +37,11 @@ class ArmParameters:
     g: float = 9.81
 
     @classmethod
-    def from_config(cls, c) -> "ArmParameters":
+    def from_config(cls, config) -> "ArmParameters":
         """From a ``params.PlantConfig``."""
-        return cls(c.link_mass[0], c.link_mass[1], c.link_length[0], c.link_length[1],
-                   c.link_com[0], c.link_com[1], c.link_inertia[0], c.link_inertia[1],
-                   c.gravity)
+        (m_a, m_b), (L_a, L_b) = config.link_mass, config.link_length
+        (L_ca, L_cb), (I_a, I_b) = config.link_com, config.link_inertia
+        return cls(m_a, m_b, L_a, L_b, L_ca, L_cb, I_a, I_b, config.gravity)
 
     @property
     def constants(self) -> np.ndarray:
@@ -111,9 +111,9 @@ def forward_dynamics(arm, q1, q2, qd1, qd2, u1, u2, T1, T2, p1, p2):
     return (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det
 
 
-def matrix_form(p: ArmParameters, q, qdot):
+def matrix_form(parameters: ArmParameters, q, qdot):
     """M, C, G, J at (q, q̇) as numpy arrays (for reading and tests)."""
-    arm = p.constants
+    arm = parameters.constants
     m11, m12, m22 = inertia_matrix(arm, q[1])
     return (np.array([[m11, m12], [m12, m22]]),
             np.array(coriolis_matrix(arm, q[1], qdot[0], qdot[1])).reshape(2, 2),
@@ -121,7 +121,7 @@ def matrix_form(p: ArmParameters, q, qdot):
             np.array(jacobian(arm, q[0], q[1])).reshape(2, 2))
 
 
-def kinetic_energy(p: ArmParameters, q, qdot) -> float:
+def kinetic_energy(parameters: ArmParameters, q, qdot) -> float:
     """½ q̇ᵀ M(q) q̇."""
-    m11, m12, m22 = inertia_matrix(p.constants, q[1])
+    m11, m12, m22 = inertia_matrix(parameters.constants, q[1])
     return 0.5 * (m11 * qdot[0] ** 2 + 2 * m12 * qdot[0] * qdot[1] + m22 * qdot[1] ** 2)

@@ -17,6 +17,7 @@ values is in docs/MODEL.md, the parameters' contract in docs/INTERFACES.md.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import re
 import reprlib
@@ -630,10 +631,10 @@ def check(spec: Param, value, name: str | None = None):
     return value
 
 
-def _value(section: str, p: dict, name: str):
-    """The checked value of (dotted) ``name`` in a node's nested parameters ``p``."""
+def _value(section: str, params: dict, name: str):
+    """The checked value of (dotted) ``name`` in a node's nested parameters ``params``."""
     *groups, leaf = name.split(".")
-    node = p
+    node = params
     for depth, group in enumerate(groups):
         node = node[group]
         if not isinstance(node, dict):
@@ -669,19 +670,19 @@ class SinusoidParameters:
     offset: tuple[float, float]
 
 
-def _sinusoid_parameters(section, p, prefix="") -> SinusoidParameters:
+def _sinusoid_parameters(section, params, prefix="") -> SinusoidParameters:
     return SinusoidParameters(
         *(
-            _value(section, p, f"{prefix}{key}")
+            _value(section, params, f"{prefix}{key}")
             for key in ("amplitude", "frequency", "phase", "offset")
         )
     )
 
 
-def _delay_max(p, period_ns) -> float:
+def _delay_max(params, period_ns) -> float:
     """ϑ_max, bounded so that its delay line (ϑ_max / h samples) fits in memory."""
-    delay_max = _value("plant", p, "delay.max")
-    substeps = p["substeps"]
+    delay_max = _value("plant", params, "delay.max")
+    substeps = params["substeps"]
     h = ns_to_seconds(period_ns) / max(1, substeps if isinstance(substeps, int) else 1)
     if delay_max / h > MAX_DELAY_SAMPLES:
         raise ParameterError(
@@ -728,45 +729,42 @@ class PlantConfig:
 
 def plant_config(params: dict) -> PlantConfig:
     """Check the plant's nested parameters (docs/MODEL.md: plant, delays, disturbance)."""
-    p = params
+    value = functools.partial(_value, "plant", params)
 
-    def v(name):
-        return _value("plant", p, name)
-
-    period_ns = _period_ns("control_period", p["control_period"])
-    delay_term = v("delay_term")
+    period_ns = _period_ns("control_period", params["control_period"])
+    delay_term = value("delay_term")
     for group in ("delay", "disturbance"):
-        v(f"{group}.amplitude")  # a mapping, or a one-line refusal
-    clock_rate = v("clock_rate")
+        value(f"{group}.amplitude")  # a mapping, or a one-line refusal
+    clock_rate = value("clock_rate")
     clock_every = max(1, round(1e9 / clock_rate / period_ns))
-    timeout = v("command_timeout")
-    limit = v("command_timeout_limit")
+    timeout = value("command_timeout")
+    limit = value("command_timeout_limit")
     if limit < timeout:
         raise ParameterError(
             f"command_timeout_limit: must be at least command_timeout ({timeout}), got {limit}"
         )
     return PlantConfig(
         control_period_ns=period_ns,
-        link_mass=v("link_mass"),
-        link_length=v("link_length"),
-        link_com=v("link_com"),
-        link_inertia=v("link_inertia"),
-        gravity=v("gravity"),
-        initial_position=v("initial_position"),
-        initial_velocity=v("initial_velocity"),
+        link_mass=value("link_mass"),
+        link_length=value("link_length"),
+        link_com=value("link_com"),
+        link_inertia=value("link_inertia"),
+        gravity=value("gravity"),
+        initial_position=value("initial_position"),
+        initial_velocity=value("initial_velocity"),
         delay_term=delay_term == "paper",
-        delay=_sinusoid_parameters("plant", p, "delay."),
-        delay_max=_delay_max(p, period_ns),
-        disturbance=_sinusoid_parameters("plant", p, "disturbance."),
-        lockstep=v("lockstep"),
-        substeps=v("substeps"),
-        duration=v("duration"),
-        effort_limit=v("effort_limit"),
-        max_speed=v("max_speed"),
+        delay=_sinusoid_parameters("plant", params, "delay."),
+        delay_max=_delay_max(params, period_ns),
+        disturbance=_sinusoid_parameters("plant", params, "disturbance."),
+        lockstep=value("lockstep"),
+        substeps=value("substeps"),
+        duration=value("duration"),
+        effort_limit=value("effort_limit"),
+        max_speed=value("max_speed"),
         clock_period_ns=clock_every * period_ns,
         command_timeout=timeout,
         command_timeout_limit=limit,
-        expected_recorders=v("expected_recorders"),
+        expected_recorders=value("expected_recorders"),
     )
 
 
@@ -781,13 +779,12 @@ class ReferenceConfig:
 
 def reference_config(params: dict) -> ReferenceConfig:
     """Check the reference's parameters (docs/MODEL.md: reference, assumption 1)."""
-    p = params
     return ReferenceConfig(
-        control_period_ns=_period_ns("control_period", p["control_period"]),
-        signal=_sinusoid_parameters("reference", p),
-        preview_points=_value("reference", p, "preview_points"),
-        lookahead_ns=seconds_to_ns(_value("reference", p, "lookahead")),
-        expected_recorders=_value("reference", p, "expected_recorders"),
+        control_period_ns=_period_ns("control_period", params["control_period"]),
+        signal=_sinusoid_parameters("reference", params),
+        preview_points=_value("reference", params, "preview_points"),
+        lookahead_ns=seconds_to_ns(_value("reference", params, "lookahead")),
+        expected_recorders=_value("reference", params, "expected_recorders"),
     )
 
 
@@ -824,51 +821,48 @@ class ControllerConfig:
 
 def controller_config(params: dict) -> ControllerConfig:
     """Check the controller's gains (docs/MODEL.md: controller)."""
-    p = params
+    value = functools.partial(_value, "controller", params)
 
-    def v(name):
-        return _value("controller", p, name)
-
-    lo = v("nn.center_min")
-    hi = v("nn.center_max")
+    lo = value("nn.center_min")
+    hi = value("nn.center_max")
     if hi < lo:
         raise ParameterError(f"nn.center_max: must be at least nn.center_min ({lo}), got {hi}")
     return ControllerConfig(
-        control_period_ns=_period_ns("control_period", p["control_period"]),
-        k1=v("k1"),
-        k2=v("k2"),
-        k3=v("k3"),
-        eta=v("eta"),
-        rho=v("rho"),
-        sigma=v("sigma"),
-        beta=v("beta"),
-        gamma=v("gamma"),
-        filter_a=v("filter.a"),
-        filter_omega=v("filter.omega"),
-        filter_c=v("filter.c"),
-        nn_nodes=v("nn.nodes"),
+        control_period_ns=_period_ns("control_period", params["control_period"]),
+        k1=value("k1"),
+        k2=value("k2"),
+        k3=value("k3"),
+        eta=value("eta"),
+        rho=value("rho"),
+        sigma=value("sigma"),
+        beta=value("beta"),
+        gamma=value("gamma"),
+        filter_a=value("filter.a"),
+        filter_omega=value("filter.omega"),
+        filter_c=value("filter.c"),
+        nn_nodes=value("nn.nodes"),
         nn_center_min=lo,
         nn_center_max=hi,
-        nn_width=v("nn.width"),
-        nn_enabled=v("nn.enabled"),
-        singularity_tolerance=v("singularity_tolerance"),
-        diagnostics_every=v("diagnostics_every"),
-        expected_recorders=v("expected_recorders"),
-        law=v("law"),
-        pd_kp=v("pd_gravity.kp"),
-        pd_kd=v("pd_gravity.kd"),
-        ct_kp=v("computed_torque.kp"),
-        ct_kd=v("computed_torque.kd"),
-        nominal=_nominal(v),
+        nn_width=value("nn.width"),
+        nn_enabled=value("nn.enabled"),
+        singularity_tolerance=value("singularity_tolerance"),
+        diagnostics_every=value("diagnostics_every"),
+        expected_recorders=value("expected_recorders"),
+        law=value("law"),
+        pd_kp=value("pd_gravity.kp"),
+        pd_kd=value("pd_gravity.kd"),
+        ct_kp=value("computed_torque.kp"),
+        ct_kd=value("computed_torque.kd"),
+        nominal=_nominal(value),
     )
 
 
-def _nominal(v) -> tuple:
+def _nominal(value) -> tuple:
     """controller.nominal.* in ArmParameters' order."""
     m, length, com, inertia = (
-        v(f"nominal.{key}") for key in ("link_mass", "link_length", "link_com", "link_inertia")
+        value(f"nominal.{key}") for key in ("link_mass", "link_length", "link_com", "link_inertia")
     )
-    return (*m, *length, *com, *inertia, v("nominal.gravity"))
+    return (*m, *length, *com, *inertia, value("nominal.gravity"))
 
 
 @dataclass(frozen=True)
@@ -903,32 +897,29 @@ DELAY_INITIAL = {"feedback_delay": "first", "command_delay": "zero"}
 
 def transport_delay_config(params: dict, initial: str = "first") -> TransportDelayConfig:
     """Check a relay's parameters (feedback_delay, command_delay)."""
-    p = params
     section = "feedback_delay" if initial == "first" else "command_delay"
+    value = functools.partial(_value, section, params)
 
-    def v(name):
-        return _value(section, p, name)
-
-    lo, hi = v("jitter.min"), v("jitter.max")
+    lo, hi = value("jitter.min"), value("jitter.max")
     if hi < lo:
         raise ParameterError(f"jitter.max: must be at least jitter.min ({lo}), got {hi}")
-    period_ns = _period_ns("control_period", p["control_period"])
+    period_ns = _period_ns("control_period", params["control_period"])
     config = TransportDelayConfig(
         control_period_ns=period_ns,
-        model=v("model"),
-        delay=v("delay"),
-        amplitude=v("amplitude"),
-        frequency=v("frequency"),
-        phase=v("phase"),
-        offset=v("offset"),
-        max=v("max"),
+        model=value("model"),
+        delay=value("delay"),
+        amplitude=value("amplitude"),
+        frequency=value("frequency"),
+        phase=value("phase"),
+        offset=value("offset"),
+        max=value("max"),
         jitter_min=lo,
         jitter_max=hi,
-        jitter_seed=v("jitter.seed"),
-        loss_probability=v("loss.probability"),
-        loss_seed=v("loss.seed"),
+        jitter_seed=value("jitter.seed"),
+        loss_probability=value("loss.probability"),
+        loss_seed=value("loss.seed"),
         initial=initial,
-        expected_recorders=v("expected_recorders"),
+        expected_recorders=value("expected_recorders"),
     )
     largest = {"constant": config.delay, "sinusoid": config.max, "jitter": config.jitter_max}
     if largest.get(config.model, 0.0) * 1e9 / period_ns > MAX_DELAY_SAMPLES:

@@ -57,9 +57,9 @@ class Sinusoid:
         self.array = sinusoid_array(amplitude, frequency, phase, offset)
 
     @classmethod
-    def from_config(cls, c) -> "Sinusoid":
+    def from_config(cls, config) -> "Sinusoid":
         """From a ``params.SinusoidParameters``."""
-        return cls(c.amplitude, c.frequency, c.phase, c.offset)
+        return cls(config.amplitude, config.frequency, config.phase, config.offset)
 
     def value(self, t: float) -> tuple[float, float]:
         return sinusoid(self.array, t)

@@ -57,13 +57,13 @@ class DivergenceError(RuntimeError):
     """The state left the finite, bounded region: the run cannot go on."""
 
 
-def plant_state(c) -> np.ndarray:
+def plant_state(config) -> np.ndarray:
     """X at t_0 = 0 for a ``params.PlantConfig``."""
-    h = ns_to_seconds(c.control_period_ns) / c.substeps
-    X = np.zeros(HISTORY + history_size(h, c.delay_max))
-    X[Q1], X[Q2] = c.initial_position
-    X[V1], X[V2] = c.initial_velocity
-    init_history(X[HISTORY:], h, c.delay_max, c.initial_position)
+    h = ns_to_seconds(config.control_period_ns) / config.substeps
+    X = np.zeros(HISTORY + history_size(h, config.delay_max))
+    X[Q1], X[Q2] = config.initial_position
+    X[V1], X[V2] = config.initial_velocity
+    init_history(X[HISTORY:], h, config.delay_max, config.initial_position)
     return X
 
 

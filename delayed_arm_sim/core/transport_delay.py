@@ -209,17 +209,16 @@ class TransportDelay:
 
 def parameter_vector(config):
     """(p, jitter_seed, loss_seed) of a ``params.TransportDelayConfig``."""
-    c = config
     p = np.zeros(N_PARAMS)
-    p[PARAM_MODEL] = MODELS[c.model]
-    p[PARAM_DELAY] = c.delay
-    p[PARAM_AMPLITUDE] = c.amplitude
-    p[PARAM_FREQUENCY] = c.frequency
-    p[PARAM_PHASE] = c.phase
-    p[PARAM_OFFSET] = c.offset
-    p[PARAM_MAX] = c.max
-    p[PARAM_JITTER_MIN] = c.jitter_min
-    p[PARAM_JITTER_MAX] = c.jitter_max
-    p[PARAM_LOSS] = c.loss_probability
-    p[PARAM_HOLD_FIRST] = 1.0 if c.initial == "first" else 0.0
-    return p, np.uint64(c.jitter_seed), np.uint64(c.loss_seed)
+    p[PARAM_MODEL] = MODELS[config.model]
+    p[PARAM_DELAY] = config.delay
+    p[PARAM_AMPLITUDE] = config.amplitude
+    p[PARAM_FREQUENCY] = config.frequency
+    p[PARAM_PHASE] = config.phase
+    p[PARAM_OFFSET] = config.offset
+    p[PARAM_MAX] = config.max
+    p[PARAM_JITTER_MIN] = config.jitter_min
+    p[PARAM_JITTER_MAX] = config.jitter_max
+    p[PARAM_LOSS] = config.loss_probability
+    p[PARAM_HOLD_FIRST] = 1.0 if config.initial == "first" else 0.0
+    return p, np.uint64(config.jitter_seed), np.uint64(config.loss_seed)

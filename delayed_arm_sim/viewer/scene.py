@@ -38,6 +38,7 @@ from foxglove.messages import (
     Vector3,
 )
 
+from delayed_arm_sim.core.arm_model import delay_signal
 from delayed_arm_sim.core.kinematics import forward_kinematics
 from delayed_arm_sim.core.signals import ClampedSinusoid, Sinusoid
 from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds
@@ -88,13 +89,10 @@ class ArmGeometry:
     disturbance: Sinusoid | None
 
     @classmethod
-    def from_config(cls, c) -> "ArmGeometry":
+    def from_config(cls, config) -> "ArmGeometry":
         """From a ``params.PlantConfig``."""
-        d = c.delay
-        delays = (ClampedSinusoid(d.amplitude, d.frequency, d.phase, d.offset, c.delay_max)
-                  if c.delay_term else None)
-        return cls(float(c.link_length[0]), float(c.link_length[1]), delays,
-                   Sinusoid.from_config(c.disturbance))
+        return cls(float(config.link_length[0]), float(config.link_length[1]),
+                   delay_signal(config), Sinusoid.from_config(config.disturbance))
 
     @classmethod
     def from_config_text(cls, text: str) -> "ArmGeometry":
@@ -235,10 +233,10 @@ def _arm_entity(entity_id, ts, q, geometry, color, joint_color, end_size):
     identity = Pose(position=Vector3(x=0.0, y=0.0, z=0.0),
                     orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
 
-    def sphere(x, y, size, c):
+    def sphere(x, y, size, color):
         return SpherePrimitive(pose=Pose(position=Vector3(x=x, y=y, z=0.0),
                                          orientation=Quaternion(w=1.0)),
-                               size=Vector3(x=size, y=size, z=size), color=c)
+                               size=Vector3(x=size, y=size, z=size), color=color)
 
     return SceneEntity(
         timestamp=ts, frame_id=BASE, id=entity_id,
