@@ -21,17 +21,15 @@ from foxglove.messages import FrameTransforms, SceneUpdate
 from mcap.writer import CompressionType, Writer
 
 from delayed_arm_sim.bag import CONFIG_METADATA, open_bag
+from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND
 from delayed_arm_sim.viewer.scene import (
-    EFFORT_COMMAND,
     SCENE_TOPIC,
     SERIES_SCHEMA,
     SERIES_TOPIC,
     TF_TOPIC,
     ArmGeometry,
     ViewState,
-    frame_transforms,
-    scene_update,
-    series,
+    viewing_messages,
 )
 
 VIEWER_FILE = "viewer.mcap"
@@ -71,11 +69,9 @@ def add_viewer_topics(bag_dir, period_ns: int = PERIOD_NS) -> int:
                 if sample is None or sample.t_ns != message.log_time_ns:
                     continue
                 t = sample.t_ns
-                writer.add_message(own[TF_TOPIC], t,
-                                   frame_transforms(sample, geometry).encode(), t)
-                writer.add_message(own[SCENE_TOPIC], t,
-                                   scene_update(sample, geometry).encode(), t)
-                writer.add_message(own[SERIES_TOPIC], t, json.dumps(series(sample)).encode(), t)
+                for topic, m in viewing_messages(sample, geometry).items():
+                    data = json.dumps(m).encode() if topic == SERIES_TOPIC else m.encode()
+                    writer.add_message(own[topic], t, data, t)
                 added += 1
                 next_ns = t + period_ns
             writer.finish()

@@ -31,9 +31,7 @@ from delayed_arm_sim.viewer.scene import (
     TF_TOPIC,
     ArmGeometry,
     ViewState,
-    frame_transforms,
-    scene_update,
-    series,
+    viewing_messages,
 )
 
 HOST = "127.0.0.1"
@@ -86,9 +84,11 @@ class LiveView:
                          for topic, type_name in ros_topics.items()}
         except DefinitionError as exc:
             raise ViewerError(f"foxglove: {exc}") from None
-        self._tf = FrameTransformsChannel(TF_TOPIC, context=self._context)
-        self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._context)
-        self._series = Channel(SERIES_TOPIC, schema=SERIES_SCHEMA, context=self._context)
+        self._viewing = {
+            TF_TOPIC: FrameTransformsChannel(TF_TOPIC, context=self._context),
+            SCENE_TOPIC: SceneUpdateChannel(SCENE_TOPIC, context=self._context),
+            SERIES_TOPIC: Channel(SERIES_TOPIC, schema=SERIES_SCHEMA, context=self._context),
+        }
         try:
             self.server = foxglove.start_server(
                 name=name, host=HOST, port=int(port), context=self._context,
@@ -142,9 +142,8 @@ class LiveView:
         if sample is None or sample.t_ns == self._shown:
             return
         self._shown = sample.t_ns
-        self._tf.log(frame_transforms(sample, self.geometry), log_time=sample.t_ns)
-        self._scene.log(scene_update(sample, self.geometry), log_time=sample.t_ns)
-        self._series.log(series(sample), log_time=sample.t_ns)
+        for topic, message in viewing_messages(sample, self.geometry).items():
+            self._viewing[topic].log(message, log_time=sample.t_ns)
 
     def clear(self) -> None:
         """Tell clients to drop what they hold (time restarts: ``play --loop``)."""

@@ -19,18 +19,9 @@ from __future__ import annotations
 import os
 import threading
 
+from delayed_arm_sim.ros.interfaces import LOOP_TOPICS
 from delayed_arm_sim.viewer.live import LiveView, ViewerError  # noqa: F401 (re-export)
-from delayed_arm_sim.viewer.scene import (
-    CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES, REFERENCE, ArmGeometry)
-
-#: The loop topics and types (docs/INTERFACES.md), as the bag lists them.
-LOOP_TYPES = {
-    CLOCK: "rosgraph_msgs/msg/Clock",
-    JOINT_STATES: "sensor_msgs/msg/JointState",
-    REFERENCE: "trajectory_msgs/msg/JointTrajectory",
-    EFFORT_COMMAND: "sensor_msgs/msg/JointState",
-    DIAGNOSTICS: "sensor_msgs/msg/JointState",
-}
+from delayed_arm_sim.viewer.scene import ArmGeometry
 
 
 def open_view(port: int | None, tree, processes: bool = False) -> LiveView | None:
@@ -45,7 +36,7 @@ def open_view(port: int | None, tree, processes: bool = False) -> LiveView | Non
     from delayed_arm_sim.core.params import SHARED, experiment_configs
     if processes:
         tree[SHARED]["expected_recorders"] += 1
-    view = LiveView(LOOP_TYPES, ArmGeometry.from_config(experiment_configs(tree)[0]),
+    view = LiveView(LOOP_TOPICS, ArmGeometry.from_config(experiment_configs(tree)[0]),
                     port=port)
     view.announce()
     return view
@@ -57,7 +48,7 @@ def serve_recorded(view: LiveView | None, bag_dir, stop) -> None:
         return
     from delayed_arm_sim.bag import open_bag
     from delayed_arm_sim.viewer.bag_play import feed_paced
-    feed_paced(view, open_bag(bag_dir, recover=True), list(LOOP_TYPES), 1.0,
+    feed_paced(view, open_bag(bag_dir, recover=True), list(LOOP_TOPICS), 1.0,
                stop=lambda: bool(stop))
 
 
@@ -97,7 +88,7 @@ class RosTap:
         def callback(topic):
             return lambda data: tap(topic, data, cdr_stamp_ns(data))
 
-        for topic, type_name in LOOP_TYPES.items():
+        for topic, type_name in LOOP_TOPICS.items():
             self.node.create_subscription(message_class(type_name), topic, callback(topic),
                                           loop_qos(), raw=True)
         self.executor = make_executor([self.node], context=self.context)

@@ -4,7 +4,7 @@
 bytes, decoded lazily) and turns them into one ``Sample`` of what a viewer
 shows at a time t: q, y_r, u, the tracking error, ϑ(t), p(t), ‖Ŵ1‖, ‖Ŵ2‖.
 ``frame_transforms``, ``scene_update`` and ``series`` turn a sample into the
-messages of the three viewing topics:
+messages of the three viewing topics (``viewing_messages``: all three):
 
 - ``/viewer/tf`` (``foxglove.FrameTransforms``): world → base (the arm's
   plane upright: base x, y = world x, z, gravity along −y of the base as in
@@ -43,13 +43,7 @@ from delayed_arm_sim.core.kinematics import forward_kinematics
 from delayed_arm_sim.core.signals import ClampedSinusoid, Sinusoid
 from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds
 from delayed_arm_sim.ros.cdr import read_joint_state, read_joint_trajectory
-
-# The loop topics, by name (docs/INTERFACES.md), without importing rclpy.
-CLOCK = "/clock"
-JOINT_STATES = "/joint_states"
-REFERENCE = "/reference"
-EFFORT_COMMAND = "/effort_command"
-DIAGNOSTICS = "/controller/diagnostics"
+from delayed_arm_sim.ros.interfaces import DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES, REFERENCE
 
 TF_TOPIC = "/viewer/tf"
 SCENE_TOPIC = "/viewer/scene"
@@ -272,3 +266,10 @@ def series(sample: Sample) -> dict:
     if sample.W_norm is not None:
         out.update(W1_norm=sample.W_norm[0], W2_norm=sample.W_norm[1])
     return out
+
+
+def viewing_messages(sample: Sample, geometry: ArmGeometry) -> dict:
+    """topic -> message of one sample, for each of VIEWER_TOPICS."""
+    return {TF_TOPIC: frame_transforms(sample, geometry),
+            SCENE_TOPIC: scene_update(sample, geometry),
+            SERIES_TOPIC: series(sample)}
