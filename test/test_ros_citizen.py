@@ -67,6 +67,17 @@ def _stop(proc):
     return proc.communicate()[0]
 
 
+def _until_exit(h, proc, seconds=60):
+    """Spin ``h`` while ``proc`` runs (at most ``seconds``), stop it; its output."""
+    try:
+        deadline = time.monotonic() + seconds
+        while proc.poll() is None and time.monotonic() < deadline:
+            h.executor.spin_once(timeout_sec=0.05)
+    finally:
+        out = _stop(proc)
+    return out
+
+
 # ------------------------------------------------------------------ 1: sim time
 
 
@@ -206,12 +217,7 @@ def test_a_p_after_the_params_file_wins(h):
     proc = _start(
         "plant", "--params-file", str(PAPER), "-p", "duration:=0.01", "-p", "lockstep:=false"
     )
-    try:
-        deadline = time.monotonic() + 60
-        while proc.poll() is None and time.monotonic() < deadline:
-            h.executor.spin_once(timeout_sec=0.05)
-    finally:
-        out = _stop(proc)
+    out = _until_exit(h, proc)
     assert proc.returncode == 0, out
     assert "finished: 50 steps" in out, out
 
@@ -256,11 +262,6 @@ def test_a_mixed_list_reads_as_floats_in_every_mode(tmp_path, h):
     h.subscribe(JointState, JOINT_STATES)  # the reader the plant's start gate waits for
     for args in (["--params-file", str(config)], ["-p", "link_mass:=[2, 0.5]"]):
         proc = _start("plant", *args, "-p", "duration:=0.002", "-p", "lockstep:=false")
-        try:
-            deadline = time.monotonic() + 60
-            while proc.poll() is None and time.monotonic() < deadline:
-                h.executor.spin_once(timeout_sec=0.05)
-        finally:
-            out = _stop(proc)
+        out = _until_exit(h, proc)
         assert proc.returncode == 0, out
         assert "Traceback" not in out
