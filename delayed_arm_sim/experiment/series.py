@@ -25,7 +25,6 @@ message lists its ``name`` in.
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -181,7 +180,6 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
 _ARRAYS = ("position", "velocity", "effort")
-_BROKEN = (struct.error, ValueError, IndexError, UnicodeDecodeError)
 #: Layouts tried as columns per topic before the rest is read one by one.
 _MAX_LAYOUTS = 4
 
@@ -250,7 +248,7 @@ def _read_one(raw, topic, i):
         raise SeriesError(f"{topic}: cannot read {type_name}")
     try:
         values = reader(data)
-    except _BROKEN:
+    except cdr.DECODE_ERRORS:
         values = False
     if values is None:
         return _from_rclpy(data, type_name, topic, raw.log_times[i])
@@ -269,7 +267,7 @@ def _layouts(raw, topic, layout_of):
         first = raw.datas[int(left[0])]
         try:
             layout = layout_of(first)
-        except _BROKEN:
+        except cdr.DECODE_ERRORS:
             layout = None
         if layout is None:
             break

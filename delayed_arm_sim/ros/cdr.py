@@ -48,6 +48,8 @@ ENCAPSULATION_NAMES = {
     0x0A: "PL_CDR2_BE", 0x0B: "PL_CDR2_LE",
 }
 _CODES = {"i": "i4", "I": "u4", "d": "f8"}
+#: What the readers raise on a buffer that is short or malformed.
+DECODE_ERRORS = (struct.error, ValueError, IndexError, UnicodeDecodeError)
 
 
 def encapsulation(data) -> str:

@@ -10,9 +10,7 @@ nodes count as a bad message.
 from __future__ import annotations
 
 import functools
-
 import importlib
-import struct
 
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -22,7 +20,6 @@ from trajectory_msgs.msg import JointTrajectory
 from delayed_arm_sim.ros import cdr
 from delayed_arm_sim.ros.interfaces import stamp_to_ns
 
-_BROKEN = (struct.error, UnicodeDecodeError, IndexError, ValueError)
 
 
 class MalformedMessage(ValueError):
@@ -40,7 +37,7 @@ def _read(fast_read, data: bytes, cls, from_message):
     """``fast_read(data)``; for another encoding, rclpy's message through ``from_message``."""
     try:
         values = fast_read(data)
-    except _BROKEN as exc:
+    except cdr.DECODE_ERRORS as exc:
         raise MalformedMessage(f"malformed {cls.__name__} ({exc})") from None
     return from_message(_fallback(data, cls)) if values is None else values
 
