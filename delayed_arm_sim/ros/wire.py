@@ -74,10 +74,7 @@ def message_class(type_name: str):
 
 _VALUES = {
     "sensor_msgs/msg/JointState": _joint_state_values,
-    "trajectory_msgs/msg/JointTrajectory": lambda m: (
-        stamp_to_ns(m.header.stamp), tuple(m.joint_names),
-        [(stamp_to_ns(p.time_from_start), tuple(p.positions), tuple(p.velocities),
-          tuple(p.accelerations)) for p in m.points]),
+    "trajectory_msgs/msg/JointTrajectory": _joint_trajectory_values,
     "std_msgs/msg/Float64MultiArray": _float64_multi_array_values,
     "rosgraph_msgs/msg/Clock": _clock_values,
 }
