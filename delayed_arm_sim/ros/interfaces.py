@@ -1,4 +1,4 @@
-"""What every node of the loop shares: topic names, types, QoS, stamps.
+"""What every node of the loop shares: topic names, types, QoS, stamps, joint order.
 
 The contract is ``docs/INTERFACES.md``; this module is its single copy in code.
 No ROS import (the bag code, ``report`` and the headless run use it where
