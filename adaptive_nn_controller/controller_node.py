@@ -23,9 +23,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from adaptive_nn_controller.baselines import make_law
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, carries_diagnostics
 from delayed_arm_sim.core.params import MAX_REFERENCE_AHEAD
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
 from delayed_arm_sim.ros.gate import SubscriberGate
@@ -35,13 +35,13 @@ from delayed_arm_sim.ros.interfaces import (
     JOINT_NAMES,
     JOINT_STATES,
     REFERENCE,
+    joint_order,
     loop_qos,
 )
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 
-_ORDERS = {JOINT_NAMES: (0, 1), tuple(reversed(JOINT_NAMES)): (1, 0)}
 #: Reference samples kept ahead of the loop at most: what the reference may
 #: publish ahead (its lookahead and one message, both bounded by
 #: ``MAX_REFERENCE_AHEAD``) with room to spare.  Past it, the samples farthest
@@ -102,7 +102,7 @@ class ControllerNode(Node):
         except wire.MalformedMessage as exc:
             self.get_logger().warn(f"dropped /reference: {exc}", throttle_duration_sec=1.0)
             return
-        order = _ORDERS.get(joint_names)
+        order = joint_order(joint_names) if joint_names else None
         if order is None:
             self.get_logger().warn(f"dropped /reference with joint_names "
                                    f"{list(joint_names)}", throttle_duration_sec=1.0)
@@ -130,7 +130,7 @@ class ControllerNode(Node):
             stamp, names, pos, vel, _ = wire.joint_state(self._state_cdr, data)
         except wire.MalformedMessage as exc:
             return self._drop(str(exc))
-        order = _ORDERS.get(names)
+        order = joint_order(names) if names else None
         if order is None:
             return self._drop(f"joint names {list(names)}")
         if len(pos) != 2 or len(vel) != 2:
@@ -191,16 +191,16 @@ class ControllerNode(Node):
             self._stalled_since = now
         elif now - self._stalled_since > 2.0:
             self._stalled_since = now
-            self.get_logger().warn(f"no /reference sample for t = {stamp / NS_PER_S:.4f} s yet")
+            self.get_logger().warn(f"no /reference sample for t = {ns_to_seconds(stamp):.4f} s yet")
 
     def _control(self, stamp: int, q, qdot, ref):
         y_r, y_r_dot, y_r_ddot = ref
-        report = self.steps % self._diag_every == 0
+        report = carries_diagnostics(self.steps, self._diag_every)
         if self._baseline:
-            u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report,
+            u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report,
                                            y_r_ddot)
         else:
-            u, diagnostics = self.law.step(stamp / NS_PER_S, q, qdot, y_r, y_r_dot, report)
+            u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report)
         self.last_stamp = stamp
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
         if report:

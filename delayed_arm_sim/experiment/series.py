@@ -25,20 +25,19 @@ message lists its ``name`` in.
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds, seconds_to_ns
 from delayed_arm_sim.ros import cdr
 from delayed_arm_sim.ros.interfaces import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
-    JOINT_NAMES,
     JOINT_STATES,
     REFERENCE,
+    joint_order,
 )
 
 #: Topics a report cannot do without.
@@ -156,7 +155,7 @@ def control_period_from_metadata(metadata: dict) -> int | None:
     (period,) = periods
     if isinstance(period, bool) or not isinstance(period, (int, float)) or not period > 0:
         return None
-    ns = round(period * NS_PER_S)
+    ns = seconds_to_ns(period)
     return ns if ns > 0 and abs(ns - period * NS_PER_S) < 1e-3 else None
 
 
@@ -181,29 +180,14 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
 FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
 _ARRAYS = ("position", "velocity", "effort")
-_BROKEN = (struct.error, ValueError, IndexError, UnicodeDecodeError)
 #: Layouts tried as columns per topic before the rest is read one by one.
 _MAX_LAYOUTS = 4
 
 
-def _order(names) -> tuple | None:
-    """Index of each of JOINT_NAMES in a message's names; None: already in order."""
-    names = tuple(names)
-    if names == JOINT_NAMES or not names:
-        return None
-    try:
-        return tuple(names.index(joint) for joint in JOINT_NAMES)
-    except ValueError:
-        return ()  # a joint is missing
-
-
 def _pick(values, order) -> tuple:
-    """Two joint values in JOINT_NAMES order (NaN where the message has none)."""
+    """Two joint values in JOINT_NAMES order (``joint_order``; NaN where the
+    message has none)."""
     n = len(values)
-    if order is None:
-        if n == 2:
-            return values[0], values[1]
-        return (values[0] if n > 0 else NAN, values[1] if n > 1 else NAN)
     return tuple(values[i] if i < n else NAN for i in order)
 
 
@@ -219,9 +203,8 @@ class _Topic:
 def _joint_columns(values: np.ndarray, order) -> np.ndarray:
     """(N, n) columns in a message's order -> (N, 2) in JOINT_NAMES order, NaN where absent."""
     n = values.shape[1]
-    idx = (0, 1) if order is None else order
     out = np.full((values.shape[0], 2), np.nan)
-    for j, i in enumerate(idx):
+    for j, i in enumerate(order):
         if i < n:
             out[:, j] = values[:, i]
     return out
@@ -265,7 +248,7 @@ def _read_one(raw, topic, i):
         raise SeriesError(f"{topic}: cannot read {type_name}")
     try:
         values = reader(data)
-    except _BROKEN:
+    except cdr.DECODE_ERRORS:
         values = False
     if values is None:
         return _from_rclpy(data, type_name, topic, raw.log_times[i])
@@ -284,7 +267,7 @@ def _layouts(raw, topic, layout_of):
         first = raw.datas[int(left[0])]
         try:
             layout = layout_of(first)
-        except _BROKEN:
+        except cdr.DECODE_ERRORS:
             layout = None
         if layout is None:
             break
@@ -342,12 +325,12 @@ class _Decoder:
         aligned = [_align(t_ns, t_ref_ns, a) for a in ref]
         t_diag_ns, diagnostics = self._diagnostics(topics.get(DIAGNOSTICS, empty))
         return Recording(
-            t_ns=t_ns, t=t_ns / NS_PER_S, q=q, qdot=qdot, effort_held=eff,
-            t_u_ns=t_u_ns, t_u=t_u_ns / NS_PER_S, u=u,
-            t_ref_ns=t_ref_ns, t_ref=t_ref_ns / NS_PER_S,
+            t_ns=t_ns, t=ns_to_seconds(t_ns), q=q, qdot=qdot, effort_held=eff,
+            t_u_ns=t_u_ns, t_u=ns_to_seconds(t_u_ns), u=u,
+            t_ref_ns=t_ref_ns, t_ref=ns_to_seconds(t_ref_ns),
             ref_pos=ref[0], ref_vel=ref[1], ref_acc=ref[2],
             y_r=aligned[0], y_r_dot=aligned[1], y_r_ddot=aligned[2],
-            t_diag_ns=t_diag_ns, t_diag=t_diag_ns / NS_PER_S, diagnostics=diagnostics,
+            t_diag_ns=t_diag_ns, t_diag=ns_to_seconds(t_diag_ns), diagnostics=diagnostics,
             wall_time=wall_time, topic_counts=counts, metadata=metadata,
             foreign_messages={k: v for k, v in self.foreign.items() if v})
 
@@ -367,8 +350,8 @@ class _Decoder:
             self._read_once(raw, topic)
         found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
         for layout, column, rows in found:
-            order = _order(layout.names)
-            if order == ():                      # not the loop's joints: not the loop's
+            order = joint_order(layout.names, extra_joints=True)
+            if order is None:                      # not the loop's joints: not the loop's
                 keep[rows] = False
                 continue
             t_ns[rows] = cdr.stamps_ns(column)
@@ -378,8 +361,8 @@ class _Decoder:
                     arrays[name][rows] = _joint_columns(_field(column, name), order)
         for i in left.tolist():
             t, msg_names, *values = _read_one(raw, topic, i)
-            order = _order(msg_names)
-            if order == ():
+            order = joint_order(msg_names, extra_joints=True)
+            if order is None:
                 keep[i] = False
                 continue
             t_ns[i] = t
@@ -418,8 +401,8 @@ class _Decoder:
         found, left = _layouts(raw, topic, cdr.layout_of_joint_trajectory)
         skipped = 0
         for layout, column, rows in found:
-            order = _order(layout.names)
-            if order == ():
+            order = joint_order(layout.names, extra_joints=True)
+            if order is None:
                 skipped += len(rows)
                 continue
             t0 = cdr.stamps_ns(column)
@@ -434,8 +417,8 @@ class _Decoder:
         rows = ([], [], [], [], [], [])
         for k in left.tolist():
             t0, names, points = _read_one(raw, topic, k)
-            order = _order(names)
-            if order == ():
+            order = joint_order(names, extra_joints=True)
+            if order is None:
                 skipped += 1
                 continue
             for j, (tfs, y, yd, ydd) in enumerate(points):

@@ -4,7 +4,7 @@
 bytes, decoded lazily) and turns them into one ``Sample`` of what a viewer
 shows at a time t: q, y_r, u, the tracking error, ϑ(t), p(t), ‖Ŵ1‖, ‖Ŵ2‖.
 ``frame_transforms``, ``scene_update`` and ``series`` turn a sample into the
-messages of the three viewing topics:
+messages of the three viewing topics (``viewing_messages``: all three):
 
 - ``/viewer/tf`` (``foxglove.FrameTransforms``): world → base (the arm's
   plane upright: base x, y = world x, z, gravity along −y of the base as in
@@ -38,17 +38,12 @@ from foxglove.messages import (
     Vector3,
 )
 
+from delayed_arm_sim.core.arm_model import delay_signal
 from delayed_arm_sim.core.kinematics import forward_kinematics
 from delayed_arm_sim.core.signals import ClampedSinusoid, Sinusoid
-from delayed_arm_sim.core.timebase import NS_PER_S
+from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds
 from delayed_arm_sim.ros.cdr import read_joint_state, read_joint_trajectory
-
-# The loop topics, by name (docs/INTERFACES.md), without importing rclpy.
-CLOCK = "/clock"
-JOINT_STATES = "/joint_states"
-REFERENCE = "/reference"
-EFFORT_COMMAND = "/effort_command"
-DIAGNOSTICS = "/controller/diagnostics"
+from delayed_arm_sim.ros.interfaces import DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES, REFERENCE
 
 TF_TOPIC = "/viewer/tf"
 SCENE_TOPIC = "/viewer/scene"
@@ -88,13 +83,10 @@ class ArmGeometry:
     disturbance: Sinusoid | None
 
     @classmethod
-    def from_config(cls, c) -> "ArmGeometry":
+    def from_config(cls, config) -> "ArmGeometry":
         """From a ``params.PlantConfig``."""
-        d = c.delay
-        delays = (ClampedSinusoid(d.amplitude, d.frequency, d.phase, d.offset, c.delay_max)
-                  if c.delay_term else None)
-        return cls(float(c.link_length[0]), float(c.link_length[1]), delays,
-                   Sinusoid.from_config(c.disturbance))
+        return cls(float(config.link_length[0]), float(config.link_length[1]),
+                   delay_signal(config), Sinusoid.from_config(config.disturbance))
 
     @classmethod
     def from_config_text(cls, text: str) -> "ArmGeometry":
@@ -197,7 +189,7 @@ class ViewState:
                 if "W1_norm" in names and "W2_norm" in names:
                     w = (d[2][names.index("W1_norm")], d[2][names.index("W2_norm")])
         return Sample(t_ns, tuple(position[:2]), self._y_r(t_ns), u, w,
-                      self.geometry.exogenous(t_ns / NS_PER_S))
+                      self.geometry.exogenous(ns_to_seconds(t_ns)))
 
 
 def _stamp(t_ns: int) -> Timestamp:
@@ -235,10 +227,10 @@ def _arm_entity(entity_id, ts, q, geometry, color, joint_color, end_size):
     identity = Pose(position=Vector3(x=0.0, y=0.0, z=0.0),
                     orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0))
 
-    def sphere(x, y, size, c):
+    def sphere(x, y, size, color):
         return SpherePrimitive(pose=Pose(position=Vector3(x=x, y=y, z=0.0),
                                          orientation=Quaternion(w=1.0)),
-                               size=Vector3(x=size, y=size, z=size), color=c)
+                               size=Vector3(x=size, y=size, z=size), color=color)
 
     return SceneEntity(
         timestamp=ts, frame_id=BASE, id=entity_id,
@@ -262,7 +254,7 @@ def scene_update(sample: Sample, geometry: ArmGeometry) -> SceneUpdate:
 
 def series(sample: Sample) -> dict:
     """The scalar series of one sample (fields not yet known are left out)."""
-    out = {"t": sample.t_ns / NS_PER_S, "q1": sample.q[0], "q2": sample.q[1]}
+    out = {"t": ns_to_seconds(sample.t_ns), "q1": sample.q[0], "q2": sample.q[1]}
     if sample.y_r is not None:
         e1, e2 = sample.q[0] - sample.y_r[0], sample.q[1] - sample.y_r[1]
         out.update(y_r1=sample.y_r[0], y_r2=sample.y_r[1], e1=e1, e2=e2,
@@ -274,3 +266,10 @@ def series(sample: Sample) -> dict:
     if sample.W_norm is not None:
         out.update(W1_norm=sample.W_norm[0], W2_norm=sample.W_norm[1])
     return out
+
+
+def viewing_messages(sample: Sample, geometry: ArmGeometry) -> dict:
+    """topic -> message of one sample, for each of VIEWER_TOPICS."""
+    return {TF_TOPIC: frame_transforms(sample, geometry),
+            SCENE_TOPIC: scene_update(sample, geometry),
+            SERIES_TOPIC: series(sample)}
