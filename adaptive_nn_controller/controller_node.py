@@ -25,7 +25,7 @@ from adaptive_nn_controller.baselines import make_law
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros import wire
-from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
+from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader, JointTrajectoryReader
 from delayed_arm_sim.ros.gate import SubscriberGate
 from delayed_arm_sim.ros.interfaces import (
     DIAGNOSTICS,
@@ -68,6 +68,7 @@ class ControllerNode(Node):
         self.done = False
         self.exit_code = None
         self._state_cdr = JointStateReader(JOINT_NAMES, effort=True)
+        self._reference_cdr = JointTrajectoryReader()
         self._effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
         self._diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False)
         self._retry = steady_timer(self, 0.01, self._drain)
@@ -90,7 +91,7 @@ class ControllerNode(Node):
 
     def _on_reference(self, data: bytes):
         try:
-            t0, joint_names, points = wire.joint_trajectory(data)
+            t0, joint_names, points = wire.joint_trajectory(data, self._reference_cdr)
         except wire.MalformedMessage as exc:
             self.get_logger().warn(f"dropped /reference: {exc}", throttle_duration_sec=1.0)
             return

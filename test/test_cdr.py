@@ -95,6 +95,32 @@ def test_joint_trajectory_both_ways():
     assert points == [(o, y, yd, ydd) for (y, yd, ydd), o in zip(samples, offsets)]
 
 
+def test_trajectory_reader_fast_path_reads_the_values_sent():
+    """The reader that learns the reference's layout gives, for the first buffer
+    (generic reader) and the next ones (fast path), the samples that were encoded;
+    a buffer whose names or time_from_start differ is read as what it says."""
+    offsets = [j * 200_000 for j in range(4)] + [1_500_000_000]
+    reader = cdr.JointTrajectoryReader()
+    for k in range(3):
+        samples = [((0.1 * j + k, -0.2), (0.3, 0.4 * j - k), (0.5 * k, -0.6 * j))
+                   for j in range(5)]
+        data = cdr.JointTrajectoryEncoder(NAMES, offsets).encode(k * 10**9 + 7, samples)
+        assert wire.joint_trajectory(data, reader) == (
+            k * 10**9 + 7, NAMES, [(o, y, yd, ydd) for (y, yd, ydd), o in zip(samples, offsets)])
+    samples = [((1.0, 2.0), (3.0, 4.0), (5.0, 6.0))] * 5
+    shifted = [o + 100 for o in offsets]                 # same length, other durations
+    data = cdr.JointTrajectoryEncoder(NAMES, shifted).encode(5, samples)
+    assert [p[0] for p in wire.joint_trajectory(data, reader)[2]] == shifted
+    swapped = cdr.JointTrajectoryEncoder(NAMES[::-1], offsets).encode(5, samples)
+    assert wire.joint_trajectory(swapped, reader)[1] == NAMES[::-1]
+    # a buffer of the learnt length with a broken count is not taken for the layout
+    wire.joint_trajectory(data, reader)                  # learnt again
+    broken = bytearray(data)
+    broken[12:16] = (999).to_bytes(4, "little")          # frame_id's length
+    with pytest.raises(wire.MalformedMessage):
+        wire.joint_trajectory(bytes(broken), reader)
+
+
 def test_big_endian_buffer_is_read():
     # CDR_BE by hand: offsets from the end of the 4-byte encapsulation header
     be = lambda v: v.to_bytes(4, "big")                               # noqa: E731

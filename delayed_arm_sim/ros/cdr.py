@@ -32,6 +32,7 @@ layout against rclpy's own serializer.
 
 from __future__ import annotations
 
+import operator
 import struct
 from dataclasses import dataclass
 
@@ -515,6 +516,67 @@ def layout_of_joint_trajectory(data: bytes) -> JointTrajectoryEncoder | None:
         return None
     enc = JointTrajectoryEncoder(names, [p[0] for p in points], frame_id=frame_id)
     return enc if len(enc.template) <= len(data) else None
+
+
+class JointTrajectoryReader:
+    """``read_joint_trajectory(data, accelerations=True)`` with a fast path for a
+    layout seen before (the reference node sends one layout, 100 points a message).
+
+    The first buffer is read by the generic reader and its fixed layout learnt
+    (``layout_of_joint_trajectory``); a later buffer of that length that equals
+    the layout's template at every constant byte (names, counts, every point's
+    time_from_start) is unpacked with one precompiled struct: the same values
+    (Python floats, tuples), about five times faster.  Anything else goes
+    through the generic reader and becomes the layout to expect.
+    """
+
+    def __init__(self):
+        self._layout = None
+
+    def _learn(self, data: bytes) -> None:
+        try:
+            layout = layout_of_joint_trajectory(data)
+        except (ValueError, struct.error):
+            layout = None
+        if layout is None or len(data) != layout.size or layout.points == 0:
+            self._layout = None
+            return
+        n = layout.n
+        stride = 3 * (1 + n) + 3                # per point: 3 arrays, effort count, duration
+        first = 5                                # encapsulation, sec, nanosec, names, count
+        self._layout = layout
+        self._names = layout.names
+        self._points = [(d_sec * NS_PER_S + d_ns,
+                         slice(at + 1, at + 1 + n),
+                         slice(at + 2 + n, at + 2 + 2 * n),
+                         slice(at + 3 + 2 * n, at + 3 + 3 * n))
+                        for (d_sec, d_ns), at in zip(
+                            layout._durations, range(first, first + stride * layout.points,
+                                                     stride))]
+        self._constant = layout._constant
+        self._expected = layout._template_row[layout._constant]
+        # time_from_start is a field of the layout, not a constant byte: checked apart
+        durations = [at + 3 * (1 + n) + k
+                     for at in range(first, first + stride * layout.points, stride)
+                     for k in (1, 2)]
+        self._durations = operator.itemgetter(*durations)
+        self._expected_durations = self._durations(layout.struct.unpack(layout.template))
+
+    def read(self, data: bytes):
+        """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities,
+        accelerations)]), or None if not plain CDR; ``ValueError`` if malformed."""
+        layout = self._layout
+        if layout is not None and len(data) == layout.size and data[:2] == b"\x00\x01":
+            row = np.frombuffer(data, dtype=np.uint8)
+            if np.array_equal(row[self._constant], self._expected):
+                v = layout.struct.unpack(data)
+                if self._durations(v) == self._expected_durations:
+                        return (v[1] * NS_PER_S + v[2], self._names,
+                            [(tfs, v[y], v[yd], v[ydd]) for tfs, y, yd, ydd in self._points])
+        values = read_joint_trajectory(data, accelerations=True)
+        if values is not None:
+            self._learn(data)
+        return values
 
 
 class JointStateReader:

@@ -110,9 +110,11 @@ def joint_state(reader: cdr.JointStateReader, data: bytes):
 _read_trajectory = functools.partial(cdr.read_joint_trajectory, accelerations=True)
 
 
-def joint_trajectory(data: bytes):
-    """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities, accelerations)])."""
-    return _read(_read_trajectory, data, JointTrajectory, _joint_trajectory_values)
+def joint_trajectory(data: bytes, reader: cdr.JointTrajectoryReader | None = None):
+    """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities, accelerations)]);
+    ``reader`` (kept by the caller) reads a layout it has seen before faster."""
+    fast = _read_trajectory if reader is None else reader.read
+    return _read(fast, data, JointTrajectory, _joint_trajectory_values)
 
 
 def clock(data: bytes) -> int:
