@@ -47,5 +47,8 @@ def test_bench_quick_prints_every_figure():
     # a whole in-process step holds its two cores and more (messaging, recording)
     assert positive(split["messaging_and_recording"])
     assert positive(result["step_over_pingpong"])
+    ratios = result["lockstep_over_pingpong"]
+    assert positive(ratios["in_process"]) and positive(ratios["processes"])
+    assert ratios["targets"] == {"in_process": 2.5, "processes": 1.5}
     rss = result["peak_rss_mib"]
     assert positive(rss["0.4s"]) and positive(rss["2s"]) and positive(rss["ratio"])

@@ -19,6 +19,10 @@ invocation, so comparisons between them are fair:
   reference sample) and the rest of an in-process step (messaging, recording);
 - ``step_over_pingpong``: the three-process step time over the cross-process
   round trip;
+- ``lockstep_over_pingpong``: per mode (``in_process``, ``processes``), the
+  median over the lockstep runs of µs per step over the µs per round trip of
+  a ping-pong of the same kind taken just before that run (issue 9's targets,
+  2.5 and 1.5, beside them);
 - ``foxglove``: the in-process RTF served to one Foxglove client against
   without the server (``viewer/bench.py``);
 - ``peak_rss_mib``: peak resident memory of a whole in-process run, short and
@@ -169,6 +173,27 @@ def timed_run(duration: float, mode: str, out: Path) -> dict:
     return json.loads((out / "metrics.json").read_text())
 
 
+#: lockstep mode -> whether its ping-pong partner is cross-process.
+PAIRED_PINGPONG = {"in_process": False, "processes": True}
+#: issue 9's targets for ``lockstep_over_pingpong``.
+LOCKSTEP_TARGETS = {"in_process": 2.5, "processes": 1.5}
+
+
+def paired_runs(duration: float, mode: str, out: Path, domain_id: int, repeat: int):
+    """``repeat`` recorded runs of ``mode``, each right after a ping-pong of the
+    same kind (in one process, or across two): the runs' metrics, and per pair
+    µs per step over µs per round trip.  On a shared, loaded machine the load
+    changes over minutes; a ratio of two figures taken seconds apart keeps
+    far less of it than one of two medians taken minutes apart."""
+    runs, ratios = [], []
+    for _ in range(repeat):
+        round_trip = pingpong(PAIRED_PINGPONG[mode], domain_id)
+        metrics = timed_run(duration, mode, out)
+        runs.append(metrics)
+        ratios.append(metrics["wall_time"] / metrics["steps"] * 1e6 / round_trip)
+    return runs, ratios
+
+
 def step_split(duration: float) -> dict:
     """µs per step of the plant core and of the controller core (+ reference)."""
     from adaptive_nn_controller.law import AdaptiveNNController
@@ -294,9 +319,13 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
             "in_process": _median([pingpong(False, claim.domain_id) for _ in range(repeat)]),
             "cross_process": _median([pingpong(True, claim.domain_id) for _ in range(repeat)]),
         }
-        lockstep = {}
+        lockstep, paired = {}, {}
         for mode in ("in_process", "processes", "headless", "headless_no_bag"):
-            runs = [timed_run(duration, mode, tmp / mode) for _ in range(repeat)]
+            if mode in PAIRED_PINGPONG:
+                runs, ratios = paired_runs(duration, mode, tmp / mode, claim.domain_id, repeat)
+                paired[mode] = _median(ratios)
+            else:
+                runs = [timed_run(duration, mode, tmp / mode) for _ in range(repeat)]
             wall = _median([r["wall_time"] for r in runs])
             steps = runs[0]["steps"]
             lockstep[mode] = {"real_time_factor": _median([r["real_time_factor"] for r in runs]),
@@ -318,6 +347,7 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
                                    "in_process_step": in_step}
         result["step_over_pingpong"] = (lockstep["processes"]["us_per_step"]
                                         / result["pingpong_us"]["cross_process"])
+        result["lockstep_over_pingpong"] = {**paired, "targets": dict(LOCKSTEP_TARGETS)}
         from delayed_arm_sim.viewer.bench import foxglove_cost
         result["foxglove"] = foxglove_cost(duration, repeat, tmp)
         if memory_durations:
