@@ -212,3 +212,35 @@ def test_bare_mcap_without_metadata_yaml(bag):
     (bag / "metadata.yaml").unlink()
     assert bag_topics(bag)["/joint_states"] == ("sensor_msgs/msg/JointState", N)
     assert bag_topics(bag / "run1_0.mcap")["/clock"] == ("rosgraph_msgs/msg/Clock", N)
+
+
+def test_chunks_packed_in_the_background_read_back_in_order(tmp_path):
+    """``background=True`` (the live recorder): chunks compressed in a thread are
+    written in order, with metadata after them; the mcap library reads every
+    message back with its bytes and log time, and the file is the same as the
+    one written without the thread."""
+    from delayed_arm_sim.ros.cdr import JointStateEncoder
+    enc = JointStateEncoder(("joint1", "joint2"))
+    messages = [(k * T_S, enc.encode(k * T_S, (0.001 * k, 2.0), (3.0, -k), (5.0, 6.0)))
+                for k in range(3000)]
+    for background in (False, True):
+        writer = BagWriter(tmp_path / f"b{background}", chunk_size=4096, background=background)
+        writer.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        for t_ns, data in messages[:1500]:
+            writer.write("/joint_states", data, t_ns)
+        writer.add_metadata("halfway", {"k": "1500"})
+        for t_ns, data in messages[1500:]:
+            writer.write("/joint_states", data, t_ns)
+        writer.close()
+    chunks = []
+    for background in (False, True):
+        with open(tmp_path / f"b{background}" / f"b{background}_0.mcap", "rb") as stream:
+            reader = make_reader(stream)
+            got = [(m.log_time, bytes(m.data))
+                   for _, _, m in reader.iter_messages(log_time_order=False)]   # file order
+            assert got == messages
+            assert [r.metadata for r in reader.iter_metadata() if r.name == "halfway"] == [
+                {"k": "1500"}]
+            chunks.append([(c.message_start_time, c.message_end_time, c.uncompressed_size)
+                           for c in reader.get_summary().chunk_indexes])
+    assert len(chunks[1]) > 50 and chunks[1] == chunks[0]

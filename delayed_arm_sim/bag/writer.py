@@ -320,7 +320,13 @@ class BagWriter:
     and writes ``metadata.yaml``.
     """
 
-    def __init__(self, bag_dir, chunk_size: int = CHUNK_SIZE, compression: str = "zstd"):
+    def __init__(self, bag_dir, chunk_size: int = CHUNK_SIZE, compression: str = "zstd",
+                 background: bool = False):
+        # background: compress each full chunk in a thread (the codecs and zlib
+        # release the GIL), so a live recorder's callback only appends; the
+        # chunks are still written in order, by the caller's thread
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="bag-pack") if background else None
+        self._packing: deque = deque()
         self.path = Path(bag_dir)
         if self.path.exists() and (not self.path.is_dir() or any(self.path.iterdir())):
             raise BagWriteError(f"bag output {self.path} exists and is not an empty directory")
@@ -413,9 +419,23 @@ class BagWriter:
                                            self._chunk_times, self._chunk_offsets)
         self._chunk, self._chunk_channels, self._chunk_times, self._chunk_offsets = (
             bytearray(), [], [], [])
-        self._mcap.add_chunk(chunk, np.asarray(channels, dtype=np.int64),
-                             np.asarray(times, dtype=np.int64),
-                             np.asarray(offsets, dtype=np.int64))
+        channels, times, offsets = (np.asarray(channels, dtype=np.int64),
+                                    np.asarray(times, dtype=np.int64),
+                                    np.asarray(offsets, dtype=np.int64))
+        if self._pool is None:
+            self._mcap.add_chunk(chunk, channels, times, offsets)
+            return
+        self._packing.append((self._pool.submit(self._mcap.pack, chunk), channels, times,
+                              offsets))
+        # write what is packed; never more than two chunks in flight
+        while self._packing and (self._packing[0][0].done() or len(self._packing) > 2):
+            self._add_packed(self._packing.popleft())
+
+    def _write_packed(self) -> None:
+        """Write every chunk still being packed, in order (before anything else
+        goes into the file)."""
+        while self._packing:
+            self._add_packed(self._packing.popleft())
 
     def write_columns(self, columns, blocks=None) -> None:
         """Many messages at once, merged into one write order.
@@ -431,6 +451,7 @@ class BagWriter:
         progress is written first.
         """
         self.flush_chunk()
+        self._write_packed()
         prefix = bytes(self._chunk)               # schemas and channels not yet written
         self._chunk = bytearray()
         parts, keys, block_ids = [], [], []
@@ -499,6 +520,7 @@ class BagWriter:
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         """An MCAP metadata record (string keys and values), written at once."""
+        self._write_packed()
         self._mcap.add_metadata(name, {str(k): str(v) for k, v in data.items()})
 
     def counts(self) -> dict[str, int]:
@@ -547,6 +569,7 @@ class BagWriter:
         info = self.bag_metadata()
         try:
             self.flush_chunk()
+            self._write_packed()
             self._mcap.add_metadata("rosbag2", {"serialized_metadata": _dump(info)})
             self._mcap.finish()
             self._stream.close()
@@ -554,6 +577,9 @@ class BagWriter:
                 _dump({"rosbag2_bagfile_information": info}), encoding="utf-8")
         except OSError as err:
             raise BagWriteError(f"cannot finish bag {self.path}: {err.strerror or err}") from None
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True, cancel_futures=True)
 
     def __enter__(self):
         return self

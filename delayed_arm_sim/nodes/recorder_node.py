@@ -139,7 +139,7 @@ class Recorder(Node):
                                      f"{getattr(err, 'strerror', None) or err}") from None
 
         try:
-            self._writer = BagWriter(output)
+            self._writer = BagWriter(output, background=True)   # compression off the callback
         except BagWriteError as err:
             raise ParameterError(f"parameter 'output': {err}") from None
         self.output = self._writer.path
