@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 
 import rclpy
 from rclpy.context import Context
@@ -10,8 +9,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
 from adaptive_nn_controller.controller_node import ControllerNode
+from adaptive_nn_controller.law import diagnostics_count
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.experiment.relays import active_relays, node_cli_args, recorded_topics
+from delayed_arm_sim.ros.isolation import scoped_environ
 from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, RunError
 from delayed_arm_sim.nodes.delay_node import DelayNode
 from delayed_arm_sim.nodes.plant_node import PlantNode
@@ -29,20 +30,18 @@ DRAIN_QUIET = 0.1
 def recorded_all(recorder, steps: int, diagnostics_every: int, clock_every: int) -> bool:
     counts = recorder.counts()
     return (counts.get(JOINT_STATES, 0) >= steps and counts.get(EFFORT_COMMAND, 0) >= steps
-            and counts.get(DIAGNOSTICS, 0) >= -(-steps // diagnostics_every)
+            and counts.get(DIAGNOSTICS, 0) >= diagnostics_count(steps, diagnostics_every)
             and counts.get(CLOCK, 0) >= -(-steps // clock_every))
 
 
 def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> LoopOutcome:
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
-    if "ROS_STATIC_PEERS" not in env:
-        os.environ.pop("ROS_STATIC_PEERS", None)
     context = Context()
     # signals are StopRequest's: rclpy's handler would raise KeyboardInterrupt
     # anywhere (into the MCAP writer) or, for a private context, kill the process
-    rclpy.init(args=["--ros-args", "--params-file", str(params_path)], context=context,
-               domain_id=int(env["ROS_DOMAIN_ID"]),
-               signal_handler_options=SignalHandlerOptions.NO)
+    with scoped_environ(env):            # the discovery range rcl reads at init
+        rclpy.init(args=["--ros-args", "--params-file", str(params_path)], context=context,
+                   domain_id=int(env["ROS_DOMAIN_ID"]),
+                   signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
     relays = active_relays(tree)
     bar = Progress(progress, tree["plant"]["duration"])

@@ -26,6 +26,7 @@ from pathlib import Path
 import yaml
 
 from delayed_arm_sim.experiment.relays import active_relays, recorded_topics, remappings
+from delayed_arm_sim.ros.isolation import scoped_environ
 from delayed_arm_sim.experiment.run import (
     INTERRUPTED,
     LoopOutcome,
@@ -47,19 +48,13 @@ STOP_TIMEOUT = 10.0
 def find_executable(name: str, env: dict) -> str:
     """``ros2 run``'s lookup: <prefix of the package>/lib/<package>/<name>."""
     from ament_index_python.packages import PackageNotFoundError, get_package_prefix
-    saved = os.environ.get("AMENT_PREFIX_PATH")
-    os.environ["AMENT_PREFIX_PATH"] = env["AMENT_PREFIX_PATH"]
     try:
-        prefix = get_package_prefix(PACKAGE)
+        with scoped_environ(env, ("AMENT_PREFIX_PATH",)):
+            prefix = get_package_prefix(PACKAGE)
     except PackageNotFoundError:
         raise RunError(f"package {PACKAGE} not found in the ament index "
                        f"(AMENT_PREFIX_PATH={env['AMENT_PREFIX_PATH']}); "
                        f"install it with 'make install' or colcon") from None
-    finally:
-        if saved is None:
-            os.environ.pop("AMENT_PREFIX_PATH", None)
-        else:
-            os.environ["AMENT_PREFIX_PATH"] = saved
     path = Path(prefix) / "lib" / PACKAGE / name
     if not os.access(path, os.X_OK):
         raise RunError(f"{path}: not an executable (is {PACKAGE} installed completely?)")
@@ -237,11 +232,11 @@ class _ClockWatch:
         from delayed_arm_sim.ros.executor import make_executor
         from delayed_arm_sim.ros.interfaces import CLOCK, loop_qos
 
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
         self._rclpy = rclpy
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]),
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        with scoped_environ(env):        # the discovery range rcl reads at init
+            rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]),
+                       signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node("run_progress", context=self.context)
         self.sim_s = 0.0
 

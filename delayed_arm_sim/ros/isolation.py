@@ -9,6 +9,8 @@ network by accident.  No ROS import: the environment is set before rclpy starts.
 
 from __future__ import annotations
 
+import contextlib
+
 import errno
 import fcntl
 import os
@@ -102,3 +104,25 @@ def ros_environment(domain_id: int, open_network: bool = False, base=None) -> di
     if not open_network:
         env.pop("ROS_STATIC_PEERS", None)
     return env
+
+
+@contextlib.contextmanager
+def scoped_environ(env: dict, names=("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_STATIC_PEERS")):
+    """``os.environ[name]`` as in ``env`` (absent where ``env`` lacks it) for each
+    name, for the block only: rcl and ament_index read the process environment
+    when a context starts or a package is looked up, and a caller that uses this
+    package as a library (the bench runs many runs) keeps its own."""
+    saved = {name: os.environ.get(name) for name in names}
+    try:
+        for name in names:
+            if env.get(name) is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = env[name]
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
