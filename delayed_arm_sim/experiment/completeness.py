@@ -12,49 +12,57 @@ foreign message at a loop stamp, is named too).  Only log times are read.
 
 from __future__ import annotations
 
-from collections import Counter
+import numpy as np
 
 from delayed_arm_sim.core.params import experiment_configs
+from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros.interfaces import CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
 
 #: Stamps listed in a message at most.
 SHOWN = 5
 
 
-def recorded_stamps(bag_dir, topics) -> dict[str, Counter]:
-    """{topic: Counter of log times} through the mcap library (no deserialization)."""
-    from pathlib import Path
+def recorded_stamps(bag_dir, topics) -> dict[str, np.ndarray]:
+    """{topic: sorted log times, int64}, read with the project's bag reader (no
+    deserialization); arrays, not Python containers, so that checking a long
+    run costs 8 bytes per message."""
+    from array import array
 
-    from mcap.reader import make_reader
+    from delayed_arm_sim.bag.reader import open_bag
 
-    found = {topic: Counter() for topic in topics}
-    (mcap_path,) = Path(bag_dir).glob("*.mcap")
-    with open(mcap_path, "rb") as stream:
-        for _, channel, message in make_reader(stream).iter_messages(topics=list(found)):
-            found[channel.topic][message.log_time] += 1
-    return found
+    found = {topic: array("q") for topic in topics}
+    for message in open_bag(bag_dir).messages(list(found)):
+        found[message.topic].append(message.log_time_ns)
+    return {topic: np.sort(np.frombuffer(times, dtype=np.int64)) for topic, times in found.items()}
 
 
-def expected_stamps(tree: dict, steps: int) -> dict[str, list[int]]:
+def expected_stamps(tree: dict, steps: int) -> dict[str, np.ndarray]:
     """What a loop that completed ``steps`` commands must have recorded."""
     plant, _, controller = experiment_configs(tree)
     period = plant.control_period_ns
-    commands = [k * period for k in range(steps)]
     finished = plant.steps is not None and steps >= plant.steps
-    samples = [k * period for k in range(steps + (not finished))]
+    samples = np.arange(steps + (not finished), dtype=np.int64) * period
+    commands = samples[:steps]
     return {
         JOINT_STATES: samples,
         EFFORT_COMMAND: commands,
-        CLOCK: [t for k, t in enumerate(samples) if k % plant.clock_every == 0],
-        DIAGNOSTICS: [t for k, t in enumerate(commands)
-                      if k % controller.diagnostics_every == 0],
+        CLOCK: samples[::plant.clock_every],
+        DIAGNOSTICS: commands[::controller.diagnostics_every],
     }
 
 
-def _stamps_text(stamps: list[int]) -> str:
-    shown = ", ".join(f"{t / 1e9:.4f}" for t in stamps[:SHOWN])
+def _stamps_text(stamps) -> str:
+    shown = ", ".join(f"{ns_to_seconds(int(t)):.4f}" for t in stamps[:SHOWN])
     more = f" and {len(stamps) - SHOWN} more" if len(stamps) > SHOWN else ""
     return f"{shown}{more} s"
+
+
+def _surplus(got: np.ndarray, want: np.ndarray) -> np.ndarray:
+    """The recorded stamps beyond one of each wanted one, sorted (repeats of a
+    wanted stamp, and stamps not wanted at all, with their multiplicity)."""
+    stamps, counts = np.unique(got, return_counts=True)
+    keep = counts - np.isin(stamps, want)
+    return np.repeat(stamps, keep)
 
 
 def gaps(bag_dir, tree: dict, steps: int, finished: bool = True) -> str | None:
@@ -70,15 +78,14 @@ def gaps(bag_dir, tree: dict, steps: int, finished: bool = True) -> str | None:
         expected = {topic: stamps[:-1] for topic, stamps in expected.items()}
     recorded = recorded_stamps(bag_dir, expected)
     problems = []
-    for topic, stamps in expected.items():
+    for topic, want in expected.items():
         got = recorded[topic]
-        want = Counter(stamps)
-        missing = sorted((want - got).elements())
-        if missing:
-            problems.append(f"{topic} lacks {len(missing)} of {len(stamps)} messages "
+        missing = np.setdiff1d(want, got)
+        if len(missing):
+            problems.append(f"{topic} lacks {len(missing)} of {len(want)} messages "
                             f"(stamps {_stamps_text(missing)})")
-        extra = sorted((got - want).elements()) if finished else []
-        if extra:
+        extra = _surplus(got, want) if finished else []
+        if len(extra):
             problems.append(f"{topic} holds {len(extra)} messages the loop did not send "
                             f"(stamps {_stamps_text(extra)})")
     if not problems:

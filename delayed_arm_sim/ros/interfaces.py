@@ -43,11 +43,14 @@ DELAYED_TOPICS = {
 #: keeps at most one sample in flight, but a recorder process starved of CPU
 #: on a loaded machine falls far behind: with 1000, its reader dropped the
 #: oldest unread samples and the writers dropped unacknowledged ones, for good
-#: (issue 13).  100,000 is 20 s of the 5 kHz loop; a history grows only as
-#: far as it is filled.  It also keeps a burst of 10,000 foreign commands from
+#: (with a finished node also waiting for its readers' acknowledgements,
+#: ``ros.main.flush_publishers``).  20,000 is 4 s of the 5 kHz loop.  A history
+#: keeps what it holds until it is full, so the depth is also the memory a
+#: long run ends up with per topic (100,000 made a 100 s run's peak 30 %
+#: above a 20 s run's); it also keeps a burst of 10,000 foreign commands from
 #: pushing out the one the plant awaits.  (KEEP_ALL is no alternative: Fast
 #: DDS caps it at 5,000 samples and then fails the publish.)
-LOOP_QUEUE_DEPTH = 100_000
+LOOP_QUEUE_DEPTH = 20_000
 
 
 #: The loop's QoS in rosbag2's terms (``offered_qos_profiles``): what
