@@ -35,9 +35,12 @@ def _timed(client, tree, duration, count, batch=1):
     return time.perf_counter() - started, results
 
 
-def sweep_bench(duration: float = 10.0, points_per_worker: int = 4,
-                workers=(1, 2), batch: int = 1) -> dict:
-    """The figures above, one entry per worker count (``by_workers``)."""
+def sweep_bench(duration: float = 10.0, points_per_worker: int = 16,
+                workers=(1, 2), batch: int = 1, repeat: int = 3) -> dict:
+    """The figures above, one entry per worker count (``by_workers``), each from
+    the median-wall one of ``repeat`` sweeps on the same cluster (one sweep of
+    a compiled loop lasts about a second, short enough for a neighbour's burst
+    of work to swing it)."""
     from delayed_arm_sim.sweep.execute import open_client
     tree = parameter_tree()
     by_workers = {}
@@ -46,7 +49,9 @@ def sweep_bench(duration: float = 10.0, points_per_worker: int = 4,
             client.wait_for_workers(n)
             _timed(client, tree, WARMUP_DURATION, n)
             count = n * points_per_worker
-            wall, results = _timed(client, tree, duration, count, batch)
+            runs = sorted((_timed(client, tree, duration, count, batch)
+                           for _ in range(max(1, repeat))), key=lambda run: run[0])
+            wall, results = runs[len(runs) // 2]
         bad = [r for r in results if r.get("status") != "ok"]
         if bad:
             raise RuntimeError(f"sweep bench: a point failed: {bad[0].get('error')}")
@@ -62,6 +67,7 @@ def sweep_bench(duration: float = 10.0, points_per_worker: int = 4,
             "overhead_of_10s_point": overhead / point_10s,
         }
     result = {"duration_s": duration, "points_per_worker": points_per_worker, "batch": batch,
+              "repeat": repeat,
               "by_workers": by_workers}
     one, most = str(min(workers)), str(max(workers))
     if one != most:

@@ -50,7 +50,11 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
         raise ClusterError(f"sweeps need dask and distributed ({exc}): "
                            f"pip install dask distributed") from None
 
-    with dask.config.set({"logging.distributed": "critical"}):
+    # worker-saturation inf: the embedded scheduler hands every task to a worker
+    # at once (Dask's queuing otherwise waits for a free thread: one scheduler
+    # round trip, a few ms, per point, which is 5-10 % of a compiled 10 s point)
+    with dask.config.set({"logging.distributed": "critical",
+                          "distributed.scheduler.worker-saturation": float("inf")}):
         if scheduler:
             try:
                 client = Client(scheduler, timeout=CONNECT_TIMEOUT)
