@@ -16,9 +16,9 @@ from __future__ import annotations
 import bisect
 import math
 import time
-from collections import Counter, deque
+from collections import deque
 
-from rclpy.node import Node
+from delayed_arm_sim.ros.loop_node import LoopNode
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -28,7 +28,6 @@ from delayed_arm_sim.core.params import MAX_REFERENCE_AHEAD
 from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader, JointTrajectoryReader
-from delayed_arm_sim.ros.gate import SubscriberGate
 from delayed_arm_sim.ros.interfaces import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
@@ -40,7 +39,6 @@ from delayed_arm_sim.ros.interfaces import (
 )
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.parameters import declare_and_check
 
 #: Reference samples kept ahead of the loop at most: what the reference may
 #: publish ahead (its lookahead and one message, both bounded by
@@ -51,12 +49,12 @@ _MAX_REFERENCE_SAMPLES = 3 * MAX_REFERENCE_AHEAD
 _MAX_PENDING = 10_000
 
 
-class ControllerNode(Node):
+class ControllerNode(LoopNode):
     NODE_NAME = "controller"
 
     def __init__(self, **kwargs):
-        super().__init__(self.NODE_NAME, **kwargs)
-        self.config = c = declare_and_check(self, self.NODE_NAME, on_live=self.apply_gains)
+        super().__init__(self.NODE_NAME, on_live=self.apply_gains, **kwargs)
+        c = self.config
         self.law = make_law(c)              # controller.law (issue 11)
         self._baseline = c.law != "adaptive_nn"
         qos = loop_qos()
@@ -64,17 +62,13 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(JointState, DIAGNOSTICS, qos)
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, qos, raw=True)
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos, raw=True)
-        self._gate = SubscriberGate([(self._effort_pub, 1 + c.expected_recorders),
-                                     (self._diag_pub, c.expected_recorders)])
+        self._gate = self.start_gate([(self._effort_pub, 1), (self._diag_pub, 0)])
         self.reference = {}                 # t_ns -> (y_r, ẏ_r, ÿ_r)
         self.pending = deque()              # samples waiting for their reference / the gate
-        self.dropped = Counter()
         self.dropped_reference = 0          # /reference samples dropped past the store's bound
         self.last_stamp = None
         self.steps = 0
         self._diag_every = c.diagnostics_every
-        self.done = False
-        self.exit_code = None
         self._state_cdr = JointStateReader(JOINT_NAMES, effort=True)
         self._reference_cdr = JointTrajectoryReader()
         self._effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
@@ -93,9 +87,7 @@ class ControllerNode(Node):
     # -- inputs -----------------------------------------------------------------
 
     def _drop(self, reason: str):
-        self.dropped[reason] += 1
-        self.get_logger().warn(f"dropped /joint_states sample ({reason}); "
-                               f"{self.dropped[reason]} so far", throttle_duration_sec=1.0)
+        self.drop(JOINT_STATES, reason)
 
     def _on_reference(self, data: bytes):
         try:

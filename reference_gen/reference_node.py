@@ -19,42 +19,37 @@ few messages.)
 
 from __future__ import annotations
 
-from rclpy.node import Node
+from delayed_arm_sim.ros.loop_node import LoopNode
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointTrajectoryEncoder
-from delayed_arm_sim.ros.gate import SubscriberGate
 from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE, loop_qos
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.parameters import declare_and_check
 from reference_gen.reference import PreviewSchedule, ReferenceTrajectory
 
 #: Simulated ns past the published samples that one /clock may move the node.
 CATCH_UP_NS = 100_000_000
 
 
-class ReferenceNode(Node):
+class ReferenceNode(LoopNode):
     NODE_NAME = "reference"
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.config = c = declare_and_check(self, self.NODE_NAME)
+        c = self.config
         self.trajectory = ReferenceTrajectory(c)
         qos = loop_qos()
         self._pub = self.create_publisher(JointTrajectory, REFERENCE, qos)
         self.create_subscription(Clock, CLOCK, self._on_clock, qos, raw=True)
-        self._gate = SubscriberGate([(self._pub, 1 + c.expected_recorders)])
         self.schedule = PreviewSchedule(c.control_period_ns, c.preview_points, c.lookahead_ns)
         self.clock_ns = 0
         self.clock_ahead = 0                # /clock messages beyond what was published + lookahead
         self.started = False
-        self.done = False
-        self.exit_code = None
         self._cdr = JointTrajectoryEncoder(
             JOINT_NAMES, [j * c.control_period_ns for j in range(c.preview_points)])
-        self._gate.then(self, self._start)
+        self._gate = self.start_gate([(self._pub, 1)], self._start)
 
     def _start(self):
         self.started = True

@@ -90,6 +90,17 @@ def stage_fault(P, hist, t, q1, q2, th1, th2):
 
 
 @njit
+def rk4_stage(P, hist, t, q1, q2, v1, v2, u1, u2, th1, th2, p1, p2):
+    """One RK4 stage: (status, q̇1, q̇2, q̈1, q̈2) at (t, q, q̇), the status a
+    fault code where the derivatives are not finite (``stage_fault``), else OK."""
+    d1, d2, d3, d4 = derivatives(P, hist, t, q1, q2, v1, v2, u1, u2, th1, th2, p1, p2)
+    status = OK
+    if not math.isfinite(d3 + d4):
+        status = stage_fault(P, hist, t, q1, q2, th1, th2)
+    return status, d1, d2, d3, d4
+
+
+@njit
 def plant_step(X, P, u1, u2):
     """Integrate X over [t_k, t_k + T_s) with u held (clamped to the effort limit);
     RK4, ``substeps`` steps of h, each end state pushed into the delay line."""
@@ -107,36 +118,29 @@ def plant_step(X, P, u1, u2):
     t = X[K] * P[PERIOD]
     th1, th2, p1, p2 = exogenous(P, t)
     for _ in range(int(P[SUBSTEPS])):
-        a1, a2, a3, a4 = derivatives(P, hist, t, q1, q2, v1, v2, u1, u2, th1, th2, p1, p2)
-        if not math.isfinite(a3 + a4):
-            fault = stage_fault(P, hist, t, q1, q2, th1, th2)
-            if fault != OK:
-                return fault
+        fault, a1, a2, a3, a4 = rk4_stage(P, hist, t, q1, q2, v1, v2, u1, u2,
+                                          th1, th2, p1, p2)
+        if fault != OK:
+            return fault
         tm = t + h2
         mth1, mth2, mp1, mp2 = exogenous(P, tm)
-        bq1, bq2 = q1 + h2 * a1, q2 + h2 * a2
-        b1, b2, b3, b4 = derivatives(P, hist, tm, bq1, bq2, v1 + h2 * a3, v2 + h2 * a4,
-                                     u1, u2, mth1, mth2, mp1, mp2)
-        if not math.isfinite(b3 + b4):
-            fault = stage_fault(P, hist, tm, bq1, bq2, mth1, mth2)
-            if fault != OK:
-                return fault
-        cq1, cq2 = q1 + h2 * b1, q2 + h2 * b2
-        c1, c2, c3, c4 = derivatives(P, hist, tm, cq1, cq2, v1 + h2 * b3, v2 + h2 * b4,
-                                     u1, u2, mth1, mth2, mp1, mp2)
-        if not math.isfinite(c3 + c4):
-            fault = stage_fault(P, hist, tm, cq1, cq2, mth1, mth2)
-            if fault != OK:
-                return fault
+        fault, b1, b2, b3, b4 = rk4_stage(P, hist, tm, q1 + h2 * a1, q2 + h2 * a2,
+                                          v1 + h2 * a3, v2 + h2 * a4, u1, u2,
+                                          mth1, mth2, mp1, mp2)
+        if fault != OK:
+            return fault
+        fault, c1, c2, c3, c4 = rk4_stage(P, hist, tm, q1 + h2 * b1, q2 + h2 * b2,
+                                          v1 + h2 * b3, v2 + h2 * b4, u1, u2,
+                                          mth1, mth2, mp1, mp2)
+        if fault != OK:
+            return fault
         t += h
         th1, th2, p1, p2 = exogenous(P, t)
-        dq1, dq2 = q1 + h * c1, q2 + h * c2
-        d1, d2, d3, d4 = derivatives(P, hist, t, dq1, dq2, v1 + h * c3, v2 + h * c4,
-                                     u1, u2, th1, th2, p1, p2)
-        if not math.isfinite(d3 + d4):
-            fault = stage_fault(P, hist, t, dq1, dq2, th1, th2)
-            if fault != OK:
-                return fault
+        fault, d1, d2, d3, d4 = rk4_stage(P, hist, t, q1 + h * c1, q2 + h * c2,
+                                          v1 + h * c3, v2 + h * c4, u1, u2,
+                                          th1, th2, p1, p2)
+        if fault != OK:
+            return fault
         s = h / 6.0
         q1 += s * (a1 + 2.0 * (b1 + c1) + d1)
         q2 += s * (a2 + 2.0 * (b2 + c2) + d2)

@@ -17,55 +17,51 @@ torque).  With a delay of zero that is the input message itself.
 from __future__ import annotations
 
 import math
-from collections import Counter, deque
+from collections import deque
 
-from rclpy.node import Node
+from delayed_arm_sim.ros.loop_node import LoopNode
 from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.core.transport_delay import TransportDelay
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
-from delayed_arm_sim.ros.gate import SubscriberGate
 from delayed_arm_sim.ros.interfaces import DELAY_ROUTES, JOINT_NAMES, joint_order, loop_qos
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.parameters import declare_and_check
 
 _FIELDS = ("position", "velocity", "effort")
 
 
-class DelayNode(Node):
+class DelayNode(LoopNode):
     NODE_NAME = "delay"
 
     def __init__(self, node_name: str = NODE_NAME, **kwargs):
         super().__init__(node_name, **kwargs)
-        name = self.get_name()
-        if name not in DELAY_ROUTES:
-            raise ParameterError(f"node name {name!r}: must be one of {', '.join(DELAY_ROUTES)} "
-                                 f"(--ros-args -r __node:=feedback_delay)")
-        self.input, self.output = DELAY_ROUTES[name]
-        self.config = c = declare_and_check(self, name)
+        c = self.config
+        self.input, self.output = DELAY_ROUTES[self.get_name()]
         self.relay = TransportDelay(c, c.control_period_ns, width=6)
         qos = loop_qos()
         self._pub = self.create_publisher(JointState, self.output, qos)
         self.create_subscription(JointState, self.input, self._on_message, qos, raw=True)
-        self._gate = SubscriberGate([(self._pub, 1 + c.expected_recorders)])
         self._reader = JointStateReader(JOINT_NAMES)
         self._present = None                # which of position/velocity/effort the topic has
         self._encoder = None
         self._waiting = deque()             # output held until the gate opens
         self.last_stamp = None
         self.relayed = 0
-        self.dropped = Counter()
-        self.done = False
-        self.exit_code = None
-        self._gate.then(self, self._flush)
+        self._gate = self.start_gate([(self._pub, 1)], self._flush)
         self.get_logger().info(f"relay {self.input} -> {self.output}: model {c.model}")
 
+    def parameter_section(self) -> str:
+        """The relay's section is its name, one of ``DELAY_ROUTES``."""
+        name = self.get_name()
+        if name not in DELAY_ROUTES:
+            raise ParameterError(f"node name {name!r}: must be one of {', '.join(DELAY_ROUTES)} "
+                                 f"(--ros-args -r __node:=feedback_delay)")
+        return name
+
     def _drop(self, reason: str):
-        self.dropped[reason] += 1
-        self.get_logger().warn(f"dropped {self.input} ({reason}); "
-                               f"{self.dropped[reason]} so far", throttle_duration_sec=1.0)
+        self.drop(self.input, reason)
 
     def _on_message(self, data: bytes):
         try:

@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections import Counter
 
-from rclpy.node import Node
+from delayed_arm_sim.ros.loop_node import LoopNode
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -21,7 +20,6 @@ from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
 from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointStateReader
-from delayed_arm_sim.ros.gate import SubscriberGate
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
     EFFORT_COMMAND,
@@ -32,27 +30,21 @@ from delayed_arm_sim.ros.interfaces import (
 )
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.parameters import declare_and_check
 
 
-class PlantNode(Node):
+class PlantNode(LoopNode):
     NODE_NAME = "plant"
 
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, **kwargs)
-        self.config = c = declare_and_check(self, self.NODE_NAME)
+        c = self.config
         self.sim = PlantSimulator(c)
         qos = loop_qos()
         self._clock_pub = self.create_publisher(Clock, CLOCK, qos)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, qos)
         self.create_subscription(JointState, EFFORT_COMMAND, self._on_command, qos, raw=True)
-        self._gate = SubscriberGate([(self._state_pub, 1 + c.expected_recorders),
-                                     (self._clock_pub, c.expected_recorders)])
         self._clock_every = c.clock_every
         self.total_steps = c.steps
-        self.dropped = Counter()            # reason -> count of commands dropped
-        self.done = False
-        self.exit_code = None
         self.error = None
         self._u = (0.0, 0.0)                # latest command (free-running)
         self._awaiting = False
@@ -61,7 +53,7 @@ class PlantNode(Node):
         self._clock_cdr = ClockEncoder()
         self._state_cdr = JointStateEncoder(JOINT_NAMES)
         self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False)
-        self._gate.then(self, self._start)
+        self._gate = self.start_gate([(self._state_pub, 1), (self._clock_pub, 0)], self._start)
         self.get_logger().info(
             f"plant ready: T_s = {ns_to_seconds(c.control_period_ns)} s, "
             f"{'lockstep' if c.lockstep else 'free-running'}, "
@@ -118,10 +110,7 @@ class PlantNode(Node):
     # -- commands ---------------------------------------------------------------
 
     def _drop(self, reason: str):
-        self.dropped[reason] += 1
-        self.get_logger().warn(
-            f"dropped /effort_command ({reason}); {self.dropped[reason]} so far",
-            throttle_duration_sec=1.0)
+        self.drop(EFFORT_COMMAND, reason)
 
     def _on_command(self, data: bytes):
         try:
