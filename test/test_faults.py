@@ -429,10 +429,17 @@ def test_a_diverging_law_is_reported_as_divergence_at_once(tmp_path):
     assert (tmp_path / "o" / "metadata.yaml").exists()  # the bag is kept
 
 
+def run_with_config(tmp_path, text, *args, **kwargs):
+    """``delayed-arm run --config`` of a file holding ``text``, into tmp_path/o:
+    (the file, the finished process)."""
+    cfg = write(tmp_path / "c.yaml", text)
+    return cfg, eh.run_cli("run", "--config", cfg, *args, "--out", tmp_path / "o",
+                           "--no-progress", **kwargs)
+
+
 def test_a_lookahead_beyond_ten_seconds_runs(tmp_path):
-    cfg = write(tmp_path / "c.yaml", "reference:\n  ros__parameters:\n    lookahead: 12.0\n")
-    result = eh.run_cli("run", "--config", cfg, "--duration", "0.05", "--out", tmp_path / "o",
-                        "--no-progress", timeout=60)
+    _, result = run_with_config(tmp_path, "reference:\n  ros__parameters:\n    lookahead: 12.0\n",
+                                "--duration", "0.05", timeout=60)
     assert result.returncode == 0, result.stderr
     assert json.loads((tmp_path / "o" / "metrics.json").read_text())["steps"] == \
         eh.steps_of(0.05)
@@ -444,9 +451,7 @@ def test_a_lookahead_beyond_ten_seconds_runs(tmp_path):
      "preview_points: must be an integer >= 1 and <= 200000"),
 ])
 def test_reference_bounds_are_refused_in_one_line(tmp_path, text, needle):
-    cfg = write(tmp_path / "c.yaml", text)
-    result = eh.run_cli("run", "--config", cfg, "--duration", "0.05", "--out", tmp_path / "o",
-                        "--no-progress")
+    _, result = run_with_config(tmp_path, text, "--duration", "0.05")
     assert result.returncode == 2
     assert needle in eh.one_line(result.stderr)
     assert not (tmp_path / "o").exists()
@@ -474,9 +479,8 @@ def test_a_duration_that_is_not_a_multiple_of_t_s_names_the_nearest_ones(tmp_pat
 
 
 def test_a_config_that_turns_lockstep_off_is_refused(tmp_path):
-    cfg = write(tmp_path / "c.yaml", "plant:\n  ros__parameters:\n    lockstep: false\n")
-    result = eh.run_cli("run", "--headless", "--config", cfg, "--duration", "0.1",
-                        "--out", tmp_path / "o", "--no-progress")
+    cfg, result = run_with_config(tmp_path, "plant:\n  ros__parameters:\n    lockstep: false\n",
+                                  "--headless", "--duration", "0.1")
     assert result.returncode == 2
     line = eh.one_line(result.stderr)
     assert "plant.lockstep: delayed-arm run is always lockstep" in line and str(cfg) in line
@@ -499,9 +503,7 @@ def test_the_configs_duration_is_the_runs_unless_duration_is_given(tmp_path):
      "controller.expected_recorders"),
 ])
 def test_expected_recorders_in_the_config_is_the_runs_and_a_note_says_so(tmp_path, text, where):
-    cfg = write(tmp_path / "c.yaml", text)
-    result = eh.run_cli("run", "--headless", "--no-bag", "--config", cfg, "--duration", "0.01",
-                        "--out", tmp_path / "o", "--no-progress")
+    _, result = run_with_config(tmp_path, text, "--headless", "--no-bag", "--duration", "0.01")
     assert result.returncode == 0, result.stderr
     notes = [line for line in result.stderr.splitlines() if "note:" in line]
     assert len(notes) == 1 and where in notes[0] and "not used" in notes[0]

@@ -25,15 +25,7 @@ from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 
 from delayed_arm_sim.bag.msgdefs import DefinitionError, full_definition
 from delayed_arm_sim.viewer import ViewerError
-from delayed_arm_sim.viewer.scene import (
-    SCENE_TOPIC,
-    SERIES_SCHEMA,
-    SERIES_TOPIC,
-    TF_TOPIC,
-    ArmGeometry,
-    ViewState,
-    viewing_messages,
-)
+from delayed_arm_sim.viewer import scene
 
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
@@ -71,10 +63,10 @@ def ros_schema(type_name: str) -> Schema:
 class LiveView:
     """A Foxglove server fed by ``tap``; ``close()`` stops it."""
 
-    def __init__(self, ros_topics: dict, geometry: ArmGeometry | None = None,
+    def __init__(self, ros_topics: dict, geometry: scene.ArmGeometry | None = None,
                  port: int = DEFAULT_PORT, rate_hz: float = RATE_HZ,
                  name: str = "delayed_arm_sim"):
-        self.geometry = geometry or ArmGeometry.paper()
+        self.geometry = geometry or scene.ArmGeometry.paper()
         self._context = foxglove.Context()
         self._subscriptions = _Subscriptions()
         try:
@@ -84,9 +76,10 @@ class LiveView:
         except DefinitionError as exc:
             raise ViewerError(f"foxglove: {exc}") from None
         self._viewing = {
-            TF_TOPIC: FrameTransformsChannel(TF_TOPIC, context=self._context),
-            SCENE_TOPIC: SceneUpdateChannel(SCENE_TOPIC, context=self._context),
-            SERIES_TOPIC: Channel(SERIES_TOPIC, schema=SERIES_SCHEMA, context=self._context),
+            scene.TF_TOPIC: FrameTransformsChannel(scene.TF_TOPIC, context=self._context),
+            scene.SCENE_TOPIC: SceneUpdateChannel(scene.SCENE_TOPIC, context=self._context),
+            scene.SERIES_TOPIC: Channel(scene.SERIES_TOPIC, schema=scene.SERIES_SCHEMA,
+                                        context=self._context),
         }
         try:
             self.server = foxglove.start_server(
@@ -97,7 +90,7 @@ class LiveView:
             raise ViewerError(f"--foxglove-port {port}: cannot serve on {HOST}:{port}: "
                               f"{reason}") from None
         self.port = self.server.port
-        self.state = ViewState(self.geometry)
+        self.state = scene.ViewState(self.geometry)
         self._queue = collections.deque(maxlen=QUEUE_DEPTH)
         self._period = 1.0 / rate_hz
         self._stop = threading.Event()
@@ -141,7 +134,7 @@ class LiveView:
         if sample is None or sample.t_ns == self._shown:
             return
         self._shown = sample.t_ns
-        for topic, message in viewing_messages(sample, self.geometry).items():
+        for topic, message in scene.viewing_messages(sample, self.geometry).items():
             self._viewing[topic].log(message, log_time=sample.t_ns)
 
     def clear(self) -> None:
