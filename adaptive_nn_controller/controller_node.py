@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import bisect
 import math
+import operator
 import time
 from collections import deque
 
@@ -47,6 +48,8 @@ from delayed_arm_sim.ros.main import run_node
 _MAX_REFERENCE_SAMPLES = 3 * MAX_REFERENCE_AHEAD
 #: Samples waiting for their reference at most.
 _MAX_PENDING = 10_000
+#: The stamp of a waiting sample (stamp, q, q̇), for ``bisect``.
+_STAMP = operator.itemgetter(0)
 
 
 class ControllerNode(LoopNode):
@@ -56,7 +59,6 @@ class ControllerNode(LoopNode):
         super().__init__(self.NODE_NAME, on_live=self.apply_gains, **kwargs)
         c = self.config
         self.law = make_law(c)              # controller.law (issue 11)
-        self._baseline = c.law != "adaptive_nn"
         qos = loop_qos()
         self._effort_pub = self.create_publisher(JointState, EFFORT_COMMAND, qos)
         self._diag_pub = self.create_publisher(JointState, DIAGNOSTICS, qos)
@@ -65,7 +67,6 @@ class ControllerNode(LoopNode):
         self._gate = self.start_gate([(self._effort_pub, 1), (self._diag_pub, 0)])
         self.reference = {}                 # t_ns -> (y_r, ẏ_r, ÿ_r)
         self.pending = deque()              # samples waiting for their reference / the gate
-        self.dropped_reference = 0          # /reference samples dropped past the store's bound
         self.last_stamp = None
         self.steps = 0
         self._diag_every = c.diagnostics_every
@@ -93,13 +94,10 @@ class ControllerNode(LoopNode):
         try:
             t0, joint_names, points = wire.joint_trajectory(data, self._reference_cdr)
         except wire.MalformedMessage as exc:
-            self.get_logger().warn(f"dropped /reference: {exc}", throttle_duration_sec=1.0)
-            return
+            return self.drop(REFERENCE, str(exc))
         order = joint_order(joint_names) if joint_names else None
         if order is None:
-            self.get_logger().warn(f"dropped /reference with joint_names "
-                                   f"{list(joint_names)}", throttle_duration_sec=1.0)
-            return
+            return self.drop(REFERENCE, f"joint_names {list(joint_names)}")
         i, j = order
         past = -1 if self.last_stamp is None else self.last_stamp
         for offset, y, yd, ydd in points:
@@ -111,10 +109,8 @@ class ControllerNode(LoopNode):
         if excess > 0:
             for t in sorted(self.reference)[-excess:]:
                 del self.reference[t]
-            self.dropped_reference += excess
-            self.get_logger().warn(f"more than {_MAX_REFERENCE_SAMPLES:,} /reference samples "
-                                   f"ahead; dropped the {excess} latest",
-                                   throttle_duration_sec=1.0)
+            self.drop(REFERENCE, f"samples beyond {_MAX_REFERENCE_SAMPLES:,} ahead "
+                                 f"(the latest go)", count=excess)
         if self.pending:
             self._drain()
 
@@ -149,7 +145,7 @@ class ControllerNode(LoopNode):
         if not pending or pending[-1][0] < stamp:
             pending.append((stamp, q, qdot))
         else:
-            i = bisect.bisect_left([s for s, _, _ in pending], stamp)
+            i = bisect.bisect_left(pending, stamp, key=_STAMP)
             if i < len(pending) and pending[i][0] == stamp:
                 pending[i] = (stamp, q, qdot)
             else:
@@ -189,11 +185,8 @@ class ControllerNode(LoopNode):
     def _control(self, stamp: int, q, qdot, ref):
         y_r, y_r_dot, y_r_ddot = ref
         report = carries_diagnostics(self.steps, self._diag_every)
-        if self._baseline:
-            u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report,
-                                           y_r_ddot)
-        else:
-            u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report)
+        u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report,
+                                       y_r_ddot)
         self.last_stamp = stamp
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
         if report:

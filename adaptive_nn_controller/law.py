@@ -342,9 +342,11 @@ class AdaptiveNNController:
     def t_prev(self):
         return float(self.state[T_PREV]) if self.state[HAS_PREV] else None
 
-    def step(self, t: float, q, qdot, y_r, y_r_dot, diagnostics: bool = True):
+    def step(self, t: float, q, qdot, y_r, y_r_dot, diagnostics: bool = True,
+             y_r_ddot=(0.0, 0.0)):
         """u(t_k) and the diagnostics (DIAGNOSTIC_LABELS, or None if not wanted)
-        for the sample at t_k."""
+        for the sample at t_k; ``y_r_ddot`` is not used by this law (the
+        baselines' ``step`` takes it: one call serves every law)."""
         if law_step(self.state, self.params, t, q[0], q[1], qdot[0], qdot[1],
                     y_r[0], y_r[1], y_r_dot[0], y_r_dot[1], self.out):
             raise ValueError(f"sample time {t} does not follow {self.t_prev}")

@@ -11,7 +11,7 @@ import pytest
 from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.core.params import ParameterError
-from delayed_arm_sim.core.transport_delay import TransportDelay
+from delayed_arm_sim.core import transport_delay as td
 from delayed_arm_sim.nodes.delay_node import DelayNode
 from delayed_arm_sim.ros.interfaces import (
     COMMAND_DELAYED,
@@ -70,9 +70,15 @@ def test_jitter_and_loss_as_the_core_computes_from_the_seed(h):
               "loss.probability": 0.2, "loss.seed": 11}
     _relay(h, "feedback_delay", params)
     out = _feed(h, JOINT_STATES, FEEDBACK_DELAYED, [_state(k) for k in range(N)])
-    core = TransportDelay(core_config("feedback_delay", params), T_S, 1)
-    expected = [core.sample(k * T_S, [0.1 * k])[0] for k in range(N)]
-    assert [m.position[0] for m in out] == expected
+    # the definition, with the core only for its draws: at t_k the newest sample
+    # whose release time has come (lost ones never come), else the sample of t_0
+    p, jitter_seed, loss_seed = td.parameter_vector(core_config("feedback_delay", params))
+    release = [td.release_ns(p, jitter_seed, loss_seed, j * T_S, j) for j in range(N)]
+    expected = []
+    for k in range(N):
+        arrived = [j for j in range(k + 1) if release[j] <= k * T_S]
+        expected.append(0.1 * max(arrived) if arrived else 0.0)
+    assert [m.position[0] for m in out] == pytest.approx(expected, abs=0)
     # the draws did something: some samples held back, not just the identity
     assert expected != [0.1 * k for k in range(N)]
 

@@ -183,6 +183,8 @@ def test_run_served_live_matches_the_bag_and_the_metrics(tmp_path):
     for log_time, payload in client.received("/viewer/series"):
         values = json.loads(payload)
         assert values["q1"] == recorded[log_time].position[0]
+        # the paper's reference, y_r1 = 1.5 sin t, and the error against it
+        assert values["y_r1"] == pytest.approx(1.5 * math.sin(log_time / 1e9), abs=1e-12)
         assert values["e1"] == pytest.approx(values["q1"] - values["y_r1"], abs=1e-15)
 
     plain = tmp_path / "plain"

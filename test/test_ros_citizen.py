@@ -22,7 +22,7 @@ from rcl_interfaces.srv import DescribeParameters, SetParameters
 from sensor_msgs.msg import JointState
 
 from adaptive_nn_controller.controller_node import ControllerNode
-from delayed_arm_sim.core.params import SPECS, load_parameter_file
+from delayed_arm_sim.core.params import load_parameter_file
 from delayed_arm_sim.experiment.run import RunOptions, run
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, REFERENCE
@@ -166,7 +166,7 @@ def test_describe_parameters_gives_each_its_own_name_description_range(h):
     assert "kg" in by_name["link_mass"].description
     assert all(d.read_only for d in described)  # the plant has no live one
     substeps = by_name["substeps"].integer_range[0]
-    assert (substeps.from_value, substeps.to_value) == (1, SPECS["plant"]["substeps"].high)
+    assert (substeps.from_value, substeps.to_value) == (1, 1000)  # the documented bounds
     period = by_name["control_period"].floating_point_range[0]
     assert (period.from_value, period.to_value) == (0.0, 1.0)
 

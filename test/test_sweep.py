@@ -95,9 +95,9 @@ def test_a_row_equals_the_metrics_json_of_run_headless(four_points, tmp_path):
     params = tmp_path / "point1.yaml"
     params.write_text(parameter_file_text(point.tree))
     run_out = tmp_path / "run"
-    help_text = run_cli("run", "--help").stdout
-    extra = ["--no-bag"] if "--no-bag" in help_text else []
-    done = run_cli("run", "--headless", *extra, "--config", params, "--duration", DURATION,
+    # with a bag: metrics.json comes from `report` decoding it, not from the
+    # arrays the sweep's evaluate computes its row from
+    done = run_cli("run", "--headless", "--config", params, "--duration", DURATION,
                    "--out", run_out, "--no-progress")
     assert done.returncode == 0, done.stderr
     metrics = json.loads((run_out / "metrics.json").read_text())

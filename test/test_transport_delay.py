@@ -108,12 +108,12 @@ def test_loss_rate_and_lost_messages_are_never_delivered():
     lost = np.array([td.is_lost(p, ls, j) for j in range(20_000)])
     assert abs(lost.mean() - 0.25) < 4 * math.sqrt(0.25 * 0.75 / len(lost))
     relay = td.TransportDelay(c, T_S, 1)
+    last = 0.0                          # the sample of t_0 is held until one arrives
     for k in range(2000):
         held = relay.sample(k * T_S, [float(k)])[0]
-        if lost[k]:
-            assert held != k            # never the lost one; the newest before it
-        else:
-            assert held == k
+        if not lost[k]:
+            last = float(k)
+        assert held == last             # never a lost one: the newest delivered before it
 
 
 @settings(max_examples=200, deadline=None)

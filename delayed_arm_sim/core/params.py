@@ -477,11 +477,6 @@ def load_yaml(text: str, what: str):
 # ---------------------------------------------------------------- the tree
 
 
-def node_defaults(node: str) -> dict:
-    """The flat defaults one node declares: the shared keys and its own."""
-    return {**flatten(DEFAULTS[SHARED]), **flatten(DEFAULTS[node])}
-
-
 def _merge(base: dict, override: dict, where: str, section: str, prefix: str = "") -> None:
     for key, value in override.items():
         if not isinstance(key, str) or key not in base:

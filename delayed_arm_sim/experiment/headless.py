@@ -124,14 +124,13 @@ def evaluate(tree: dict, duration: float) -> dict:
 def topic_counts(result: SimulationResult, plant_cfg, ref_cfg) -> dict:
     """The messages a bag of this run holds per topic (what ``write_headless_bag``
     writes, and the nodes publish)."""
+    from delayed_arm_sim.bag.headless_bag import reference_chunks
     n = result.steps
-    period_ns = result.control_period_ns
     clock_every = plant_cfg.clock_every
-    last_clock_ns = ((n - 1) // clock_every) * clock_every * period_ns if n else 0
-    horizon = last_clock_ns + ref_cfg.lookahead_ns
-    chunk_ns = ref_cfg.preview_points * period_ns
+    chunks, _ = reference_chunks(n, result.control_period_ns, clock_every,
+                                 ref_cfg.preview_points, ref_cfg.lookahead_ns)
     counts = {CLOCK: (n + clock_every - 1) // clock_every, JOINT_STATES: n,
-              REFERENCE: (horizon + chunk_ns - 1) // chunk_ns, EFFORT_COMMAND: n,
+              REFERENCE: len(chunks), EFFORT_COMMAND: n,
               DIAGNOSTICS: len(result.diagnostics_t_ns)}
     if result.feedback is not None:
         counts[FEEDBACK_DELAYED] = n

@@ -77,6 +77,7 @@ class DelayNode(LoopNode):
         if self._present is None:
             self._present = present
             self._encoder = JointStateEncoder(JOINT_NAMES, *present)
+            self._reader = JointStateReader(JOINT_NAMES, *present)   # its fast path, from now on
         elif present != self._present:
             return self._drop(f"fields {present}, expected {self._present}")
         if self.last_stamp is not None and stamp <= self.last_stamp:
@@ -88,20 +89,15 @@ class DelayNode(LoopNode):
         if not all(math.isfinite(v) for v in values):
             return self._drop("non-finite value")
         self.last_stamp = stamp
-        held = self.relay.sample(stamp, values)
+        held = self.relay.sample(stamp, values).tolist()
         out = self._encoder.encode(
             stamp, *((held[2 * f], held[2 * f + 1]) if has else None
                      for f, has in enumerate(self._present)))
         if self._waiting or not self._gate.is_open:
-            self._waiting.append(out)
-            self._flush_if_open()
+            self._waiting.append(out)       # the gate's own poll flushes it
         else:
             self._pub.publish(out)
             self.relayed += 1
-
-    def _flush_if_open(self):
-        if self._gate.check():
-            self._flush()
 
     def _flush(self):
         while self._waiting:

@@ -41,8 +41,9 @@ class LoopNode(Node):
             gate.then(self, then)
         return gate
 
-    def drop(self, topic: str, reason: str) -> None:
-        """Count a refused message of ``topic``, with a warning at most once a second."""
-        self.dropped[reason] += 1
+    def drop(self, topic: str, reason: str, count: int = 1) -> None:
+        """Count ``count`` refused messages (or samples) of ``topic``, with a warning
+        at most once a second."""
+        self.dropped[reason] += count
         self.get_logger().warn(f"dropped {topic} ({reason}); {self.dropped[reason]} so far",
                                throttle_duration_sec=1.0)

@@ -43,16 +43,9 @@ def run_batch(jobs) -> list:
 
 
 def _evaluate(tree: dict, duration: float) -> dict:
-    # replaced by headless.evaluate: the compiled loop, no bag, no ROS import.
-    # Used as soon as it exists; until then, today's headless loop, its bag in
-    # a temporary directory, and the metrics computed from that bag as
-    # `delayed-arm report` does (this imports rclpy, for the bag's QoS).
-    from delayed_arm_sim.experiment import headless
-    evaluate = getattr(headless, "evaluate", None)
-    if evaluate is not None:
-        return evaluate(tree, duration)
-    with tempfile.TemporaryDirectory(prefix="delayed_arm_point-") as tmp:
-        return _recorded(tree, duration, Path(tmp) / "bag")
+    """The compiled headless loop, no bag, no ROS import."""
+    from delayed_arm_sim.experiment.headless import evaluate
+    return evaluate(tree, duration)
 
 
 def _recorded(tree: dict, duration: float, bag: Path) -> dict:

@@ -38,6 +38,7 @@ from delayed_arm_sim.core.params import (
     experiment_configs,
     load_parameter_file,
     parameter_tree,
+    transport_delay_configs,
 )
 
 SPEC_KEYS = ("base", "duration", "bags", "grid", "random")
@@ -296,6 +297,7 @@ def _check_points(spec: SweepSpec, tree) -> None:
         t["plant"]["duration"] = spec.duration
         try:
             plant = experiment_configs(t)[0]
+            transport_delay_configs(t)          # the relays' sections, as run and evaluate do
         except ParameterError as exc:
             raise SpecError(f"{what}: {exc}") from None
         if spec.duration * 1e9 < plant.control_period_ns:
