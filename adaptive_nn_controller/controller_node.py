@@ -60,8 +60,8 @@ class ControllerNode(LoopNode):
         c = self.config
         self.law = make_law(c)              # controller.law (issue 11)
         qos = loop_qos()
-        self._effort_pub = self.create_publisher(JointState, EFFORT_COMMAND, qos)
-        self._diag_pub = self.create_publisher(JointState, DIAGNOSTICS, qos)
+        self._effort_pub = self.loop_publisher(JointState, EFFORT_COMMAND, qos)
+        self._diag_pub = self.loop_publisher(JointState, DIAGNOSTICS, qos)
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, qos, raw=True)
         self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos, raw=True)
         self._gate = self.start_gate([(self._effort_pub, 1), (self._diag_pub, 0)])

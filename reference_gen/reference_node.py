@@ -41,7 +41,7 @@ class ReferenceNode(LoopNode):
         c = self.config
         self.trajectory = ReferenceTrajectory(c)
         qos = loop_qos()
-        self._pub = self.create_publisher(JointTrajectory, REFERENCE, qos)
+        self._pub = self.loop_publisher(JointTrajectory, REFERENCE, qos)
         self.create_subscription(Clock, CLOCK, self._on_clock, qos, raw=True)
         self.schedule = PreviewSchedule(c.control_period_ns, c.preview_points, c.lookahead_ns)
         self.clock_ns = 0

@@ -1,10 +1,18 @@
-"""The run with every node in this process, on one executor, over real DDS."""
+"""The run with every node in this process, on one executor, over real DDS.
+
+The loop's messages go over DDS; the recorder of this process is handed what
+the loop nodes publish (``Recorder(intra_process=True)``, like a rosbag2
+recorder composed into the nodes' process with intra-process
+communication), so recording takes no delivery off the loop's thread, and
+the publishers wait for no recorder reader (``expected_recorders`` 0).
+"""
 
 from __future__ import annotations
 
 
 import rclpy
 from rclpy.context import Context
+from rclpy.parameter import Parameter
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
@@ -49,15 +57,16 @@ def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> Lo
         try:
             recorder = Recorder(output=str(out), config_text=params_path.read_text(),
                                 topics=recorded_topics(relays), context=context,
-                                tap=view.tap if view else None)
+                                tap=view.tap if view else None, intra_process=True)
         except ValueError as exc:
             raise RunError(str(exc)) from None
         nodes.append(recorder)
-        controller = ControllerNode(context=context,
-                                    cli_args=node_cli_args(relays, "controller"))
-        nodes += [controller, ReferenceNode(context=context)]
-        nodes += [DelayNode(name, context=context) for name in relays]
-        plant = PlantNode(context=context, cli_args=node_cli_args(relays, "plant"))
+        loop = {"context": context, "record": recorder.callback_for,
+                "parameter_overrides": [Parameter("expected_recorders", value=0)]}
+        controller = ControllerNode(cli_args=node_cli_args(relays, "controller"), **loop)
+        nodes += [controller, ReferenceNode(**loop)]
+        nodes += [DelayNode(name, **loop) for name in relays]
+        plant = PlantNode(cli_args=node_cli_args(relays, "plant"), **loop)
         nodes.append(plant)
         executor = make_executor(nodes, context=context)
         period_s = plant.config.control_period_ns / NS_PER_S

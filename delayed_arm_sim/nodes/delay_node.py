@@ -41,7 +41,7 @@ class DelayNode(LoopNode):
         self.input, self.output = DELAY_ROUTES[self.get_name()]
         self.relay = TransportDelay(c, c.control_period_ns, width=6)
         qos = loop_qos()
-        self._pub = self.create_publisher(JointState, self.output, qos)
+        self._pub = self.loop_publisher(JointState, self.output, qos)
         self.create_subscription(JointState, self.input, self._on_message, qos, raw=True)
         self._reader = JointStateReader(JOINT_NAMES)
         self._present = None                # which of position/velocity/effort the topic has

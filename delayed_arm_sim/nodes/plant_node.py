@@ -40,8 +40,8 @@ class PlantNode(LoopNode):
         c = self.config
         self.sim = PlantSimulator(c)
         qos = loop_qos()
-        self._clock_pub = self.create_publisher(Clock, CLOCK, qos)
-        self._state_pub = self.create_publisher(JointState, JOINT_STATES, qos)
+        self._clock_pub = self.loop_publisher(Clock, CLOCK, qos)
+        self._state_pub = self.loop_publisher(JointState, JOINT_STATES, qos)
         self.create_subscription(JointState, EFFORT_COMMAND, self._on_command, qos, raw=True)
         self._clock_every = c.clock_every
         self.total_steps = c.steps

@@ -11,6 +11,11 @@ stored as MCAP metadata ``delayed_arm_sim/config``).  ``close()`` (also on
 SIGINT/SIGTERM) finishes the bag and adds ``delayed_arm_sim/run``: wall time
 between first and last message and per-topic counts.  Once subscribed it logs
 ``recording ...`` at INFO.
+
+Made with ``intra_process=True`` (the in-process run) it subscribes to
+nothing: the loop nodes of its process hand it what they publish
+(``callback_for``, ``LoopNode(record=...)``), so recording costs the loop no
+DDS delivery.
 """
 
 from __future__ import annotations
@@ -83,9 +88,11 @@ class Recorder(Node):
     NODE_NAME = "recorder"
 
     def __init__(self, output: str | None = None, topics=None, config_text: str | None = None,
-                 config_file: str | None = None, tap=None, **kwargs):
+                 config_file: str | None = None, tap=None, intra_process: bool = False,
+                 **kwargs):
         # tap(topic, data, t_ns): also given every recorded message (the live viewer)
         self._tap = tap
+        self._intra_process = intra_process
         overrides = list(kwargs.pop("parameter_overrides", []))
         given = {"output": output, "topics": topics, "config_text": config_text,
                  "config_file": config_file}
@@ -147,18 +154,18 @@ class Recorder(Node):
         if config_text:
             self._writer.add_metadata(CONFIG_METADATA,
                                       {"path": config_file or "", "text": config_text})
-        self._subscriptions_by_topic = {
-            topic: self.create_subscription(
-                wire.message_class(_KNOWN[topic]), topic,
-                self._callback(topic), qos, raw=True)
-            for topic in dict.fromkeys(topics)
-        }
+        self._callbacks = {topic: self._callback(topic) for topic in dict.fromkeys(topics)}
+        if not self._intra_process:
+            for topic, callback in self._callbacks.items():
+                self.create_subscription(wire.message_class(_KNOWN[topic]), topic, callback,
+                                         qos, raw=True)
         self._stop_after = stop_after
         self._stop_counts = self._lockstep_counts(config_text, stop_after) if stop_after else {}
         if stop_after:
             self._stop_timer = steady_timer(self, STOP_POLL, self._check_stop)
         self.get_logger().info(
-            f"recording {len(self._subscriptions_by_topic)} topics to {self.output}")
+            f"recording {len(self._callbacks)} topics to {self.output}"
+            f"{' (intra-process)' if self._intra_process else ''}")
 
     def _check_stop(self) -> None:
         """``stop_after_steps``: once both lockstep topics hold that many messages
@@ -184,10 +191,10 @@ class Recorder(Node):
             from delayed_arm_sim.core.params import experiment_configs, parameter_tree
             plant, _, controller = experiment_configs(parameter_tree(yaml.safe_load(config_text)))
         except Exception:                 # no or another config: the two lockstep topics
-            return {t: n for t, n in counts.items() if t in self._subscriptions_by_topic}
+            return {t: n for t, n in counts.items() if t in self._callbacks}
         counts[CLOCK] = -(-steps // plant.clock_every)
         counts[DIAGNOSTICS] = -(-steps // controller.diagnostics_every)
-        return {t: n for t, n in counts.items() if t in self._subscriptions_by_topic}
+        return {t: n for t, n in counts.items() if t in self._callbacks}
 
     def idle_for(self, seconds: float) -> bool:
         """Whether no message has come for ``seconds`` (wall) or more."""
@@ -231,6 +238,11 @@ class Recorder(Node):
         self.done = True
 
     # --- public ------------------------------------------------------------------
+
+    def callback_for(self, topic: str):
+        """What a publisher of ``topic`` in this process calls with each message
+        it publishes (``intra_process``); None for a topic not recorded."""
+        return self._callbacks.get(topic)
 
     def counts(self) -> dict[str, int]:
         """Messages recorded so far, per topic."""

@@ -6,6 +6,10 @@ the schema when it is made, tells ``run_node`` that it has finished through
 throttled warning), and holds its first message behind a start gate until
 its publishers have their readers: the loop partner, plus the
 ``expected_recorders`` every publisher waits for.
+
+A loop node made with ``record`` (the in-process run's recorder) hands every
+message of its loop publishers to the recorder as it publishes it, in this
+process, instead of the recorder taking it over DDS (``loop_publisher``).
 """
 
 from __future__ import annotations
@@ -21,8 +25,9 @@ from delayed_arm_sim.ros.parameters import declare_and_check
 class LoopNode(Node):
     """A node of the loop: ``config``, ``done``, ``exit_code``, ``dropped``."""
 
-    def __init__(self, node_name: str, *, on_live=None, **kwargs):
+    def __init__(self, node_name: str, *, on_live=None, record=None, **kwargs):
         super().__init__(node_name, **kwargs)
+        self._record = record               # topic -> its recorder callback, or None
         self.config = declare_and_check(self, self.parameter_section(), on_live=on_live)
         self.dropped = Counter()            # reason -> messages refused
         self.done = False
@@ -31,6 +36,13 @@ class LoopNode(Node):
     def parameter_section(self) -> str:
         """The section of the parameter file this node reads: its name."""
         return self.get_name()
+
+    def loop_publisher(self, msg_type, topic: str, qos):
+        """A publisher of a loop topic; with an in-process recorder (``record``),
+        one whose every message also goes to the recorder (intra-process)."""
+        publisher = self.create_publisher(msg_type, topic, qos)
+        take = self._record(publisher.topic_name) if self._record is not None else None
+        return publisher if take is None else RecordedPublisher(publisher, take)
 
     def start_gate(self, publishers, then=None) -> SubscriberGate:
         """The gate over ``publishers``, pairs (publisher, loop readers it needs);
@@ -47,3 +59,22 @@ class LoopNode(Node):
         self.dropped[reason] += count
         self.get_logger().warn(f"dropped {topic} ({reason}); {self.dropped[reason]} so far",
                                throttle_duration_sec=1.0)
+
+
+class RecordedPublisher:
+    """A publisher that also hands each message to a recorder in this process,
+    right after DDS has it: the recording costs no delivery, and the bag holds
+    exactly what was published.  Everything else is the wrapped publisher's."""
+
+    def __init__(self, publisher, take):
+        self.publisher = publisher
+        send = publisher.publish
+
+        def publish(data: bytes) -> None:
+            send(data)
+            take(data)
+
+        self.publish = publish
+
+    def __getattr__(self, name):
+        return getattr(self.publisher, name)
