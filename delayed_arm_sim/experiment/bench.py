@@ -23,6 +23,10 @@ invocation, so comparisons between them are fair:
   median over the lockstep runs of µs per step over the µs per round trip of
   a ping-pong of the same kind taken just before that run (issue 9's targets,
   2.5 and 1.5, beside them);
+- ``processes_floor``: what the three-process figure is up against: a
+  cross-process ping-pong with a third process that only takes both topics,
+  over the bare one, and the three-process loop with no recorder at all, in
+  µs per step and over a ping-pong taken just before it;
 - ``foxglove``: the in-process RTF served to one Foxglove client against
   without the server (``viewer/bench.py``);
 - ``peak_rss_mib``: peak resident memory of a whole in-process run, short and
@@ -101,28 +105,57 @@ class Echo:
                                       raw=True)
 
 
-def pingpong(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS) -> float:
-    """µs per round trip."""
+class Listener:
+    """Takes /bench/ping and /bench/pong and does nothing with them: what the
+    recorder's process costs the loop before it writes anything (a process)."""
+
+    def __init__(self, context):
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+
+        from delayed_arm_sim.ros.interfaces import loop_qos
+        self.node = Node("bench_listener", context=context)
+        self.taken = 0
+
+        def take(data):
+            self.taken += 1
+
+        for topic in ("/bench/ping", "/bench/pong"):
+            self.node.create_subscription(JointState, topic, take, loop_qos(), raw=True)
+
+
+def _spawn(role: str, domain_id: int):
+    return subprocess.Popen([sys.executable, "-m", __name__, role],
+                            env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
+                            stdin=subprocess.DEVNULL)
+
+
+def pingpong(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS,
+             listener: bool = False) -> float:
+    """µs per round trip; ``listener``: with a third process taking both topics."""
     import rclpy
     from rclpy.context import Context
 
     from delayed_arm_sim.ros.executor import make_executor, spin_until
     context = Context()
     rclpy.init(context=context, domain_id=domain_id)
-    nodes, child = [], None
+    nodes, children = [], []
+    readers = 2 if listener else 1
     try:
         if cross_process:
-            child = subprocess.Popen([sys.executable, "-m", __name__, "--echo"],
-                                     env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
-                                     stdin=subprocess.DEVNULL)
+            children.append(_spawn("--echo", domain_id))
         else:
             nodes.append(Echo(context).node)
+        if listener:
+            children.append(_spawn("--listen", domain_id))
         pinger = _pingpong_nodes(context, rounds)
         nodes.append(pinger)
         executor = make_executor(nodes, context=context)
-        # wait for both directions to be matched
-        if not spin_until(executor, lambda: pinger.pub.get_subscription_count() > 0
-                          and pinger.count_publishers("/bench/pong") > 0, timeout_sec=20):
+        # wait for both directions (and the listener) to be matched
+        if not spin_until(executor, lambda: pinger.pub.get_subscription_count() >= readers
+                          and pinger.count_publishers("/bench/pong") > 0
+                          and pinger.count_subscribers("/bench/pong") >= readers,
+                          timeout_sec=20):
             raise RuntimeError("ping-pong peers did not match")
         spin_until(executor, lambda: False, timeout_sec=0.3)
         pinger.send()
@@ -140,18 +173,18 @@ def pingpong(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS) -> flo
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
-        if child is not None:
+        for child in children:
             child.terminate()
             child.wait(10)
 
 
-def _echo_main():
+def _peer_main(role: str):
     import rclpy
 
     from delayed_arm_sim.ros.executor import make_executor, spin_until
     rclpy.init()
-    echo = Echo(rclpy.get_default_context())
-    executor = make_executor([echo.node])
+    peer = (Echo if role == "--echo" else Listener)(rclpy.get_default_context())
+    executor = make_executor([peer.node])
     with contextlib.suppress(KeyboardInterrupt, Exception):
         spin_until(executor, lambda: False)
     rclpy.try_shutdown()
@@ -192,6 +225,69 @@ def paired_runs(duration: float, mode: str, out: Path, domain_id: int, repeat: i
         runs.append(metrics)
         ratios.append(metrics["wall_time"] / metrics["steps"] * 1e6 / round_trip)
     return runs, ratios
+
+
+def unrecorded_processes_step(duration: float, domain_id: int) -> float:
+    """µs per step of the three-process loop with no recorder at all: the
+    controller and the reference as their executables, the plant in this
+    process, timed from its first to its last step."""
+    import rclpy
+    from rclpy.context import Context
+
+    from delayed_arm_sim.core.params import SHARED
+    from delayed_arm_sim.experiment.layout import parameter_file_text
+    from delayed_arm_sim.experiment.processes import Child, find_executable
+    from delayed_arm_sim.experiment.run import RunOptions, environment_for_children, \
+        experiment_tree
+    from delayed_arm_sim.nodes.plant_node import PlantNode
+    from delayed_arm_sim.ros.executor import make_executor, spin_until
+
+    tree = experiment_tree(RunOptions(duration=duration))
+    for params in tree.values():
+        params.pop("expected_recorders", None)
+    tree[SHARED]["expected_recorders"] = 0
+    env = environment_for_children({**os.environ, "ROS_DOMAIN_ID": str(domain_id)})
+    with tempfile.TemporaryDirectory(prefix="bench-unrecorded-") as tmp:
+        params_path = Path(tmp) / "params.yaml"
+        params_path.write_text(parameter_file_text(tree))
+        ros_args = ["--ros-args", "--params-file", str(params_path)]
+        children = [Child(name, [find_executable(name, env), *ros_args], env, Path(tmp))
+                    for name in ("controller", "reference")]
+        context = Context()
+        rclpy.init(args=ros_args, context=context, domain_id=domain_id)
+        plant = None
+        try:
+            plant = PlantNode(context=context)
+            executor = make_executor([plant], context=context)
+            spin_until(executor, lambda: plant.done, timeout_sec=300)
+            executor.shutdown()
+            if plant.exit_code != 0 or plant.finished_at is None:
+                raise RuntimeError(f"unrecorded loop failed: {plant.error or 'timed out'}")
+            return (plant.finished_at - plant.started_at) / plant.sim.k * 1e6
+        finally:
+            if plant is not None:
+                plant.destroy_node()
+            rclpy.try_shutdown(context=context)
+            for child in children:
+                child.stop()
+
+
+def processes_floor(duration: float, domain_id: int, repeat: int) -> dict:
+    """What the three-process target is up against, each ratio paired with a
+    cross-process ping-pong taken just before it (medians): a third process
+    that only takes both ping-pong topics (what a recorder process costs
+    before it writes a byte), and the loop with no recorder at all."""
+    listener, unrecorded, steps = [], [], []
+    for _ in range(repeat):
+        bare = pingpong(True, domain_id)
+        listener.append(pingpong(True, domain_id, listener=True) / bare)
+        bare = pingpong(True, domain_id)
+        step = unrecorded_processes_step(duration, domain_id)
+        steps.append(step)
+        unrecorded.append(step / bare)
+    return {"pingpong_with_listener_over_pingpong": _median(listener),
+            "unrecorded_us_per_step": _median(steps),
+            "unrecorded_step_over_pingpong": _median(unrecorded)}
 
 
 def step_split(duration: float) -> dict:
@@ -348,6 +444,7 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
         result["step_over_pingpong"] = (lockstep["processes"]["us_per_step"]
                                         / result["pingpong_us"]["cross_process"])
         result["lockstep_over_pingpong"] = {**paired, "targets": dict(LOCKSTEP_TARGETS)}
+        result["processes_floor"] = processes_floor(duration, claim.domain_id, repeat)
         from delayed_arm_sim.viewer.bench import foxglove_cost
         result["foxglove"] = foxglove_cost(duration, repeat, tmp)
         if memory_durations:
@@ -393,5 +490,5 @@ def main_from_args(args) -> int:
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["--echo"]:
-        _echo_main()
+    if sys.argv[1:] in (["--echo"], ["--listen"]):
+        _peer_main(sys.argv[1])

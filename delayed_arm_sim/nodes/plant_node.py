@@ -46,6 +46,7 @@ class PlantNode(LoopNode):
         self._clock_every = c.clock_every
         self.total_steps = c.steps
         self.error = None
+        self.started_at = self.finished_at = None   # monotonic s of the first and last step
         self._u = (0.0, 0.0)                # latest command (free-running)
         self._awaiting = False
         self._sent_at = 0.0
@@ -53,7 +54,10 @@ class PlantNode(LoopNode):
         self._clock_cdr = ClockEncoder()
         self._state_cdr = JointStateEncoder(JOINT_NAMES)
         self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False)
-        self._gate = self.start_gate([(self._state_pub, 1), (self._clock_pub, 0)], self._start)
+        # in lockstep the reference follows /clock (and the controller waits for
+        # the reference): a /clock lost before the reference is matched stalls the loop
+        self._gate = self.start_gate(
+            [(self._state_pub, 1), (self._clock_pub, 1 if c.lockstep else 0)], self._start)
         self.get_logger().info(
             f"plant ready: T_s = {ns_to_seconds(c.control_period_ns)} s, "
             f"{'lockstep' if c.lockstep else 'free-running'}, "
@@ -62,6 +66,7 @@ class PlantNode(LoopNode):
     # -- start, stop ------------------------------------------------------------
 
     def _start(self):
+        self.started_at = time.monotonic()
         if self.config.lockstep:
             self._watchdog = steady_timer(
                 self, min(0.5, self.config.command_timeout / 2), self._check_timeout)
@@ -75,6 +80,7 @@ class PlantNode(LoopNode):
         if error:
             self.get_logger().error(error)
         self.error = error
+        self.finished_at = time.monotonic()
         self.done = True
         self.exit_code = code
         self._awaiting = False
