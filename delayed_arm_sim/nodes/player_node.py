@@ -9,16 +9,15 @@ go, so a 25 kHz stream costs no busy core.
 Parameters: ``bag`` (path), ``rate`` (> 0, default 1.0), ``topics`` (default:
 all in the bag), ``loop`` (start over when done), ``wait_for_subscribers``
 (before the first message, wait until every topic has this many subscribers).
-The node exits when done.  Publishers use the loop QoS.
+The node exits when done: ``main`` is ``run_node`` with ``Player.run`` in place
+of the spin (the player paces itself; it ends without waiting for its readers'
+acknowledgements, as ``delayed-arm play`` does).  Publishers use the loop QoS.
 """
 
 from __future__ import annotations
 
-import sys
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import ParameterDescriptor
@@ -26,7 +25,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from delayed_arm_sim.bag import BagError, open_bag
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.interfaces import loop_qos
-from delayed_arm_sim.ros.main import init
+from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import refuse_unknown
 from delayed_arm_sim.ros.wire import MalformedMessage, message_class
 
@@ -43,6 +42,8 @@ class Player(Node):
     """Republishes a bag; ``run()`` plays it and returns the messages published."""
 
     NODE_NAME = "player"
+    #: What ``run_node`` reports as ``player: error: ...`` (a bag it cannot read).
+    ERRORS = (BagError, OSError)
 
     def __init__(self, bag: str | None = None, rate: float | None = None, topics=None,
                  loop: bool | None = None, wait_for_subscribers: int | None = None, **kwargs):
@@ -52,6 +53,8 @@ class Player(Node):
                  "wait_for_subscribers": wait_for_subscribers}
         overrides += [Parameter(k, value=v) for k, v in given.items() if v is not None]
         super().__init__(self.NODE_NAME, parameter_overrides=overrides, **kwargs)
+        self.done = False               # set once run() returns
+        self.exit_code = None
         refuse_unknown(self, dict.fromkeys(PARAMETERS), self.NODE_NAME)
         dynamic = ParameterDescriptor(dynamic_typing=True)
         bag_path = self.declare_parameter("bag", "").value
@@ -153,32 +156,13 @@ class Player(Node):
                 pass
         if self._running():
             self.get_logger().info(f"published {self.published} messages")
+        self.done = True
         return self.published
 
 
 def main(args=None):
-    overrides = init(Player.NODE_NAME, args)     # one line and None if it cannot start
-    if overrides is None:
-        return 2
-    try:
-        node = Player(parameter_overrides=overrides)
-    except ParameterError as err:
-        print(f"player: bad parameter: {err}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    except (BagError, OSError) as err:
-        print(f"player: error: {err}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        node.run()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(Player, args, run=Player.run)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

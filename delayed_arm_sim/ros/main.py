@@ -5,6 +5,12 @@ never a traceback; Ctrl-C and SIGTERM end it cleanly.  A node says it is
 finished by setting ``done`` and ``exit_code``.  ``-p name:=value`` given on
 the command line is handed to the node as an explicit override, so it wins
 over ``--params-file`` (see ``ros.parameters.command_line_overrides``).
+
+Between start and shutdown runs ``spin`` (until ``done``, then the flush), or
+the ``run`` given for a node that paces itself instead of reacting to
+messages (the player, which only publishes, each message at its recorded
+time).  Errors a node class names in ``ERRORS`` (the player's unreadable bag)
+are one line ``name: error: ...`` and exit status 2 too.
 """
 
 from __future__ import annotations
@@ -76,7 +82,17 @@ def flush_publishers(node, timeout: float = FLUSH_TIMEOUT) -> bool:
     return not pending
 
 
-def run_node(node_class, args=None) -> int:
+def spin(node) -> None:
+    """Spin ``node`` in the project's executor until it is ``done``, then let its
+    readers acknowledge what it published."""
+    executor = make_executor([node])
+    spin_until(executor, lambda: node.done)
+    flush_publishers(node)
+    executor.shutdown()
+
+
+def run_node(node_class, args=None, run=spin) -> int:
+    """Make the node, ``run(node)``, shut down; the exit status."""
     name = getattr(node_class, "NODE_NAME", node_class.__name__)
     overrides = init(name, args)
     if overrides is None:
@@ -85,15 +101,15 @@ def run_node(node_class, args=None) -> int:
     code = 0
     try:
         node = node_class(parameter_overrides=overrides)
-        executor = make_executor([node])
-        spin_until(executor, lambda: node.done)
-        flush_publishers(node)
-        executor.shutdown()
+        run(node)
     except ParameterError as exc:
         print(f"{name}: bad parameter: {exc}", file=sys.stderr)
         code = 2
     except RCLPY_PARAMETER_ERRORS as exc:
         print(f"{name}: bad parameter: {str(exc).splitlines()[0]}", file=sys.stderr)
+        code = 2
+    except getattr(node_class, "ERRORS", ()) as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
