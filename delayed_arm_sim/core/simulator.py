@@ -101,6 +101,14 @@ def rk4_stage(P, hist, t, q1, q2, v1, v2, u1, u2, th1, th2, p1, p2):
 
 
 @njit
+def rk4_stage_along(P, hist, t, q1, q2, v1, v2, s, k1, k2, k3, k4, u1, u2, th1, th2, p1, p2):
+    """The RK4 stage at (t, state + s · k): the state moved ``s`` along the slope
+    k of the stage before (``rk4_stage``)."""
+    return rk4_stage(P, hist, t, q1 + s * k1, q2 + s * k2, v1 + s * k3, v2 + s * k4,
+                     u1, u2, th1, th2, p1, p2)
+
+
+@njit
 def plant_step(X, P, u1, u2):
     """Integrate X over [t_k, t_k + T_s) with u held (clamped to the effort limit);
     RK4, ``substeps`` steps of h, each end state pushed into the delay line."""
@@ -124,21 +132,18 @@ def plant_step(X, P, u1, u2):
             return fault
         tm = t + h2
         mth1, mth2, mp1, mp2 = exogenous(P, tm)
-        fault, b1, b2, b3, b4 = rk4_stage(P, hist, tm, q1 + h2 * a1, q2 + h2 * a2,
-                                          v1 + h2 * a3, v2 + h2 * a4, u1, u2,
-                                          mth1, mth2, mp1, mp2)
+        fault, b1, b2, b3, b4 = rk4_stage_along(P, hist, tm, q1, q2, v1, v2, h2, a1, a2, a3, a4,
+                                                u1, u2, mth1, mth2, mp1, mp2)
         if fault != OK:
             return fault
-        fault, c1, c2, c3, c4 = rk4_stage(P, hist, tm, q1 + h2 * b1, q2 + h2 * b2,
-                                          v1 + h2 * b3, v2 + h2 * b4, u1, u2,
-                                          mth1, mth2, mp1, mp2)
+        fault, c1, c2, c3, c4 = rk4_stage_along(P, hist, tm, q1, q2, v1, v2, h2, b1, b2, b3, b4,
+                                                u1, u2, mth1, mth2, mp1, mp2)
         if fault != OK:
             return fault
         t += h
         th1, th2, p1, p2 = exogenous(P, t)
-        fault, d1, d2, d3, d4 = rk4_stage(P, hist, t, q1 + h * c1, q2 + h * c2,
-                                          v1 + h * c3, v2 + h * c4, u1, u2,
-                                          th1, th2, p1, p2)
+        fault, d1, d2, d3, d4 = rk4_stage_along(P, hist, t, q1, q2, v1, v2, h, c1, c2, c3, c4,
+                                                u1, u2, th1, th2, p1, p2)
         if fault != OK:
             return fault
         s = h / 6.0
