@@ -1,4 +1,5 @@
-"""Shared plumbing of the end-to-end experiment tests (test_experiment.py, test_run_cli.py).
+"""Shared plumbing of the end-to-end experiment tests (test_experiment.py, test_run_cli.py,
+test_faults.py).
 
 The installed ``delayed-arm`` command as a subprocess, the child processes of
 a PID (to check that none outlives a run), and a bag read back with the
@@ -12,6 +13,7 @@ from __future__ import annotations
 import os
 import subprocess
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -169,6 +171,21 @@ def wait_for_recording(out: Path, proc: subprocess.Popen, timeout: float = 40.0)
                 return files[0]
         time.sleep(0.1)
     raise AssertionError(f"no growing .mcap in {out} after {timeout} s")
+
+
+@contextmanager
+def recording_run(out: Path, *args):
+    """``delayed-arm run --duration 60 --out OUT --no-progress ARGS``, once its bag
+    grows: (the process, its descendants then); whatever of them is still alive
+    on leaving is killed (``kill_all``)."""
+    proc = start_cli("run", "--duration", "60", "--out", out, "--no-progress", *args)
+    children = []
+    try:
+        wait_for_recording(out, proc)
+        children = descendants(proc.pid)
+        yield proc, children
+    finally:
+        kill_all(proc, children)
 
 
 # ------------------------------------------------------ the independent reader

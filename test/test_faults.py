@@ -106,12 +106,8 @@ def test_a_clock_far_in_the_future_costs_the_reference_a_bounded_number_of_messa
 
 
 def test_children_die_with_a_killed_parent_and_hold_the_domain_id_until_then(tmp_path):
-    proc = eh.start_cli("run", "--processes", "--duration", "60", "--out", tmp_path / "o",
-                        "--no-progress")
-    children = []
-    try:
-        eh.wait_for_recording(tmp_path / "o", proc)
-        children = [c for c in eh.descendants(proc.pid) if eh.node_executable(c)]
+    with eh.recording_run(tmp_path / "o", "--processes") as (proc, descendants):
+        children = [c for c in descendants if eh.node_executable(c)]
         assert len(children) == 4, children
         domain = _environ_of(children[0].pid)["ROS_DOMAIN_ID"]
         proc.kill()                                     # kill -9: no cleanup runs
@@ -126,8 +122,6 @@ def test_children_die_with_a_killed_parent_and_hold_the_domain_id_until_then(tmp
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         finally:
             os.close(fd)
-    finally:
-        eh.kill_all(proc, children)
 
 
 def _environ_of(pid: int) -> dict:
@@ -546,17 +540,10 @@ def test_ctrl_c_at_the_start_is_one_line(tmp_path, after):
 
 
 def test_a_plant_killed_by_a_signal_is_named_so(tmp_path):
-    proc = eh.start_cli("run", "--processes", "--duration", "60", "--out", tmp_path / "o",
-                        "--no-progress")
-    children = []
-    try:
-        eh.wait_for_recording(tmp_path / "o", proc)
-        children = eh.descendants(proc.pid)
+    with eh.recording_run(tmp_path / "o", "--processes") as (proc, children):
         (plant,) = [c for c in children if eh.node_executable(c) == "plant"]
         os.kill(plant.pid, signal.SIGKILL)
         _, stderr = proc.communicate(timeout=60)
-    finally:
-        eh.kill_all(proc, children)
     assert proc.returncode == 1
     assert node_lines(stderr) == ["delayed-arm run: plant was killed by SIGKILL"], stderr
     assert (tmp_path / "o" / "metadata.yaml").exists()            # the bag is finished

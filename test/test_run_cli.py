@@ -155,14 +155,7 @@ def interrupted(request, tmp_path_factory):
     """A 60 s run, interrupted once its bag is growing."""
     mode, signum = request.param
     out = tmp_path_factory.mktemp("interrupted") / "out"
-    args = ["run", "--duration", "60", "--out", out, "--no-progress"]
-    if mode != "in-process":
-        args.append(mode)
-    proc = eh.start_cli(*args)
-    children = []
-    try:
-        eh.wait_for_recording(out, proc)
-        children = eh.descendants(proc.pid)
+    with eh.recording_run(out, *([] if mode == "in-process" else [mode])) as (proc, children):
         proc.send_signal(signum)
         started = time.monotonic()
         try:
@@ -171,8 +164,6 @@ def interrupted(request, tmp_path_factory):
             stderr = f"<still running {STOP_WITHIN} s after the signal>"
         stopped_after = time.monotonic() - started
         left_alive = [c for c in children if c.alive()]
-    finally:
-        eh.kill_all(proc, children)
     return Interrupted(mode, out, proc.returncode, stderr, stopped_after, children, left_alive)
 
 
