@@ -54,10 +54,7 @@ class PlantNode(LoopNode):
         self._clock_cdr = ClockEncoder()
         self._state_cdr = JointStateEncoder(JOINT_NAMES)
         self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False)
-        # in lockstep the reference follows /clock (and the controller waits for
-        # the reference): a /clock lost before the reference is matched stalls the loop
-        self._gate = self.start_gate(
-            [(self._state_pub, 1), (self._clock_pub, 1 if c.lockstep else 0)], self._start)
+        self._gate = self.start_gate([(self._state_pub, 1), (self._clock_pub, 0)], self._start)
         self.get_logger().info(
             f"plant ready: T_s = {ns_to_seconds(c.control_period_ns)} s, "
             f"{'lockstep' if c.lockstep else 'free-running'}, "
