@@ -53,6 +53,18 @@ _CODES = {"i": "i4", "I": "u4", "d": "f8"}
 DECODE_ERRORS = (struct.error, ValueError, IndexError, UnicodeDecodeError)
 
 
+class OtherRun(Exception):
+    """What a reader given a run id (``frame_id``) raises on a message whose
+    header.frame_id is another: a message of another run, or of no run."""
+
+
+def frame_id_cdr(frame_id: str) -> bytes:
+    """header.frame_id as CDR_LE writes it right after the stamp (bytes 12 on of
+    every Header-carrying message): the constant a run's messages share."""
+    body = frame_id.encode() + b"\x00"
+    return struct.pack("<I", len(body)) + body
+
+
 def encapsulation(data) -> str:
     """The name of a buffer's CDR encapsulation ('CDR_LE', 'PL_CDR2_LE', ...)."""
     if len(data) < 4 or data[0] != 0:
@@ -296,6 +308,7 @@ class JointTrajectoryEncoder(_Fixed):
         n = len(joint_names)
         self.n = n
         self.names = tuple(joint_names)
+        self.frame_id = frame_id
         self.points = len(offsets_ns)
         lay = _Layout()
         lay.add("i", 4, name="sec")
@@ -408,29 +421,39 @@ class _NotPlainCDR(Exception):
     pass
 
 
-def read_joint_state(data: bytes):
+def _header(r: _Reader, frame_id: str) -> int:
+    """The stamp (ns) of the Header at ``r``; ``OtherRun`` if ``frame_id`` is
+    given and the header's is another."""
+    t = r.time_ns()
+    frame = r.string()
+    if frame_id and frame != frame_id:
+        raise OtherRun(frame)
+    return t
+
+
+def read_joint_state(data: bytes, frame_id: str = ""):
     """(stamp_ns, names, position, velocity, effort), or None if not plain CDR.
 
-    Raises ``ValueError`` (struct.error / UnicodeDecodeError) on a malformed buffer.
+    Raises ``ValueError`` (struct.error / UnicodeDecodeError) on a malformed
+    buffer, and ``OtherRun`` if ``frame_id`` is given and the message's is another.
     """
     try:
         r = _Reader(data)
     except _NotPlainCDR:
         return None
-    t = r.time_ns()
-    r.string()                             # frame_id
+    t = _header(r, frame_id)
     return t, r.strings(), r.doubles(), r.doubles(), r.doubles()
 
 
-def read_joint_trajectory(data: bytes, accelerations: bool = False):
+def read_joint_trajectory(data: bytes, accelerations: bool = False, frame_id: str = ""):
     """(stamp_ns, joint_names, [(t_from_start_ns, positions, velocities)]) or None;
-    with ``accelerations`` each point also has its accelerations, last."""
+    with ``accelerations`` each point also has its accelerations, last.  A
+    ``frame_id`` given: ``OtherRun`` for a message with another."""
     try:
         r = _Reader(data)
     except _NotPlainCDR:
         return None
-    t = r.time_ns()
-    r.string()
+    t = _header(r, frame_id)
     names = r.strings()
     points = []
     count = r.u32()
@@ -462,6 +485,16 @@ def read_float64_multi_array(data: bytes):
         r.u32()                            # stride
     r.u32()                                # data_offset
     return tuple(labels), r.doubles()
+
+
+def header_frame_id(data: bytes) -> str | None:
+    """header.frame_id of a Header-carrying message, or None if not plain CDR."""
+    try:
+        r = _Reader(data)
+    except _NotPlainCDR:
+        return None
+    r.time_ns()
+    return r.string()
 
 
 def read_clock(data: bytes):
@@ -530,9 +563,14 @@ class JointTrajectoryReader:
     time_from_start) is unpacked with one precompiled struct: the same values
     (Python floats, tuples), about five times faster.  Anything else goes
     through the generic reader and becomes the layout to expect.
+
+    ``frame_id`` (a run id): a message with another header.frame_id raises
+    ``OtherRun`` (the fast path's constant bytes hold the frame_id, so only
+    the generic reader meets such a message); empty: any frame_id is read.
     """
 
-    def __init__(self):
+    def __init__(self, frame_id: str = ""):
+        self.frame_id = frame_id
         self._layout = None
 
     def _learn(self, data: bytes) -> None:
@@ -575,7 +613,7 @@ class JointTrajectoryReader:
                 if self._durations(v) == self._expected_durations:
                         return (v[1] * NS_PER_S + v[2], self._names,
                             [(tfs, v[y], v[yd], v[ydd]) for tfs, y, yd, ydd in self._points])
-        values = read_joint_trajectory(data, accelerations=True)
+        values = read_joint_trajectory(data, accelerations=True, frame_id=self.frame_id)
         if values is not None:
             self._learn(data)
         return values
@@ -584,16 +622,19 @@ class JointTrajectoryReader:
 class JointStateReader:
     """``read_joint_state`` with a fast path for the layout the loop sends.
 
-    A buffer in exactly the layout ``JointStateEncoder(names, ...)`` writes
-    (CDR_LE, empty frame_id, these names, arrays of this size) is unpacked with
-    one precompiled struct; anything else goes through the generic reader.
+    A buffer in exactly the layout ``JointStateEncoder(names, ..., frame_id)``
+    writes (CDR_LE, this frame_id, these names, arrays of this size) is unpacked
+    with one precompiled struct; anything else goes through the generic reader,
+    which, given a ``frame_id`` (a run id), raises ``OtherRun`` for a message
+    with another (empty: any frame_id is read).
     """
 
     def __init__(self, names, position: bool = True, velocity: bool = True,
-                 effort: bool = True):
-        enc = JointStateEncoder(names, position, velocity, effort)
+                 effort: bool = True, frame_id: str = ""):
+        enc = JointStateEncoder(names, position, velocity, effort, frame_id=frame_id)
         n = len(names)
         self.names = tuple(names)
+        self.frame_id = frame_id
         self._struct = enc.struct
         self._const = enc._const
         self._end = 12 + len(enc._const)
@@ -613,4 +654,4 @@ class JointStateReader:
             if all(v[i] == n for i, n in self._counts):
                 p, q, r = self._slices
                 return v[1] * NS_PER_S + v[2], self.names, v[p], v[q], v[r]
-        return read_joint_state(data)
+        return read_joint_state(data, self.frame_id)

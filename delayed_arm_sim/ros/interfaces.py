@@ -27,6 +27,12 @@ LOOP_TOPICS = {
     DIAGNOSTICS: "sensor_msgs/msg/JointState",     # name: signal labels, position: values
 }
 
+#: The run id (parameter ``run_id``) rides in ``header.frame_id`` of every
+#: loop message that has a header (all but /clock): a node given a run id
+#: takes only messages that carry it, and counts the others under this reason.
+#: Empty (a node started alone): every message is taken, and sent with "".
+NOT_THIS_RUN = "not this run's (header.frame_id)"
+
 #: The relays' outputs (issue 11, node ``delay``): relay name -> (input, output).
 FEEDBACK_DELAYED = "/feedback_delay/joint_states"
 COMMAND_DELAYED = "/command_delay/effort_command"

@@ -3,8 +3,9 @@
 ``cdr`` reads the plain-CDR buffers Fast DDS delivers; a buffer in another
 encoding (another DDS's XCDR2, say) is handed to rclpy: this module is the
 project's one rclpy fallback (nodes, recorder, and ``report`` where rclpy is
-installed).  A buffer neither can read raises ``MalformedMessage``, which the
-nodes count as a bad message.
+installed).  A buffer neither can read raises ``MalformedMessage``; a message
+whose header.frame_id is not the run id the reader expects raises
+``NotThisRun``.  Both are ``Refused``, which the nodes count by its text.
 """
 
 from __future__ import annotations
@@ -18,12 +19,22 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from delayed_arm_sim.ros import cdr
-from delayed_arm_sim.ros.interfaces import stamp_to_ns
+from delayed_arm_sim.ros.interfaces import NOT_THIS_RUN, stamp_to_ns
 
 
+class Refused(ValueError):
+    """A buffer a node does not take; its text is the reason it is counted under."""
 
-class MalformedMessage(ValueError):
-    pass
+
+class MalformedMessage(Refused):
+    """A buffer that neither ``cdr`` nor rclpy reads as its type."""
+
+
+class NotThisRun(Refused):
+    """A message whose header.frame_id is not the run's (``interfaces.NOT_THIS_RUN``)."""
+
+    def __init__(self):
+        super().__init__(NOT_THIS_RUN)
 
 
 def _fallback(data: bytes, cls):
@@ -33,13 +44,22 @@ def _fallback(data: bytes, cls):
         raise MalformedMessage(f"cannot deserialize {cls.__name__}: {exc}") from None
 
 
-def _read(fast_read, data: bytes, cls, from_message):
-    """``fast_read(data)``; for another encoding, rclpy's message through ``from_message``."""
+def _read(fast_read, data: bytes, cls, from_message, frame_id: str = ""):
+    """``fast_read(data)``; for another encoding, rclpy's message through
+    ``from_message``.  ``frame_id`` (the run id the reader expects): a message
+    with another raises ``NotThisRun``, in either path."""
     try:
         values = fast_read(data)
     except cdr.DECODE_ERRORS as exc:
         raise MalformedMessage(f"malformed {cls.__name__} ({exc})") from None
-    return from_message(_fallback(data, cls)) if values is None else values
+    except cdr.OtherRun:
+        raise NotThisRun() from None
+    if values is not None:
+        return values
+    m = _fallback(data, cls)
+    if frame_id and m.header.frame_id != frame_id:
+        raise NotThisRun()
+    return from_message(m)
 
 
 def _joint_state_values(m):
@@ -96,9 +116,22 @@ def stamp_ns(data: bytes, type_name: str) -> int:
     return stamp_to_ns(m.clock if hasattr(m, "clock") else m.header.stamp)
 
 
+def frame_id(data: bytes, type_name: str) -> str:
+    """header.frame_id of a Header-carrying message in any encoding rclpy reads;
+    ``MalformedMessage`` if it cannot be read."""
+    try:
+        frame = cdr.header_frame_id(data)
+    except cdr.DECODE_ERRORS as exc:
+        raise MalformedMessage(f"malformed {type_name} ({exc})") from None
+    if frame is not None:
+        return frame
+    return _fallback(data, message_class(type_name)).header.frame_id
+
+
 def joint_state(reader: cdr.JointStateReader, data: bytes):
-    """(stamp_ns, names, position, velocity, effort)."""
-    return _read(reader.read, data, JointState, _joint_state_values)
+    """(stamp_ns, names, position, velocity, effort); ``NotThisRun`` for a
+    frame_id other than ``reader.frame_id`` (when that is set)."""
+    return _read(reader.read, data, JointState, _joint_state_values, reader.frame_id)
 
 
 _read_trajectory = functools.partial(cdr.read_joint_trajectory, accelerations=True)
@@ -106,9 +139,11 @@ _read_trajectory = functools.partial(cdr.read_joint_trajectory, accelerations=Tr
 
 def joint_trajectory(data: bytes, reader: cdr.JointTrajectoryReader | None = None):
     """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities, accelerations)]);
-    ``reader`` (kept by the caller) reads a layout it has seen before faster."""
-    fast = _read_trajectory if reader is None else reader.read
-    return _read(fast, data, JointTrajectory, _joint_trajectory_values)
+    ``reader`` (kept by the caller) reads a layout it has seen before faster, and
+    refuses another run's messages (``NotThisRun``) when given a ``frame_id``."""
+    if reader is None:
+        return _read(_read_trajectory, data, JointTrajectory, _joint_trajectory_values)
+    return _read(reader.read, data, JointTrajectory, _joint_trajectory_values, reader.frame_id)
 
 
 def clock(data: bytes) -> int:
