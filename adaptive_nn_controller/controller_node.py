@@ -8,7 +8,9 @@ the paper's, or a baseline of ``baselines``) and publishes u_k on
 ``sensor_msgs/JointState`` stamped t_k whose
 ``name`` lists the signal labels (``law.DIAGNOSTIC_LABELS``) and whose
 ``position`` holds their values.  A sample whose reference has not arrived yet
-waits for it.  Bad samples are dropped, counted, and warned about.
+waits for it.  Bad samples are dropped, counted, and warned about; so are,
+with a ``run_id``, messages that do not carry it (header.frame_id), and what
+the controller publishes carries it.
 """
 
 from __future__ import annotations
@@ -70,10 +72,13 @@ class ControllerNode(LoopNode):
         self.last_stamp = None
         self.steps = 0
         self._diag_every = c.diagnostics_every
-        self._state_cdr = JointStateReader(JOINT_NAMES, effort=True)
-        self._reference_cdr = JointTrajectoryReader()
-        self._effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
-        self._diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False)
+        run_id = c.run_id
+        self._state_cdr = JointStateReader(JOINT_NAMES, effort=True, frame_id=run_id)
+        self._reference_cdr = JointTrajectoryReader(frame_id=run_id)
+        self._effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False,
+                                             frame_id=run_id)
+        self._diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False,
+                                           frame_id=run_id)
         self._retry = steady_timer(self, 0.01, self._drain)
         self._stalled_since = None
 
@@ -93,7 +98,7 @@ class ControllerNode(LoopNode):
     def _on_reference(self, data: bytes):
         try:
             t0, joint_names, points = wire.joint_trajectory(data, self._reference_cdr)
-        except wire.MalformedMessage as exc:
+        except wire.Refused as exc:
             return self.drop(REFERENCE, str(exc))
         order = joint_order(joint_names) if joint_names else None
         if order is None:
@@ -117,7 +122,7 @@ class ControllerNode(LoopNode):
     def _on_joint_state(self, data: bytes):
         try:
             stamp, names, pos, vel, _ = wire.joint_state(self._state_cdr, data)
-        except wire.MalformedMessage as exc:
+        except wire.Refused as exc:
             return self._drop(str(exc))
         order = joint_order(names) if names else None
         if order is None:

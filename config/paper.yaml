@@ -16,6 +16,7 @@
   ros__parameters:
     control_period: 0.0002          # T_s, s: controller sample period, zero-order hold (reading 9; docs/MODEL.md "Sampling")
     expected_recorders: 0           # project: recorders each publisher waits for before its first message
+    run_id: ""                      # project: the run id in every loop message's header.frame_id; "": a node takes every message (delayed-arm run sets a fresh one)
     use_sim_time: false             # ROS: the nodes' ROS clock follows /clock (the plant publishes it)
 
 plant:

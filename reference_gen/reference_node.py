@@ -14,7 +14,8 @@ publishes at most ``lookahead + CATCH_UP`` of samples, and the rest of the
 executor (timers, the stop flag) runs between messages.  Such a clock is
 counted in ``clock_ahead``.  (In lockstep /clock never passes the published
 samples; a free-running plant that outran the reference catches up over a
-few messages.)
+few messages.)  With a ``run_id`` its messages carry it (header.frame_id);
+/clock, which has no header, is taken from anyone (bounded, as above).
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ class ReferenceNode(LoopNode):
         self.clock_ahead = 0                # /clock messages beyond what was published + lookahead
         self.started = False
         self._cdr = JointTrajectoryEncoder(
-            JOINT_NAMES, [j * c.control_period_ns for j in range(c.preview_points)])
+            JOINT_NAMES, [j * c.control_period_ns for j in range(c.preview_points)],
+            frame_id=c.run_id)
         self._gate = self.start_gate([(self._pub, 1)], self._start)
 
     def _start(self):

@@ -40,6 +40,9 @@ MAX_NN_NODES = 10_000
 #: T_s), and points per message: bounds that the controller's store of
 #: reference samples (twice this plus one message) always holds.
 MAX_REFERENCE_AHEAD = 200_000
+#: ``run_id``: a frame_id-friendly name, short (it rides in every loop message).
+RUN_ID_PATTERN = r"[A-Za-z0-9_.-]{0,64}"
+RUN_ID_TEXT = "up to 64 of A-Z a-z 0-9 _ . -"
 
 
 @dataclass(frozen=True)
@@ -52,6 +55,7 @@ class Param:
     ``live``: a running node takes a new value (``set_parameters``);
     otherwise the parameter is read-only once the node has started.
     ``ros``: declared by rclpy itself (``use_sim_time``), not by the node.
+    ``pattern``: what a "str" must match (whole), ``pattern_text`` the same in words.
     """
 
     name: str
@@ -63,6 +67,8 @@ class Param:
     high: float | None = None
     positive: bool = False
     choices: tuple = ()
+    pattern: str = ""  # a string's regular expression (whole match), and in words:
+    pattern_text: str = ""
     live: bool = False
     ros: bool = False
     paper: bool = False  # the paper's symbol (not a project addition)
@@ -136,6 +142,15 @@ SCHEMA: dict[str, tuple[Param, ...]] = {
             "recorders each publisher waits for before its first message",
             low=0,
             high=100,
+        ),
+        _p(
+            "run_id",
+            "str",
+            "",
+            "the run's id in every loop message's header.frame_id; a node takes only "
+            "messages that carry it (empty: every message, a node started alone)",
+            pattern=RUN_ID_PATTERN,
+            pattern_text=RUN_ID_TEXT,
         ),
         _p(
             "use_sim_time",
@@ -628,6 +643,8 @@ def check(spec: Param, value, name: str | None = None):
     if not isinstance(value, str) or (spec.choices and value not in spec.choices):
         allowed = " or ".join(repr(c) for c in spec.choices) or "a string"
         raise ParameterError(f"{name}: must be {allowed}, got {_show(value)}")
+    if spec.pattern and not re.fullmatch(spec.pattern, value):
+        raise ParameterError(f"{name}: must be {spec.pattern_text}, got {_show(value)}")
     return value
 
 
@@ -715,6 +732,7 @@ class PlantConfig:
     command_timeout: float
     command_timeout_limit: float
     expected_recorders: int
+    run_id: str = ""
 
     @property
     def steps(self) -> int | None:
@@ -765,6 +783,7 @@ def plant_config(params: dict) -> PlantConfig:
         command_timeout=timeout,
         command_timeout_limit=limit,
         expected_recorders=value("expected_recorders"),
+        run_id=value("run_id"),
     )
 
 
@@ -775,6 +794,7 @@ class ReferenceConfig:
     preview_points: int
     lookahead_ns: int
     expected_recorders: int
+    run_id: str = ""
 
 
 def reference_config(params: dict) -> ReferenceConfig:
@@ -785,6 +805,7 @@ def reference_config(params: dict) -> ReferenceConfig:
         preview_points=_value("reference", params, "preview_points"),
         lookahead_ns=seconds_to_ns(_value("reference", params, "lookahead")),
         expected_recorders=_value("reference", params, "expected_recorders"),
+        run_id=_value("reference", params, "run_id"),
     )
     ahead = config.lookahead_ns // config.control_period_ns
     if ahead > MAX_REFERENCE_AHEAD:
@@ -825,6 +846,7 @@ class ControllerConfig:
     ct_kd: tuple[float, float] = (334.4, 1976.1)
     #: M̂, Ĉ, Ĝ: m_a, m_b, L_a, L_b, L_ca, L_cb, I_a, I_b, g (dynamics.ArmParameters order)
     nominal: tuple = (1.0, 0.7, 0.36, 0.32, 0.18, 0.16, 0.05612, 0.01978, 9.81)
+    run_id: str = ""
 
 
 def controller_config(params: dict) -> ControllerConfig:
@@ -862,6 +884,7 @@ def controller_config(params: dict) -> ControllerConfig:
         ct_kp=value("computed_torque.kp"),
         ct_kd=value("computed_torque.kd"),
         nominal=_nominal(value),
+        run_id=value("run_id"),
     )
 
 
@@ -893,6 +916,7 @@ class TransportDelayConfig:
     loss_seed: int
     initial: str
     expected_recorders: int
+    run_id: str = ""
 
     @property
     def active(self) -> bool:
@@ -928,6 +952,7 @@ def transport_delay_config(params: dict, initial: str = "first") -> TransportDel
         loss_seed=value("loss.seed"),
         initial=initial,
         expected_recorders=value("expected_recorders"),
+        run_id=value("run_id"),
     )
     largest = {"constant": config.delay, "sinusoid": config.max, "jitter": config.jitter_max}
     if largest.get(config.model, 0.0) * 1e9 / period_ns > MAX_DELAY_SAMPLES:
@@ -981,6 +1006,11 @@ def experiment_configs(tree: dict) -> tuple[PlantConfig, ReferenceConfig, Contro
             "control_period: plant, reference and controller must share "
             "one value (set it under /**)"
         )
+    if len({c.run_id for c in out}) > 1:
+        # each would refuse the others' messages: the loop would never start
+        raise ParameterError(
+            "run_id: plant, reference and controller must share one value (set it under /**)"
+        )
     if reference.lookahead_ns <= plant.clock_period_ns:
         # the reference publishes up to /clock + lookahead: the loop would starve
         raise ParameterError(
@@ -1001,7 +1031,7 @@ def _doc_value(value) -> str:
         return repr(value) if len(repr(value)) <= 8 else f"{value:.6g}"
     if isinstance(value, list):
         return "[" + ", ".join(_doc_value(v) for v in value) + "]"
-    return str(value)
+    return str(value) or '""'
 
 
 def parameter_table(section: str) -> str:
@@ -1012,7 +1042,7 @@ def parameter_table(section: str) -> str:
         "|---|---|---|---|---|---|",
     ]
     for p in SCHEMA[section]:
-        allowed = p.bounds_text() or (" or ".join(p.choices) if p.choices else "")
+        allowed = p.bounds_text() or (" or ".join(p.choices) if p.choices else p.pattern_text)
         if p.kind == "pair" and allowed:
             allowed = f"each {allowed}"
         when = "rclpy's" if p.ros else "live" if p.live else "read-only"

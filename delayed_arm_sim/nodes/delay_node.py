@@ -11,7 +11,9 @@ In lockstep the arrival of the input message stamped t_k is sample time t_k:
 the relay publishes, stamped t_k, the position, velocity and effort of the
 newest input message available at t_k (``core.transport_delay``), or the
 initial value before the first (feedback: the sample of t_0; commands: zero
-torque).  With a delay of zero that is the input message itself.
+torque).  With a delay of zero that is the input message itself.  With a
+``run_id`` it takes only input that carries it (header.frame_id), and its
+output carries it too.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ class DelayNode(LoopNode):
         qos = loop_qos()
         self._pub = self.loop_publisher(JointState, self.output, qos)
         self.create_subscription(JointState, self.input, self._on_message, qos, raw=True)
-        self._reader = JointStateReader(JOINT_NAMES)
+        self._reader = JointStateReader(JOINT_NAMES, frame_id=c.run_id)
         self._present = None                # which of position/velocity/effort the topic has
         self._encoder = None
         self._waiting = deque()             # output held until the gate opens
@@ -66,7 +68,7 @@ class DelayNode(LoopNode):
     def _on_message(self, data: bytes):
         try:
             stamp, names, *arrays = wire.joint_state(self._reader, data)
-        except wire.MalformedMessage as exc:
+        except wire.Refused as exc:
             return self._drop(str(exc))
         present = tuple(len(a) == 2 for a in arrays)
         if any(len(a) not in (0, 2) for a in arrays):
@@ -76,8 +78,10 @@ class DelayNode(LoopNode):
             return self._drop(f"joint names {list(names)}")
         if self._present is None:
             self._present = present
-            self._encoder = JointStateEncoder(JOINT_NAMES, *present)
-            self._reader = JointStateReader(JOINT_NAMES, *present)   # its fast path, from now on
+            run_id = self.config.run_id
+            self._encoder = JointStateEncoder(JOINT_NAMES, *present, frame_id=run_id)
+            # its fast path, from now on
+            self._reader = JointStateReader(JOINT_NAMES, *present, frame_id=run_id)
         elif present != self._present:
             return self._drop(f"fields {present}, expected {self._present}")
         if self.last_stamp is not None and stamp <= self.last_stamp:

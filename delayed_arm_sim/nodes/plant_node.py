@@ -4,7 +4,9 @@ Publishes ``/clock`` and ``/joint_states`` stamped t_k = k · T_s and integrates
 with the effort held from ``/effort_command``.  In lockstep (the default) it
 advances from t_k to t_{k+1} only on the command stamped t_k; free-running, it
 steps on a wall-clock timer and holds the latest command.  The physics is
-``delayed_arm_sim.core.simulator``; this file only moves messages.
+``delayed_arm_sim.core.simulator``; this file only moves messages.  With a
+``run_id`` its /joint_states carry it (header.frame_id) and a command without
+it is refused.
 """
 
 from __future__ import annotations
@@ -52,8 +54,9 @@ class PlantNode(LoopNode):
         self._sent_at = 0.0
         self._warned_at = 0.0
         self._clock_cdr = ClockEncoder()
-        self._state_cdr = JointStateEncoder(JOINT_NAMES)
-        self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False)
+        self._state_cdr = JointStateEncoder(JOINT_NAMES, frame_id=c.run_id)
+        self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False,
+                                             frame_id=c.run_id)
         self._gate = self.start_gate([(self._state_pub, 1), (self._clock_pub, 0)], self._start)
         self.get_logger().info(
             f"plant ready: T_s = {ns_to_seconds(c.control_period_ns)} s, "
@@ -118,7 +121,7 @@ class PlantNode(LoopNode):
     def _on_command(self, data: bytes):
         try:
             stamp, names, _, _, effort = wire.joint_state(self._command_cdr, data)
-        except wire.MalformedMessage as exc:
+        except wire.Refused as exc:
             return self._drop(str(exc))
         if len(effort) != 2:
             return self._drop(f"{len(effort)} efforts, expected 2")

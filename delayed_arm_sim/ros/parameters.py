@@ -61,6 +61,8 @@ def descriptor(spec: Param) -> ParameterDescriptor:
         extra.append(f"{'each ' if spec.kind == 'pair' else ''}{bounds}")
     if spec.choices:
         extra.append(" or ".join(spec.choices))
+    if spec.pattern_text:
+        extra.append(spec.pattern_text)
     extra.append("live" if spec.live else "read-only once started")
     d = ParameterDescriptor(
         name=spec.name,
