@@ -10,8 +10,9 @@ from delayed_arm_sim.bag.writer import BagWriteError, BagWriter
 
 #: MCAP metadata record holding the run's parameter YAML: keys ``path``, ``text``.
 CONFIG_METADATA = "delayed_arm_sim/config"
-#: MCAP metadata record written at close: ``wall_time`` (s, repr of a float) and
-#: ``counts`` (JSON object topic -> messages recorded).
+#: MCAP metadata record written at close: ``wall_time`` (s, repr of a float),
+#: ``counts`` (JSON object topic -> messages recorded) and, from a recorder with
+#: a run id, ``refused`` (JSON object topic -> messages refused as not the run's).
 RUN_METADATA = "delayed_arm_sim/run"
 
 __all__ = [

@@ -16,6 +16,14 @@ Made with ``intra_process=True`` (the in-process run) it subscribes to
 nothing: the loop nodes of its process hand it what they publish
 (``callback_for``, ``LoopNode(record=...)``), so recording costs the loop no
 DDS delivery.
+
+With the global ``run_id`` set (``delayed-arm run`` sets it) it records only
+the run's messages: those whose header.frame_id is the run id, and, as /clock
+has no header, a /clock only if it is the next value of the run's clock
+(0, then each previous one + the /clock period of the run's config, which it
+then needs).  What it refuses is counted per topic, warned about, and stored
+in ``delayed_arm_sim/run`` as ``refused`` (JSON topic -> messages).  What the
+loop nodes hand it intra-process is the run's by construction: not checked.
 """
 
 from __future__ import annotations
@@ -31,7 +39,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriteError, BagWriter
-from delayed_arm_sim.core.params import ParameterError
+from delayed_arm_sim.core.params import (
+    SHARED,
+    SPECS,
+    ParameterError,
+    check,
+    load_yaml,
+    node_parameters,
+    parameter_tree,
+    plant_config,
+)
 from delayed_arm_sim.ros import cdr, wire
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.interfaces import (
@@ -41,10 +58,11 @@ from delayed_arm_sim.ros.interfaces import (
     EFFORT_COMMAND,
     JOINT_STATES,
     LOOP_TOPICS,
+    NOT_THIS_RUN,
     loop_qos,
 )
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.parameters import refuse_unknown
+from delayed_arm_sim.ros.parameters import descriptor, refuse_unknown
 
 #: What it can record: the loop topics and the relays' delayed copies (issue 11).
 _KNOWN = {**LOOP_TOPICS, **DELAYED_TOPICS}
@@ -66,6 +84,9 @@ STAMPED_TYPES = frozenset({
 #: that the rest (/clock, /reference, the last diagnostics) is in too.
 STOP_POLL = 0.05
 STOP_GRACE = 0.25
+
+#: Why a /clock is refused when the recorder has a run id.
+OFF_THE_CLOCK = "not the next tick of this run's /clock"
 
 def cdr_stamp_ns(data: bytes, type_name: str | None = None) -> int:
     """The builtin_interfaces/Time a loop message opens with (``cdr.stamp_ns``;
@@ -118,6 +139,9 @@ class Recorder(Node):
         config_file = self.declare_parameter("config_file", "").value
         config_text = self.declare_parameter("config_text", "").value
         stop_after = self.declare_parameter("stop_after_steps", 0).value
+        run_spec = SPECS[SHARED]["run_id"]
+        self.run_id = check(run_spec, self.declare_parameter(
+            "run_id", "", descriptor(run_spec)).value, "parameter 'run_id'")
         if isinstance(stop_after, bool) or not isinstance(stop_after, int) or stop_after < 0:
             raise ParameterError(f"parameter 'stop_after_steps': must be an integer >= 0, "
                                  f"got {stop_after!r}")
@@ -139,6 +163,10 @@ class Recorder(Node):
             except (OSError, UnicodeDecodeError) as err:
                 raise ParameterError(f"parameter 'config_file': cannot read {config_file}: "
                                      f"{getattr(err, 'strerror', None) or err}") from None
+        self._refused: dict[str, int] = {}
+        self._clock_period = self._run_clock_period(
+            config_text, "config_file" if config_file else "config_text") if self.run_id else 0
+        self._next_clock = 0
 
         try:
             self._writer = BagWriter(output, background=True)   # compression off the callback
@@ -166,6 +194,69 @@ class Recorder(Node):
         self.get_logger().info(
             f"recording {len(self._callbacks)} topics to {self.output}"
             f"{' (intra-process)' if self._intra_process else ''}")
+
+    def _run_clock_period(self, config_text: str, source: str) -> int:
+        """The /clock period (ns) of the run, from its config, which must name this run."""
+        if not config_text:
+            raise ParameterError("parameter 'run_id': needs the run's config_file or "
+                                 "config_text (its /clock period)")
+        data = load_yaml(config_text, f"parameter '{source}'")
+        if not isinstance(data, dict):
+            raise ParameterError(f"parameter '{source}': not a parameter file")
+        try:
+            tree = parameter_tree(data)
+        except ParameterError as exc:
+            raise ParameterError(f"parameter '{source}': {exc}") from None
+        try:
+            plant = plant_config(node_parameters(tree, "plant"))
+        except ParameterError as exc:
+            raise ParameterError(f"parameter '{source}': plant.{exc}") from None
+        if tree[SHARED]["run_id"] != self.run_id:
+            raise ParameterError(f"parameter 'run_id': {self.run_id!r} is not the run of "
+                                 f"{source} (/**.run_id {tree[SHARED]['run_id']!r})")
+        return plant.clock_period_ns
+
+    def _run_filter(self, topic: str):
+        """``accept(data)`` of a recorder with a run id (None without one)."""
+        if not self.run_id:
+            return None
+        if topic == CLOCK:
+            return self._next_tick
+        prefix = cdr.frame_id_cdr(self.run_id)
+        end, run_id, type_name = 12 + len(prefix), self.run_id, _KNOWN[topic]
+
+        def carries_run_id(data) -> bool:
+            if data[:2] == b"\x00\x01" and data[12:end] == prefix:   # CDR_LE: the bytes
+                return True
+            try:                                                    # any other encoding
+                return wire.frame_id(data, type_name) == run_id
+            except wire.MalformedMessage:
+                return False
+
+        return carries_run_id
+
+    def _next_tick(self, data) -> bool:
+        """A /clock that is the run's next: 0, then each previous + the period."""
+        try:
+            t_ns = wire.clock(data)
+        except wire.MalformedMessage:
+            return False
+        if t_ns != self._next_clock:
+            return False
+        self._next_clock += self._clock_period
+        return True
+
+    def _refuse(self, topic: str) -> None:
+        with self._lock:
+            n = self._refused[topic] = self._refused.get(topic, 0) + 1
+        reason = OFF_THE_CLOCK if topic == CLOCK else NOT_THIS_RUN
+        self.get_logger().warn(f"refused {topic} ({reason}); {n} so far",
+                               throttle_duration_sec=1.0)
+
+    def refused(self) -> dict[str, int]:
+        """Messages refused so far as not this run's, per topic (run_id set)."""
+        with self._lock:
+            return dict(self._refused)
 
     def _check_stop(self) -> None:
         """``stop_after_steps``: once both lockstep topics hold that many messages
@@ -206,8 +297,12 @@ class Recorder(Node):
         lock, write, clock, stamp = self._lock, self._writer.write, time.monotonic, cdr_stamp_ns
         tap = self._tap
         type_name = _KNOWN[topic]
+        accept = None if self._intra_process else self._run_filter(topic)
+        refuse = self._refuse
 
         def record(data: bytes) -> None:
+            if accept is not None and not accept(data):
+                return refuse(topic)
             t_ns = stamp(data, type_name)
             with lock:
                 if self._writer is None:
@@ -277,10 +372,10 @@ class Recorder(Node):
                 return
             counts = writer.counts()
             self._final_counts = counts
-            writer.add_metadata(RUN_METADATA, {
-                "wall_time": repr(self.wall_time()),
-                "counts": json.dumps(counts),
-            })
+            run = {"wall_time": repr(self.wall_time()), "counts": json.dumps(counts)}
+            if self.run_id:
+                run["refused"] = json.dumps(dict(sorted(self._refused.items())))
+            writer.add_metadata(RUN_METADATA, run)
             writer.close()
         text = f"recorded {sum(counts.values())} messages to {self.output}"
         if self.context.ok():
