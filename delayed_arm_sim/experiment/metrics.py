@@ -15,6 +15,9 @@ Definitions (docs/INTERFACES.md names the keys):
   last command stamp + T_s − first command stamp (s); with every command
   recorded this is steps × T_s (20 s for the default run).  T_s is the most
   common spacing of the joint-state stamps (``control_period``).
+- ``foreign_messages``: messages in the bag skipped as not the loop's, and
+  ``refused_messages``: messages the recorder refused as not the run's (wrong
+  header.frame_id, a /clock off the run's), per topic; each only when not empty.
 - ``wall_time`` (s, from the bag's 'delayed_arm_sim/run' metadata) and
   ``real_time_factor`` = sim_duration / wall_time; both None when the bag has
   no wall time.
@@ -135,8 +138,12 @@ def compute_metrics(recording) -> dict:
 
     m["topic_counts"] = {topic: int(n) for topic, n in sorted(rec.topic_counts.items())}
     foreign = getattr(rec, "foreign_messages", None)
-    if foreign:                  # skipped as not the loop's: other joints, a stamp taken twice
+    if foreign:                  # skipped as not the loop's: other joints, a stamp taken
+        #                          twice, another run's header.frame_id
         m["foreign_messages"] = {topic: int(n) for topic, n in sorted(foreign.items())}
+    refused = getattr(rec, "refused_messages", None)
+    if refused:                  # refused by the recorder as not the run's (never recorded)
+        m["refused_messages"] = {topic: int(n) for topic, n in sorted(refused.items())}
     m["truncated"] = bool(getattr(rec, "truncated", False))
     damaged = int(getattr(rec, "damaged_chunks", 0) or 0)
     if damaged:                  # report --recover read every other chunk

@@ -79,21 +79,26 @@ class Recording:
     note: str | None = None                           # the reader's word on what was recovered
     damaged_chunks: int = 0                           # chunks of the file skipped as unreadable
     foreign_messages: dict = field(default_factory=dict)  # topic -> messages skipped as
-    #                           not the loop's (other joints, a stamp already taken)
+    #                           not the loop's (other joints, a stamp already taken,
+    #                           another run's header.frame_id)
+    refused_messages: dict = field(default_factory=dict)  # topic -> messages the recorder
+    #                           refused as not the run's (its 'delayed_arm_sim/run' record)
 
     @classmethod
     def from_messages(cls, messages, *, wall_time=None, metadata=None,
-                      required=REQUIRED_TOPICS, grid_ns: int | None = None) -> "Recording":
+                      required=REQUIRED_TOPICS, grid_ns: int | None = None,
+                      run_id: str | None = None) -> "Recording":
         """Series from an iterable of ``BagMessage`` (topic, type_name, log_time_ns, data).
 
         Messages that are not the loop's are skipped and counted per topic in
         ``foreign_messages``: /joint_states and /effort_command naming other
         joints, repeating a stamp (the first, or the first with finite values,
         is kept) or, given the control period ``grid_ns``, stamped off its grid;
-        /reference naming other joints.
+        /reference naming other joints; and, given the run's ``run_id``, every
+        message with a header whose frame_id is another.
         """
-        return _Decoder(grid_ns).run(messages, wall_time=wall_time,
-                                     metadata=metadata or {}, required=required)
+        return _Decoder(grid_ns, run_id).run(messages, wall_time=wall_time,
+                                             metadata=metadata or {}, required=required)
 
     @property
     def control_period_ns(self) -> int | None:
@@ -128,7 +133,9 @@ def load_recording(bag_dir, *, required=REQUIRED_TOPICS, recover: bool = False) 
     recording = Recording.from_messages(bag.messages(wanted),
                                         wall_time=wall_time_from_metadata(metadata),
                                         metadata=metadata, required=required,
-                                        grid_ns=control_period_from_metadata(metadata))
+                                        grid_ns=control_period_from_metadata(metadata),
+                                        run_id=run_id_from_metadata(metadata))
+    recording.refused_messages = refused_from_metadata(metadata)
     recording.topic_counts = {topic: count for topic, (_, count) in bag.topics.items()}
     recording.truncated = bool(getattr(bag, "truncated", False))
     recording.damaged_chunks = len(getattr(bag, "damaged", None) or ())
@@ -136,19 +143,50 @@ def load_recording(bag_dir, *, required=REQUIRED_TOPICS, recover: bool = False) 
     return recording
 
 
-def control_period_from_metadata(metadata: dict) -> int | None:
-    """T_s (ns) of the parameter YAML the bag holds ('delayed_arm_sim/config'), None if
-    absent or unreadable (then stamps are not checked against a grid)."""
+def _config(metadata: dict):
+    """The parameter YAML the bag holds ('delayed_arm_sim/config'), parsed; None if
+    absent or not YAML."""
     import yaml
 
     text = metadata.get(CONFIG_METADATA, {}).get("text")
     try:
-        tree = yaml.safe_load(text) if text else None
+        return yaml.safe_load(text) if text else None
+    except yaml.YAMLError:
+        return None
+
+
+def run_id_from_metadata(metadata: dict) -> str | None:
+    """The run id (``/**.run_id``) of the bag's parameter YAML; None if it has none
+    (a bag of nodes started alone, or from before run ids: nothing is checked)."""
+    try:
+        run_id = _config(metadata)["/**"]["ros__parameters"]["run_id"]
+    except (TypeError, KeyError):
+        return None
+    return run_id if isinstance(run_id, str) and run_id else None
+
+
+def refused_from_metadata(metadata: dict) -> dict:
+    """``refused`` of the 'delayed_arm_sim/run' record (topic -> messages the
+    recorder refused), the non-zero counts; {} if absent or unreadable."""
+    import json
+
+    try:
+        refused = json.loads(metadata.get(RUN_METADATA, {}).get("refused") or "{}")
+        return {str(topic): int(n) for topic, n in refused.items() if int(n) > 0}
+    except (ValueError, TypeError, AttributeError):
+        return {}
+
+
+def control_period_from_metadata(metadata: dict) -> int | None:
+    """T_s (ns) of the parameter YAML the bag holds ('delayed_arm_sim/config'), None if
+    absent or unreadable (then stamps are not checked against a grid)."""
+    tree = _config(metadata)
+    try:
         periods = {section["ros__parameters"]["control_period"]
                    for name, section in tree.items()
                    if name in ("/**", "plant", "/plant")
                    and "control_period" in (section.get("ros__parameters") or {})}
-    except (yaml.YAMLError, AttributeError, TypeError, KeyError):
+    except (AttributeError, TypeError, KeyError):
         return None
     if len(periods) != 1:
         return None
@@ -218,9 +256,10 @@ def _field(column: np.ndarray, name: str) -> np.ndarray:
 
 # one message at a time: the generic readers, then rclpy for other encodings
 
-def _from_rclpy(data: bytes, type_name: str, topic: str, at_ns: int):
+def _from_rclpy(data: bytes, type_name: str, topic: str, at_ns: int, frame_id: str = ""):
     """A buffer our readers do not read, through rclpy where it exists, as the
-    values our readers give."""
+    values our readers give; None if ``frame_id`` is given and the message's
+    header has another."""
     try:
         from delayed_arm_sim.ros import wire
     except ImportError:
@@ -228,6 +267,8 @@ def _from_rclpy(data: bytes, type_name: str, topic: str, at_ns: int):
             f"{topic}: message logged at {at_ns} ns is in CDR encapsulation "
             f"{cdr.encapsulation(data)}, which is read only with rclpy installed") from None
     try:
+        if frame_id and wire.frame_id(data, type_name) != frame_id:
+            return None
         return wire.values(data, type_name)
     except wire.MalformedMessage:
         raise SeriesError(f"{topic}: message logged at {at_ns} ns is not valid "
@@ -236,22 +277,27 @@ def _from_rclpy(data: bytes, type_name: str, topic: str, at_ns: int):
 
 _READERS = {
     JOINT_STATE: cdr.read_joint_state,
-    JOINT_TRAJECTORY: lambda d: cdr.read_joint_trajectory(d, accelerations=True),
-    FLOAT64_MULTI_ARRAY: cdr.read_float64_multi_array,
+    JOINT_TRAJECTORY: lambda d, f: cdr.read_joint_trajectory(d, True, f),
+    FLOAT64_MULTI_ARRAY: lambda d, f: cdr.read_float64_multi_array(d),   # no header
 }
 
 
-def _read_one(raw, topic, i):
+def _read_one(raw, topic, i, frame_id: str | None = None):
+    """Message ``i``'s values; None if ``frame_id`` (the run id) is given and the
+    message's header has another."""
     data, type_name = raw.datas[i], raw.type_name
     reader = _READERS.get(type_name)
     if reader is None:
         raise SeriesError(f"{topic}: cannot read {type_name}")
+    frame_id = frame_id if type_name != FLOAT64_MULTI_ARRAY else None
     try:
-        values = reader(data)
+        values = reader(data, frame_id or "")
+    except cdr.OtherRun:
+        return None
     except cdr.DECODE_ERRORS:
         values = False
     if values is None:
-        return _from_rclpy(data, type_name, topic, raw.log_times[i])
+        return _from_rclpy(data, type_name, topic, raw.log_times[i], frame_id or "")
     if values is False:
         raise SeriesError(f"{topic}: message logged at {raw.log_times[i]} ns is not valid "
                           f"CDR for {type_name}")
@@ -289,9 +335,14 @@ class _Decoder:
         DIAGNOSTICS: None,
     }
 
-    def __init__(self, grid_ns: int | None = None):
+    def __init__(self, grid_ns: int | None = None, run_id: str | None = None):
         self.foreign: dict = {}           # topic -> messages skipped as not the loop's
         self.grid_ns = grid_ns            # T_s: loop stamps are multiples of it
+        self.run_id = run_id or None      # the run's header.frame_id (None: not checked)
+
+    def _other_run(self, layout) -> bool:
+        """Whether a layout's messages carry another run's header.frame_id."""
+        return self.run_id is not None and layout.frame_id != self.run_id
 
     def run(self, messages, *, wall_time, metadata, required) -> Recording:
         counts: dict = {}
@@ -351,7 +402,7 @@ class _Decoder:
         found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
         for layout, column, rows in found:
             order = joint_order(layout.names, extra_joints=True)
-            if order is None:                      # not the loop's joints: not the loop's
+            if order is None or self._other_run(layout):   # not the loop's joints or run
                 keep[rows] = False
                 continue
             t_ns[rows] = cdr.stamps_ns(column)
@@ -360,7 +411,11 @@ class _Decoder:
                 if size:
                     arrays[name][rows] = _joint_columns(_field(column, name), order)
         for i in left.tolist():
-            t, msg_names, *values = _read_one(raw, topic, i)
+            values = _read_one(raw, topic, i, self.run_id)
+            if values is None:                     # another run's
+                keep[i] = False
+                continue
+            t, msg_names, *values = values
             order = joint_order(msg_names, extra_joints=True)
             if order is None:
                 keep[i] = False
@@ -402,7 +457,7 @@ class _Decoder:
         skipped = 0
         for layout, column, rows in found:
             order = joint_order(layout.names, extra_joints=True)
-            if order is None:
+            if order is None or self._other_run(layout):
                 skipped += len(rows)
                 continue
             t0 = cdr.stamps_ns(column)
@@ -416,7 +471,11 @@ class _Decoder:
                 acc.append(_joint_columns(_field(column, f"p{j}.accelerations"), order))
         rows = ([], [], [], [], [], [])
         for k in left.tolist():
-            t0, names, points = _read_one(raw, topic, k)
+            values = _read_one(raw, topic, k, self.run_id)
+            if values is None:
+                skipped += 1
+                continue
+            t0, names, points = values
             order = joint_order(names, extra_joints=True)
             if order is None:
                 skipped += 1
@@ -473,15 +532,22 @@ class _Decoder:
                     col[rows] = matrix[:, c]
 
         left = np.arange(n)
+        keep = np.ones(n, dtype=bool)
         if stamped:
             found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
             for layout, column, rows in found:
+                if self._other_run(layout):
+                    keep[rows] = False
+                    continue
                 t[rows] = cdr.stamps_ns(column)
                 values = (_field(column, "position") if layout.sizes[0]
                           else np.zeros((len(rows), 0)))
                 put(layout.names, rows, values)
         for i in left.tolist():
-            values = _read_one(raw, topic, i)
+            values = _read_one(raw, topic, i, self.run_id)
+            if values is None:
+                keep[i] = False
+                continue
             if stamped:
                 t[i], labels, position = values[0], values[1], values[2]
             else:
@@ -489,7 +555,9 @@ class _Decoder:
                 if len(labels) != len(position):
                     labels = tuple(f"data[{j}]" for j in range(len(position)))
             put(labels, np.array([i]), np.asarray([position], dtype=np.float64).reshape(1, -1))
-        order = np.argsort(t, kind="stable")
+        if not keep.all():
+            self._skip(topic, int((~keep).sum()))
+        order = np.flatnonzero(keep)[np.argsort(t[keep], kind="stable")]
         return t[order], {label: col[order] for label, col in table.items()}
 
 
