@@ -219,6 +219,29 @@ def raw_messages(bag_dir: Path, topics) -> dict:
     return found
 
 
+def run_id_of(bag_dir: Path) -> str:
+    """The run id a run wrote into its ``params.yaml`` (``/**.run_id``)."""
+    import yaml
+
+    params = yaml.safe_load((Path(bag_dir) / "params.yaml").read_text())
+    return params["/**"]["ros__parameters"]["run_id"]
+
+
+def loop_messages(bag_dir: Path, topics) -> dict:
+    """``raw_messages`` with the run id blanked out of each header.frame_id, having
+    checked that every message carries it: what two runs of one loop, each with
+    its own run id, must share byte for byte.  CDR_LE: header.frame_id follows the
+    8-byte stamp, as uint32 length (with the NUL), the text, a NUL."""
+    run_id = run_id_of(bag_dir).encode()
+    frame = (len(run_id) + 1).to_bytes(4, "little") + run_id + b"\x00"
+    out = {}
+    for topic, datas in raw_messages(bag_dir, topics).items():
+        for k, data in enumerate(datas):
+            assert data[12:12 + len(frame)] == frame, (bag_dir, topic, k)
+        out[topic] = [d[:16] + b"*" * len(run_id) + d[16 + len(run_id):] for d in datas]
+    return out
+
+
 def stamp_ns(msg) -> int:
     """header.stamp of a rosbags-deserialized message, in ns."""
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec

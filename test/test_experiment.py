@@ -196,11 +196,12 @@ def _differences(a: dict, b: dict, ignore=TIMING_KEYS) -> dict:
 
 @pytest.mark.parametrize("mode", ["processes", "headless"])
 def test_every_mode_records_the_same_loop_bit_for_bit(request, in_process, mode):
-    """The lockstep trajectory itself: /joint_states and /effort_command, byte for byte."""
+    """The lockstep trajectory itself: /joint_states and /effort_command, byte for byte
+    (but for the run id each run writes into header.frame_id)."""
     other = request.getfixturevalue(mode)
     assert other.code == 0
     topics = ("/joint_states", "/effort_command")
-    ours, theirs = eh.raw_messages(in_process.out, topics), eh.raw_messages(other.out, topics)
+    ours, theirs = eh.loop_messages(in_process.out, topics), eh.loop_messages(other.out, topics)
     for topic in ours:
         assert len(theirs[topic]) == len(ours[topic]) == STEPS, topic
         first = next((k for k, (a, b) in enumerate(zip(ours[topic], theirs[topic])) if a != b),

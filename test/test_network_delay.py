@@ -72,7 +72,7 @@ def test_every_mode_gives_the_same_metrics_with_delays_set(mixed_runs):
 def test_every_mode_records_the_same_messages_delayed_copies_included(mixed_runs):
     topics = ["/joint_states", "/effort_command", "/feedback_delay/joint_states",
               "/command_delay/effort_command"]
-    bags = {mode: eh.raw_messages(r[1], topics) for mode, r in mixed_runs.items()}
+    bags = {mode: eh.loop_messages(r[1], topics) for mode, r in mixed_runs.items()}
     for topic in topics:
         assert len(bags["headless"][topic]) == STEPS, topic
         assert bags["headless"][topic] == bags["in_process"][topic] == \
@@ -114,8 +114,8 @@ def test_zero_delay_is_bit_identical_to_no_relay(tmp_path_factory, mode):
         "/command_delay/effort_command") == STEPS
     assert counts == plain.pop("topic_counts")
     assert plain == relayed
-    a = eh.raw_messages(out0, ["/joint_states", "/effort_command"])
-    b = eh.raw_messages(out1, ["/joint_states", "/effort_command",
+    a = eh.loop_messages(out0, ["/joint_states", "/effort_command"])   # each its own run id
+    b = eh.loop_messages(out1, ["/joint_states", "/effort_command",
                                "/feedback_delay/joint_states",
                                "/command_delay/effort_command"])
     assert a["/joint_states"] == b["/joint_states"] == b["/feedback_delay/joint_states"]

@@ -9,7 +9,8 @@ before any /clock, then after the /clock that makes them due, reaching
 /effort_command for every sample, /controller/diagnostics on every
 ``diagnostics_every``-th, and the relays' delayed copies where the run had
 relays (``/feedback_delay/joint_states``, ``/command_delay/effort_command``:
-``result.feedback``, ``result.command``); log time = stamp.  Every topic's messages are
+``result.feedback``, ``result.command``); log time = stamp; header.frame_id the
+run's ``run_id``, as the nodes write it.  Every topic's messages are
 encoded as one numpy column and written with ``BagWriter.write_columns``.
 
 No ROS import.
@@ -94,6 +95,7 @@ def _reference_samples(result, ref_cfg, last_step: int):
 def headless_columns(result, plant_cfg, ref_cfg, ctl_cfg):
     """The bag's messages as ``BagWriter.write_columns`` columns."""
     period_ns = plant_cfg.control_period_ns
+    frame_id = plant_cfg.run_id
     t_ns = np.asarray(result.t_ns, dtype=np.int64)
     n = len(t_ns)
     steps = t_ns // period_ns
@@ -106,7 +108,8 @@ def headless_columns(result, plant_cfg, ref_cfg, ctl_cfg):
 
     points = ref_cfg.preview_points
     firsts, keys = reference_chunks(n, period_ns, clock_every, points, ref_cfg.lookahead_ns)
-    chunk_cdr = JointTrajectoryEncoder(JOINT_NAMES, [j * period_ns for j in range(points)])
+    chunk_cdr = JointTrajectoryEncoder(JOINT_NAMES, [j * period_ns for j in range(points)],
+                                       frame_id=frame_id)
     last = int(firsts[-1]) + points if len(firsts) else 0
     y, yd, ydd = _reference_samples(result, ref_cfg, last)
     shape = (len(firsts), points, len(JOINT_NAMES))
@@ -115,11 +118,12 @@ def headless_columns(result, plant_cfg, ref_cfg, ctl_cfg):
         ref_t, y[:last].reshape(shape), yd[:last].reshape(shape), ydd[:last].reshape(shape)),
         keys))
 
-    state_cdr = JointStateEncoder(JOINT_NAMES)
+    state_cdr = JointStateEncoder(JOINT_NAMES, frame_id=frame_id)
     columns.append((JOINT_STATES, t_ns,
                     state_cdr.encode_column(t_ns, result.q, result.qdot, result.effort_held),
                     steps * _SLOTS + _STATE))
-    effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
+    effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False,
+                                   frame_id=frame_id)
     columns.append((EFFORT_COMMAND, t_ns, effort_cdr.encode_column(t_ns, effort=result.u),
                     steps * _SLOTS + _COMMAND))
     feedback = getattr(result, "feedback", None)
@@ -135,7 +139,8 @@ def headless_columns(result, plant_cfg, ref_cfg, ctl_cfg):
                         steps * _SLOTS + _COMMAND_DELAYED))
 
     diag_t = np.asarray(result.diagnostics_t_ns, dtype=np.int64)
-    diag_cdr = JointStateEncoder(_diagnostic_labels(), velocity=False, effort=False)
+    diag_cdr = JointStateEncoder(_diagnostic_labels(), velocity=False, effort=False,
+                                 frame_id=frame_id)
     columns.append((DIAGNOSTICS, diag_t,
                     diag_cdr.encode_column(diag_t, position=np.asarray(result.diagnostics)),
                     diag_t // period_ns * _SLOTS + _DIAGNOSTICS))

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import signal
 import sys
 import threading
@@ -28,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from delayed_arm_sim.core.params import (
+    SHARED,
     ParameterError,
     experiment_configs,
     load_parameter_file,
@@ -125,8 +127,10 @@ def experiment_tree(options: RunOptions) -> dict:
 
     What the run sets itself: the duration (``--duration``, else the config's
     ``plant.duration``, else 20 s), lockstep (a config that turns it off is
-    refused) and ``expected_recorders`` (its recorder; a config's other value
-    is not used, and a note says so), so a run's own ``params.yaml`` runs again.
+    refused), ``expected_recorders`` (its recorder; a config's other value
+    is not used, and a note says so) and ``run_id`` (a fresh one, ``new_run_id``;
+    a config's, such as an earlier run's, is replaced silently), so a run's
+    own ``params.yaml`` runs again.
     """
     tree = load_parameter_file(options.config) if options.config else parameter_tree()
     duration = options.duration
@@ -145,6 +149,10 @@ def experiment_tree(options: RunOptions) -> dict:
                   f"the run sets it (1, its recorder); {given} is not used", file=sys.stderr)
         if given is not None:
             params["expected_recorders"] = 1
+    run_id = new_run_id()
+    for section, params in tree.items():
+        if section == SHARED or "run_id" in params:
+            params["run_id"] = run_id
     tree["plant"]["duration"] = float(duration)
     tree["plant"]["lockstep"] = True
     plant = experiment_configs(tree)[0]          # every value checked before anything starts
@@ -160,6 +168,12 @@ def experiment_tree(options: RunOptions) -> dict:
                              f"control periods ({period_ns / 1e9:g} s); use "
                              f"{below / 1e9:g} or {(below + period_ns) / 1e9:g}")
     return tree
+
+
+def new_run_id() -> str:
+    """A fresh run id: 64 random bits, after a letter prefix so that no parameter
+    file parser takes it for a number."""
+    return f"run-{secrets.token_hex(8)}"
 
 
 def run(options: RunOptions) -> int:
