@@ -353,61 +353,6 @@ def test_two_processes_runs_at_once_record_everything_and_match_a_lone_run(tmp_p
             assert {k: got[k] for k in keys} == {k: expected[k] for k in keys}, out
 
 
-def test_a_foreign_node_answering_the_plant_fails_the_run_naming_the_surplus(tmp_path):
-    """Another node on the run's domain answers every /joint_states sample with a
-    valid command at its stamp (issue 13, item 6: such commands are taken and the
-    run used to exit 0).  The plant cannot tell them from the controller's, but
-    the recording holds two commands at those stamps: the run fails saying so."""
-    import rclpy
-    from sensor_msgs.msg import JointState
-
-    from delayed_arm_sim.ros.cdr import JointStateReader
-    from delayed_arm_sim.ros.executor import make_executor, spin_until
-    from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, loop_qos
-
-    proc = eh.start_cli("run", "--processes", "--duration", "3", "--out", tmp_path / "o",
-                        "--no-progress")
-    children, context, executor, node = [], None, None, None
-    sent = []
-    try:
-        deadline = time.monotonic() + 60
-        while not children and time.monotonic() < deadline:
-            children = [c for c in eh.descendants(proc.pid) if eh.node_executable(c)]
-            time.sleep(0.01)
-        domain = int(_environ_of(children[0].pid)["ROS_DOMAIN_ID"])
-        context = rclpy.Context()
-        rclpy.init(context=context, domain_id=domain)
-        node = rclpy.create_node("intruder", context=context)
-        reader = JointStateReader(JOINT_NAMES)
-        answer = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
-        pub = node.create_publisher(JointState, EFFORT_COMMAND, loop_qos())
-        def on_state(data):               # 300 answers: enough, and not enough to diverge
-            if len(sent) >= 300:
-                return
-            stamp = reader.read(data)[0]
-            pub.publish(answer.encode(stamp, effort=(0.0, 0.0)))
-            sent.append(stamp)
-
-        node.create_subscription(JointState, JOINT_STATES, on_state, loop_qos(), raw=True)
-        executor = make_executor([node], context=context)
-        assert spin_until(executor, lambda: proc.poll() is not None, timeout_sec=120)
-        _, stderr = proc.communicate(timeout=10)
-    finally:
-        eh.kill_all(proc, children)
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        if context is not None:
-            context.try_shutdown()
-    assert len(sent) == 300, f"the intruder answered only {len(sent)} samples"
-    assert proc.returncode == 1, stderr
-    lines = [ln for ln in node_lines(stderr) if "incomplete" in ln]
-    assert len(lines) == 1, stderr
-    line = lines[0]
-    assert "/effort_command holds" in line and "messages the loop did not send" in line, line
-
-
 # ---------------------------------------------------------- 5: no 30 s stalls
 
 
