@@ -28,14 +28,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from delayed_arm_sim.core.params import (
-    SHARED,
-    ParameterError,
-    experiment_configs,
-    load_parameter_file,
-    parameter_tree,
-    transport_delay_configs,
-)
+from delayed_arm_sim.core.params import SHARED, ParameterError, experiment_configs
+from delayed_arm_sim.core.params import load_parameter_file, parameter_tree
+from delayed_arm_sim.core.params import transport_delay_configs
 from delayed_arm_sim.experiment.layout import (
     PARAMS_FILE,
     OutputError,
