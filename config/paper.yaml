@@ -52,6 +52,7 @@ plant:
     effort_limit: [0.0, 0.0]        # project: |u_i| clamp, N m; 0: no limit (the paper's)
     max_speed: 500.0                # project: divergence guard on |q̇_i|, rad/s
     clock_rate: 1000.0              # project: /clock messages per simulated second
+    clock_readers: 1                # project: lockstep: /clock readers awaited before the first sample (the reference)
     command_timeout: 2.0            # project: wall s without the awaited command: warn
     command_timeout_limit: 30.0     # project: wall s without it: stop with an error
 

@@ -162,8 +162,8 @@ def test_node_state_equals_the_core_stepped_with_the_same_commands(h):
 
 
 def test_clock_every_fifth_sample_at_1khz_with_0_2ms_period(h):
-    # one "recorder" reader as well, so the plant waits for the /clock reader too
-    loop = Loop(h, {"clock_rate": 1000.0, "expected_recorders": 1}, extra_state_readers=1)
+    # the plant waits for its /clock reader (clock_readers, default 1), so none is lost
+    loop = Loop(h, {"clock_rate": 1000.0})
     for _ in range(12):
         loop.step((0.5, 0.5))
     assert stamp_to_ns(loop.states[-1].header.stamp) == 12 * T_S_NS
@@ -172,7 +172,7 @@ def test_clock_every_fifth_sample_at_1khz_with_0_2ms_period(h):
 
 
 def test_clock_rate_of_one_per_sample(h):
-    loop = Loop(h, {"clock_rate": 5000.0, "expected_recorders": 1}, extra_state_readers=1)
+    loop = Loop(h, {"clock_rate": 5000.0})
     for _ in range(4):
         loop.step((0.0, 0.0))
     h.spin_until(lambda: len(loop.clocks) >= 5, "5 /clock messages")

@@ -114,6 +114,7 @@ class PlantProbe:
     def __init__(self, h, params):
         self.h = h
         self.states = h.subscribe(JointState, "/joint_states")
+        self.clocks = h.subscribe(Clock, "/clock")      # the plant's clock_readers
         self.cmd = h.publisher(JointState, "/effort_command")
         self.plant = h.make(PlantNode, params)
         h.spin_until(lambda: self.states, "sample 0")

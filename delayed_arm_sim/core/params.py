@@ -223,6 +223,15 @@ SCHEMA: dict[str, tuple[Param, ...]] = {
             high=1e9,
         ),
         _p(
+            "clock_readers",
+            "int",
+            1,
+            "lockstep: /clock readers awaited before the first sample, besides "
+            "expected_recorders (the reference; 0 for a loop without one)",
+            low=0,
+            high=100,
+        ),
+        _p(
             "command_timeout",
             "float",
             2.0,
@@ -729,6 +738,7 @@ class PlantConfig:
     effort_limit: tuple[float, float]
     max_speed: float
     clock_period_ns: int
+    clock_readers: int
     command_timeout: float
     command_timeout_limit: float
     expected_recorders: int
@@ -780,6 +790,7 @@ def plant_config(params: dict) -> PlantConfig:
         effort_limit=value("effort_limit"),
         max_speed=value("max_speed"),
         clock_period_ns=clock_every * period_ns,
+        clock_readers=value("clock_readers"),
         command_timeout=timeout,
         command_timeout_limit=limit,
         expected_recorders=value("expected_recorders"),

@@ -257,18 +257,6 @@ def unrecorded_processes_step(duration: float, domain_id: int) -> float:
         rclpy.init(args=ros_args, context=context, domain_id=domain_id)
         plant = None
         try:
-            # the plant waits for its /joint_states reader only: with no recorder,
-            # it starts once the reference reads /clock too (else the reference
-            # could miss the first /clock and the loop stall at its first chunk)
-            probe = rclpy.create_node("bench_probe", context=context)
-            probe_exec = make_executor([probe], context=context)
-            ready = spin_until(probe_exec, lambda: probe.count_subscribers("/clock") >= 1
-                               and probe.count_subscribers("/joint_states") >= 1,
-                               timeout_sec=60)
-            probe_exec.shutdown()
-            probe.destroy_node()
-            if not ready:
-                raise RuntimeError("unrecorded loop: the controller and the reference did not start")
             plant = PlantNode(context=context)
             executor = make_executor([plant], context=context)
             spin_until(executor, lambda: plant.done, timeout_sec=300)

@@ -57,7 +57,11 @@ class PlantNode(LoopNode):
         self._state_cdr = JointStateEncoder(JOINT_NAMES, frame_id=c.run_id)
         self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False,
                                              frame_id=c.run_id)
-        self._gate = self.start_gate([(self._state_pub, 1), (self._clock_pub, 0)], self._start)
+        # in lockstep the reference follows /clock and the controller waits for the
+        # reference: a /clock sent before the reference is matched would stall the loop
+        self._gate = self.start_gate(
+            [(self._state_pub, 1), (self._clock_pub, c.clock_readers if c.lockstep else 0)],
+            self._start)
         self.get_logger().info(
             f"plant ready: T_s = {ns_to_seconds(c.control_period_ns)} s, "
             f"{'lockstep' if c.lockstep else 'free-running'}, "
