@@ -26,7 +26,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.cdr import JointTrajectoryEncoder
-from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE, loop_qos
+from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE
+from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.main import run_node
 from reference_gen.reference import PreviewSchedule, ReferenceTrajectory
 

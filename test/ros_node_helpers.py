@@ -15,7 +15,7 @@ from rclpy.parameter import Parameter
 
 from delayed_arm_sim.core.params import CONFIGS, node_parameters, parameter_tree, unflatten
 from delayed_arm_sim.ros.executor import make_executor
-from delayed_arm_sim.ros.interfaces import loop_qos
+from delayed_arm_sim.ros.qos import loop_qos
 
 #: Wall seconds any single wait may take before the test fails.
 WAIT = 10.0

@@ -31,7 +31,7 @@ from delayed_arm_sim.experiment.report import report
 from delayed_arm_sim.experiment.run import RunOptions, run
 from delayed_arm_sim.nodes.player_node import Player
 from delayed_arm_sim.ros.executor import make_executor
-from delayed_arm_sim.ros.interfaces import loop_qos
+from delayed_arm_sim.ros.qos import loop_qos
 
 sys.path.insert(0, str(Path(__file__).parent))
 import experiment_helpers as eh  # noqa: E402

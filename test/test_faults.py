@@ -55,7 +55,8 @@ def test_a_clock_far_in_the_future_costs_the_reference_a_bounded_number_of_messa
     from trajectory_msgs.msg import JointTrajectory
 
     from delayed_arm_sim.ros.executor import make_executor
-    from delayed_arm_sim.ros.interfaces import CLOCK, REFERENCE, loop_qos
+    from delayed_arm_sim.ros.interfaces import CLOCK, REFERENCE
+    from delayed_arm_sim.ros.qos import loop_qos
 
     params = write(tmp_path / "p.yaml", "reference:\n  ros__parameters:\n"
                                         "    preview_points: 10\n    lookahead: 0.01\n")

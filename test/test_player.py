@@ -27,7 +27,8 @@ from delayed_arm_sim.bag import BagWriter
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.experiment import play as play_cli
 from delayed_arm_sim.nodes.player_node import Player
-from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_STATES, loop_qos, set_stamp, stamp_to_ns
+from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_STATES, set_stamp, stamp_to_ns
+from delayed_arm_sim.ros.qos import loop_qos
 
 
 STEP = 20_000_000                       # 20 ms of recorded time between samples

@@ -367,7 +367,8 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
 
     from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
     from delayed_arm_sim.ros.executor import make_executor, spin_until
-    from delayed_arm_sim.ros.interfaces import JOINT_NAMES, loop_qos
+    from delayed_arm_sim.ros.interfaces import JOINT_NAMES
+    from delayed_arm_sim.ros.qos import loop_qos
 
     duration = 5                          # the intruder is ready a few wall seconds in
     lone = eh.run_cli("run", "--headless", "--duration", duration, "--out", tmp_path / "lone",

@@ -63,7 +63,8 @@ def _pingpong_nodes(context, rounds):
     from sensor_msgs.msg import JointState
 
     from delayed_arm_sim.ros.cdr import JointStateEncoder
-    from delayed_arm_sim.ros.interfaces import JOINT_NAMES, loop_qos
+    from delayed_arm_sim.ros.interfaces import JOINT_NAMES
+    from delayed_arm_sim.ros.qos import loop_qos
 
     class Pinger(Node):
         def __init__(self):
@@ -98,7 +99,7 @@ class Echo:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        from delayed_arm_sim.ros.interfaces import loop_qos
+        from delayed_arm_sim.ros.qos import loop_qos
         self.node = Node("bench_echo", context=context)
         pub = self.node.create_publisher(JointState, "/bench/pong", loop_qos())
         self.node.create_subscription(JointState, "/bench/ping", pub.publish, loop_qos(),
@@ -113,7 +114,7 @@ class Listener:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        from delayed_arm_sim.ros.interfaces import loop_qos
+        from delayed_arm_sim.ros.qos import loop_qos
         self.node = Node("bench_listener", context=context)
         self.taken = 0
 
@@ -236,9 +237,9 @@ def unrecorded_processes_step(duration: float, domain_id: int) -> float:
 
     from delayed_arm_sim.core.params import SHARED
     from delayed_arm_sim.experiment.layout import parameter_file_text
-    from delayed_arm_sim.experiment.processes import Child, find_executable
-    from delayed_arm_sim.experiment.run import RunOptions, environment_for_children, \
-        experiment_tree
+    from delayed_arm_sim.experiment.processes import Child, environment_for_children, \
+        find_executable
+    from delayed_arm_sim.experiment.run import RunOptions, experiment_tree
     from delayed_arm_sim.nodes.plant_node import PlantNode
     from delayed_arm_sim.ros.executor import make_executor, spin_until
 

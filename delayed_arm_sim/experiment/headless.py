@@ -34,7 +34,8 @@ from delayed_arm_sim.core.params import (
     transport_delay_configs,
 )
 from delayed_arm_sim.core.timebase import ns_to_seconds
-from delayed_arm_sim.experiment.run import INTERRUPTED, LoopOutcome, Progress, RunError
+from delayed_arm_sim.experiment.loop import INTERRUPTED, LoopOutcome, RunError
+from delayed_arm_sim.experiment.progress import Progress
 from delayed_arm_sim.ros.interfaces import (
     CLOCK,
     COMMAND_DELAYED,

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from delayed_arm_sim.cli import positive_float
+from delayed_arm_sim.arguments import positive_float
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -19,6 +19,7 @@ import ctypes
 import os
 import signal
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -27,14 +28,13 @@ import yaml
 
 from delayed_arm_sim.experiment.relays import active_relays, recorded_topics, remappings
 from delayed_arm_sim.ros.isolation import scoped_environ
-from delayed_arm_sim.experiment.run import (
+from delayed_arm_sim.experiment.loop import (
     INTERRUPTED,
     LoopOutcome,
-    Progress,
     RunError,
-    environment_for_children,
     planned_steps,
 )
+from delayed_arm_sim.experiment.progress import Progress
 
 PACKAGE = "delayed_arm_sim"
 #: Wall seconds the recorder may take to catch up once the plant has finished
@@ -59,6 +59,17 @@ def find_executable(name: str, env: dict) -> str:
     if not os.access(path, os.X_OK):
         raise RunError(f"{path}: not an executable (is {PACKAGE} installed completely?)")
     return str(path)
+
+
+def environment_for_children(env: dict) -> dict:
+    """The children's environment: AMENT_PREFIX_PATH covers this interpreter's
+    prefix (the venv, for a pip install) so the ament index finds the package."""
+    env = dict(env)
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if sys.prefix not in prefixes:
+        prefixes.append(sys.prefix)
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes)
+    return env
 
 
 _PR_SET_PDEATHSIG = 1
@@ -230,7 +241,8 @@ class _ClockWatch:
 
         from delayed_arm_sim.ros import wire
         from delayed_arm_sim.ros.executor import make_executor
-        from delayed_arm_sim.ros.interfaces import CLOCK, loop_qos
+        from delayed_arm_sim.ros.interfaces import CLOCK
+        from delayed_arm_sim.ros.qos import loop_qos
 
         self._rclpy = rclpy
         self.context = Context()

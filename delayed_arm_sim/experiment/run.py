@@ -18,13 +18,11 @@ parameters, metrics and figures beside it; metrics and figures are made by
 from __future__ import annotations
 
 import contextlib
-import os
 import secrets
 import signal
 import sys
 import threading
 import tempfile
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +37,13 @@ from delayed_arm_sim.experiment.layout import (
     prepare_output,
 )
 from delayed_arm_sim.ros.isolation import claim_domain_id, ros_environment
+from delayed_arm_sim.experiment.loop import (
+    INTERRUPTED_NO_BAG,
+    LoopOutcome,
+    RunError,
+    interrupted_text,
+    planned_steps,
+)
 from delayed_arm_sim.viewer import ViewerError
 
 
@@ -58,33 +63,11 @@ class RunOptions:
     viewer_topics: bool = False        # --viewer-topics: viewer.mcap beside the bag
 
 
-INTERRUPTED = "interrupted; the bag holds what was recorded"
-INTERRUPTED_NO_BAG = "interrupted before the recorder had started; no bag was written"
-
 #: ROS stamps hold int32 seconds: no run may reach past them.
 MAX_DURATION_S = 2**31 - 1
 
 #: The length of a run when neither --duration nor the config's plant.duration gives one.
 DEFAULT_DURATION_S = 20.0
-
-
-@dataclass
-class LoopOutcome:
-    exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
-    error: str | None = None
-    steps: int | None = None           # commands the plant took, when known
-    metrics: dict | None = None        # already computed (run --headless --no-bag)
-
-
-def interrupted_text(bag_dir: Path) -> str:
-    """What an interrupted run says, depending on whether a bag exists."""
-    if Path(bag_dir).is_dir() and any(Path(bag_dir).glob("*.mcap")):
-        return INTERRUPTED
-    return INTERRUPTED_NO_BAG
-
-
-class RunError(RuntimeError):
-    """A run that could not be carried out; its text is one line."""
 
 
 class StopRequest:
@@ -312,11 +295,6 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
         return run_in_process(tree, bag_dir, params_path, env, progress, stop, view=view)
 
 
-def planned_steps(tree) -> int:
-    """Control periods in the run: duration / T_s."""
-    return experiment_configs(tree)[0].steps
-
-
 def summary_table(metrics: dict, out: Path) -> str:
     rows = [
         ("steps", metrics.get("steps"), ""),
@@ -337,88 +315,3 @@ def summary_table(metrics: dict, out: Path) -> str:
             text = "-" if value is None else str(value)
         lines.append(f"  {name:<{width}}  {text} {unit}".rstrip())
     return "\n".join(lines)
-
-
-class Progress:
-    """A tqdm bar over simulated time with the real-time factor; silent when off.
-
-    While the bar is shown, whatever is written to file descriptor 2 (ROS log
-    lines from rcutils' C code, Python's stderr) goes through a pipe and is
-    printed above the bar with ``tqdm.write``, so a log line never lands in
-    the middle of the bar and the bar is redrawn below it.
-    """
-
-    def __init__(self, enabled: bool, total_s: float):
-        self._bar = None
-        self._relay = None
-        self._t0 = time.monotonic()
-        self._last = 0.0
-        if enabled:
-            from tqdm import tqdm
-            self._relay = _StderrRelay()
-            terminal = self._relay.terminal
-            self._bar = tqdm(total=round(total_s, 6), unit="sim s", file=terminal,
-                             bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} sim s "
-                                        "[{elapsed}<{remaining}{postfix}]")
-            self._relay.start(lambda line: tqdm.write(line, file=terminal))
-
-    def update(self, sim_s: float):
-        if self._bar is None:
-            return
-        self._bar.update(sim_s - self._last)
-        self._last = sim_s
-        wall = time.monotonic() - self._t0
-        if wall > 0:
-            self._bar.set_postfix_str(f"RTF {sim_s / wall:.2f}", refresh=False)
-
-    def close(self):
-        if self._relay is not None:
-            self._relay.stop()            # the last log lines still above the bar
-        if self._bar is not None:
-            self._bar.close()
-        if self._relay is not None:
-            self._relay.terminal.close()
-            self._relay = None
-        self._bar = None
-
-
-class _StderrRelay:
-    """File descriptor 2 into a pipe, each line handed to ``emit`` by a thread;
-    ``terminal`` writes to the real stderr.  ``stop`` puts fd 2 back."""
-
-    def __init__(self):
-        sys.stderr.flush()
-        self._saved = os.dup(2)
-        self.terminal = os.fdopen(os.dup(self._saved), "w", buffering=1,
-                                  encoding="utf-8", errors="replace")
-        self._read, write = os.pipe()
-        os.dup2(write, 2)
-        os.close(write)
-        self._thread = None
-
-    def start(self, emit):
-        def pump():
-            with os.fdopen(self._read, "rb") as pipe:
-                for raw in pipe:
-                    emit(raw.decode("utf-8", errors="replace").rstrip("\n"))
-
-        self._thread = threading.Thread(target=pump, name="stderr-relay", daemon=True)
-        self._thread.start()
-
-    def stop(self):
-        sys.stderr.flush()
-        os.dup2(self._saved, 2)          # the pipe's last writer closes: the pump ends
-        os.close(self._saved)
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-
-
-def environment_for_children(env: dict) -> dict:
-    """The children's environment: AMENT_PREFIX_PATH covers this interpreter's
-    prefix (the venv, for a pip install) so the ament index finds the package."""
-    env = dict(env)
-    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    if sys.prefix not in prefixes:
-        prefixes.append(sys.prefix)
-    env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes)
-    return env

@@ -28,8 +28,8 @@ from delayed_arm_sim.ros.interfaces import (
     JOINT_NAMES,
     JOINT_STATES,
     joint_order,
-    loop_qos,
 )
+from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
 

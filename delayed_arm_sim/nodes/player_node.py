@@ -24,7 +24,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from delayed_arm_sim.bag import BagError, open_bag
 from delayed_arm_sim.core.params import ParameterError
-from delayed_arm_sim.ros.interfaces import loop_qos
+from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import refuse_unknown
 from delayed_arm_sim.ros.wire import MalformedMessage, message_class

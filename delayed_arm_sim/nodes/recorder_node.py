@@ -59,8 +59,8 @@ from delayed_arm_sim.ros.interfaces import (
     JOINT_STATES,
     LOOP_TOPICS,
     NOT_THIS_RUN,
-    loop_qos,
 )
+from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import descriptor, refuse_unknown
 

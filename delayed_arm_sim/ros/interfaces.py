@@ -60,7 +60,7 @@ LOOP_QUEUE_DEPTH = 20_000
 
 
 #: The loop's QoS in rosbag2's terms (``offered_qos_profiles``): what
-#: ``loop_qos()`` is, for code without rclpy; ``test_bag_roundtrip`` checks both agree.
+#: ``ros.qos.loop_qos()`` is, for code without rclpy; ``test_bag_roundtrip`` checks both agree.
 LOOP_QOS = {
     "history": "keep_last",
     "depth": LOOP_QUEUE_DEPTH,
@@ -68,14 +68,6 @@ LOOP_QOS = {
     "durability": "volatile",
     "liveliness": "system_default",
 }
-
-
-def loop_qos(depth: int = LOOP_QUEUE_DEPTH):
-    """Reliable, volatile, keep-last(depth): nothing of the loop is dropped
-    (an rclpy ``QoSProfile``; imports rclpy)."""
-    from delayed_arm_sim.ros.qos import loop_qos as profile
-
-    return profile(depth)
 
 
 def joint_order(names, extra_joints: bool = False) -> tuple[int, int] | None:

@@ -211,7 +211,7 @@ def _run(spec, out, todo, rows, keys, options, progress, stop) -> None:
 
 
 def add_arguments(parser) -> None:
-    from delayed_arm_sim.cli import positive_int
+    from delayed_arm_sim.arguments import positive_int
     parser.add_argument("spec", type=Path, metavar="SPEC", help="sweep spec (YAML)")
     parser.add_argument("--out", type=Path, metavar="DIR",
                         help="output directory (default runs/sweeps/<SPEC name>)")

@@ -74,7 +74,7 @@ class RosTap:
 
         from delayed_arm_sim.nodes.recorder_node import cdr_stamp_ns
         from delayed_arm_sim.ros.executor import make_executor
-        from delayed_arm_sim.ros.interfaces import loop_qos
+        from delayed_arm_sim.ros.qos import loop_qos
         from delayed_arm_sim.ros.wire import message_class
 
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
