@@ -50,5 +50,14 @@ def test_bench_quick_prints_every_figure():
     ratios = result["lockstep_over_pingpong"]
     assert positive(ratios["in_process"]) and positive(ratios["processes"])
     assert ratios["targets"] == {"in_process": 2.5, "processes": 1.5}
+    # the floors under the two ratios: the loop's messages with no work, in one
+    # process; the three processes with no recorder, and a listener-only process
+    floor = result["in_process_floor"]
+    assert positive(floor["message_pattern_us_per_step"])
+    assert positive(floor["message_pattern_over_pingpong"])
+    floor = result["processes_floor"]
+    assert positive(floor["unrecorded_us_per_step"])
+    assert positive(floor["unrecorded_step_over_pingpong"])
+    assert positive(floor["pingpong_with_listener_over_pingpong"])
     rss = result["peak_rss_mib"]
     assert positive(rss["0.4s"]) and positive(rss["2s"]) and positive(rss["ratio"])

@@ -23,6 +23,9 @@ invocation, so comparisons between them are fair:
   median over the lockstep runs of µs per step over the µs per round trip of
   a ping-pong of the same kind taken just before that run (issue 9's targets,
   2.5 and 1.5, beside them);
+- ``in_process_floor``: what the in-process figure is up against: the
+  lockstep's messages (2.4 per step) with no work in the callbacks, in µs per
+  step and over an in-process ping-pong taken just before it;
 - ``processes_floor``: what the three-process figure is up against: a
   cross-process ping-pong with a third process that only takes both topics,
   over the bare one, and the three-process loop with no recorder at all, in
@@ -273,6 +276,94 @@ def unrecorded_processes_step(duration: float, domain_id: int) -> float:
                 child.stop()
 
 
+def message_pattern_step(domain_id: int, rounds: int = PINGPONG_ROUNDS) -> float:
+    """µs per step of the in-process lockstep's messages with no work in the
+    callbacks: a /joint_states sample answered by a command, a /clock to a
+    third node and a diagnostics message every fifth step (the paper's
+    rates), the loop's own CDR bytes, one executor."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+
+    from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+    from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder
+    from delayed_arm_sim.ros.executor import make_executor, spin_until
+    from delayed_arm_sim.ros.interfaces import JOINT_NAMES
+    from delayed_arm_sim.ros.qos import loop_qos
+
+    every = 5
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    nodes = [Node(name, context=context) for name in ("bench_plant", "bench_law", "bench_ref")]
+    try:
+        plant, law, ref = nodes
+        qos = loop_qos()
+        states = plant.create_publisher(JointState, "/bench/joint_states", qos)
+        clock = plant.create_publisher(Clock, "/bench/clock", qos)
+        effort = law.create_publisher(JointState, "/bench/effort_command", qos)
+        diagnostics = law.create_publisher(JointState, "/bench/diagnostics", qos)
+        state_cdr, clock_cdr = JointStateEncoder(JOINT_NAMES), ClockEncoder()
+        effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
+        diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False)
+        zeros = [0.0] * len(DIAGNOSTIC_LABELS)
+        k = [0]
+        timing = {}
+
+        def sample():
+            if k[0] % every == 0:
+                clock.publish(clock_cdr.encode(k[0]))
+            states.publish(state_cdr.encode(k[0], (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)))
+
+        def on_state(data):
+            effort.publish(effort_cdr.encode(k[0], effort=(0.0, 0.0)))
+            if k[0] % every == 0:
+                diagnostics.publish(diag_cdr.encode(k[0], zeros))
+
+        def on_effort(data):
+            k[0] += 1
+            if k[0] == WARMUP_ROUNDS:
+                timing["t0"] = time.perf_counter()
+            elif k[0] == WARMUP_ROUNDS + rounds:
+                timing["t1"] = time.perf_counter()
+                return
+            sample()
+
+        law.create_subscription(JointState, "/bench/joint_states", on_state, qos, raw=True)
+        plant.create_subscription(JointState, "/bench/effort_command", on_effort, qos, raw=True)
+        ref.create_subscription(Clock, "/bench/clock", lambda data: None, qos, raw=True)
+        executor = make_executor(nodes, context=context)
+        if not spin_until(executor, lambda: min(p.get_subscription_count()
+                                                for p in (states, clock, effort)) > 0,
+                          timeout_sec=20):
+            raise RuntimeError("message-pattern nodes did not match")
+        sample()
+        done = spin_until(executor, lambda: "t1" in timing, timeout_sec=120)
+        executor.shutdown()
+        if not done:
+            raise RuntimeError("message pattern did not complete within 120 s")
+        return (timing["t1"] - timing["t0"]) / rounds * 1e6
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def in_process_floor(domain_id: int, repeat: int) -> dict:
+    """What the in-process figure is up against: the lockstep's messages with
+    no work (``message_pattern_step``), over an in-process ping-pong taken just
+    before it (medians)."""
+    steps, ratios = [], []
+    for _ in range(repeat):
+        bare = pingpong(False, domain_id)
+        step = message_pattern_step(domain_id)
+        steps.append(step)
+        ratios.append(step / bare)
+    return {"message_pattern_us_per_step": _median(steps),
+            "message_pattern_over_pingpong": _median(ratios)}
+
+
 def processes_floor(duration: float, domain_id: int, repeat: int) -> dict:
     """What the three-process target is up against, each ratio paired with a
     cross-process ping-pong taken just before it (medians): a third process
@@ -445,6 +536,7 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
         result["step_over_pingpong"] = (lockstep["processes"]["us_per_step"]
                                         / result["pingpong_us"]["cross_process"])
         result["lockstep_over_pingpong"] = {**paired, "targets": dict(LOCKSTEP_TARGETS)}
+        result["in_process_floor"] = in_process_floor(claim.domain_id, repeat)
         result["processes_floor"] = processes_floor(duration, claim.domain_id, repeat)
         from delayed_arm_sim.viewer.bench import foxglove_cost
         result["foxglove"] = foxglove_cost(duration, repeat, tmp)
