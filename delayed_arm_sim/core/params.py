@@ -675,6 +675,13 @@ def _value(section: str, params: dict, name: str):
     return check(spec, node[leaf])
 
 
+def _fields(value, names: str) -> dict:
+    """``{field: value(name)}`` for the space-separated schema ``names`` that are
+    a config's fields as they stand (``nn.nodes`` -> ``nn_nodes``), checked in
+    the order given."""
+    return {name.replace(".", "_"): value(name) for name in names.split()}
+
+
 def _period_ns(name, value) -> int:
     period = check(SPECS[SHARED]["control_period"], value, name)
     ns = seconds_to_ns(period)
@@ -773,28 +780,20 @@ def plant_config(params: dict) -> PlantConfig:
         )
     return PlantConfig(
         control_period_ns=period_ns,
-        link_mass=value("link_mass"),
-        link_length=value("link_length"),
-        link_com=value("link_com"),
-        link_inertia=value("link_inertia"),
-        gravity=value("gravity"),
-        initial_position=value("initial_position"),
-        initial_velocity=value("initial_velocity"),
+        **_fields(
+            value,
+            "link_mass link_length link_com link_inertia gravity initial_position initial_velocity",
+        ),
         delay_term=delay_term == "paper",
         delay=_sinusoid_parameters("plant", params, "delay."),
         delay_max=_delay_max(params, period_ns),
         disturbance=_sinusoid_parameters("plant", params, "disturbance."),
-        lockstep=value("lockstep"),
-        substeps=value("substeps"),
-        duration=value("duration"),
-        effort_limit=value("effort_limit"),
-        max_speed=value("max_speed"),
+        **_fields(value, "lockstep substeps duration effort_limit max_speed"),
         clock_period_ns=clock_every * period_ns,
         clock_readers=value("clock_readers"),
         command_timeout=timeout,
         command_timeout_limit=limit,
-        expected_recorders=value("expected_recorders"),
-        run_id=value("run_id"),
+        **_fields(value, "expected_recorders run_id"),
     )
 
 
@@ -810,13 +809,13 @@ class ReferenceConfig:
 
 def reference_config(params: dict) -> ReferenceConfig:
     """Check the reference's parameters (docs/MODEL.md: reference, assumption 1)."""
+    value = functools.partial(_value, "reference", params)
     config = ReferenceConfig(
         control_period_ns=_period_ns("control_period", params["control_period"]),
         signal=_sinusoid_parameters("reference", params),
-        preview_points=_value("reference", params, "preview_points"),
-        lookahead_ns=seconds_to_ns(_value("reference", params, "lookahead")),
-        expected_recorders=_value("reference", params, "expected_recorders"),
-        run_id=_value("reference", params, "run_id"),
+        preview_points=value("preview_points"),
+        lookahead_ns=seconds_to_ns(value("lookahead")),
+        **_fields(value, "expected_recorders run_id"),
     )
     ahead = config.lookahead_ns // config.control_period_ns
     if ahead > MAX_REFERENCE_AHEAD:
@@ -870,26 +869,15 @@ def controller_config(params: dict) -> ControllerConfig:
         raise ParameterError(f"nn.center_max: must be at least nn.center_min ({lo}), got {hi}")
     return ControllerConfig(
         control_period_ns=_period_ns("control_period", params["control_period"]),
-        k1=value("k1"),
-        k2=value("k2"),
-        k3=value("k3"),
-        eta=value("eta"),
-        rho=value("rho"),
-        sigma=value("sigma"),
-        beta=value("beta"),
-        gamma=value("gamma"),
-        filter_a=value("filter.a"),
-        filter_omega=value("filter.omega"),
-        filter_c=value("filter.c"),
-        nn_nodes=value("nn.nodes"),
+        **_fields(
+            value, "k1 k2 k3 eta rho sigma beta gamma filter.a filter.omega filter.c nn.nodes"
+        ),
         nn_center_min=lo,
         nn_center_max=hi,
-        nn_width=value("nn.width"),
-        nn_enabled=value("nn.enabled"),
-        singularity_tolerance=value("singularity_tolerance"),
-        diagnostics_every=value("diagnostics_every"),
-        expected_recorders=value("expected_recorders"),
-        law=value("law"),
+        **_fields(
+            value,
+            "nn.width nn.enabled singularity_tolerance diagnostics_every expected_recorders law",
+        ),
         pd_kp=value("pd_gravity.kp"),
         pd_kd=value("pd_gravity.kd"),
         ct_kp=value("computed_torque.kp"),
@@ -949,21 +937,12 @@ def transport_delay_config(params: dict, initial: str = "first") -> TransportDel
     period_ns = _period_ns("control_period", params["control_period"])
     config = TransportDelayConfig(
         control_period_ns=period_ns,
-        model=value("model"),
-        delay=value("delay"),
-        amplitude=value("amplitude"),
-        frequency=value("frequency"),
-        phase=value("phase"),
-        offset=value("offset"),
-        max=value("max"),
+        **_fields(value, "model delay amplitude frequency phase offset max"),
         jitter_min=lo,
         jitter_max=hi,
-        jitter_seed=value("jitter.seed"),
-        loss_probability=value("loss.probability"),
-        loss_seed=value("loss.seed"),
+        **_fields(value, "jitter.seed loss.probability loss.seed"),
         initial=initial,
-        expected_recorders=value("expected_recorders"),
-        run_id=value("run_id"),
+        **_fields(value, "expected_recorders run_id"),
     )
     largest = {"constant": config.delay, "sinusoid": config.max, "jitter": config.jitter_max}
     if largest.get(config.model, 0.0) * 1e9 / period_ns > MAX_DELAY_SAMPLES:
