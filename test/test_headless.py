@@ -194,3 +194,25 @@ def test_cache_falls_back_to_the_user_cache_where_the_install_is_read_only(tmp_p
     assert first[1] == "miss" and second[1] == "hit"
     assert any(Path(first[0]).rglob("*.nbi"))           # numba's cache index files
     assert not list(install.rglob("*.nbi"))
+
+
+def test_every_module_with_compiled_functions_keys_the_cache(tmp_path):
+    """The cache directory's hash covers each module that imports ``njit``, so
+    editing any of them (here the arm model, which a hand-kept list missed)
+    starts a fresh cache instead of loading stale machine code."""
+    import shutil
+
+    from delayed_arm_sim.core import jit
+
+    root = tmp_path / "site"
+    for package in jit.PACKAGES:
+        shutil.copytree(eh.REPO / package, root / package,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    uses = sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")
+                  if "from delayed_arm_sim.core.jit import njit" in p.read_text())
+    assert "delayed_arm_sim/core/arm_model.py" in uses
+    assert jit.compiled_sources(root) == sorted({*uses, "delayed_arm_sim/core/jit.py"})
+    before = jit.sources_hash(root)
+    model = root / "delayed_arm_sim/core/arm_model.py"
+    model.write_text(model.read_text() + "\n# edited\n")
+    assert jit.sources_hash(root) != before

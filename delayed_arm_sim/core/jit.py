@@ -9,7 +9,7 @@ same functions as plain Python.
 The on-disk cache.  numba keys a cached function on its own source file only:
 a change in a function it calls from another module would leave a stale
 machine code in place.  So the cache directory is named after a hash of all
-the compiled sources (this file's ``SOURCES``): any change of any of them
+the compiled sources (``compiled_sources``): any change of any of them
 starts a fresh cache.  It lives in the installed package
 (``delayed_arm_sim/__pycache__/numba-<hash>``, for a pip ``.venv`` or a
 colcon install) and, where that is not writable (a read-only install), in
@@ -30,30 +30,35 @@ from pathlib import Path
 _PACKAGE = Path(__file__).resolve().parents[1]          # .../delayed_arm_sim
 _ROOT = _PACKAGE.parent                                 # site-packages or the source tree
 
-#: The files holding compiled functions (relative to the packages' parent).
-SOURCES = (
-    "delayed_arm_sim/core/jit.py",
-    "delayed_arm_sim/core/dynamics.py",
-    "delayed_arm_sim/core/signals.py",
-    "delayed_arm_sim/core/delay_line.py",
-    "delayed_arm_sim/core/simulator.py",
-    "delayed_arm_sim/core/closed_loop.py",
-    "reference_gen/reference.py",
-    "adaptive_nn_controller/law.py",
-    "adaptive_nn_controller/baselines.py",           # issue 11
-    "delayed_arm_sim/core/transport_delay.py",       # issue 11
-)
+#: The packages whose modules may hold compiled functions.
+PACKAGES = ("delayed_arm_sim", "reference_gen", "adaptive_nn_controller")
+_USES_NJIT = b"from delayed_arm_sim.core.jit import njit"
+
+
+def compiled_sources(root: Path = _ROOT) -> list[str]:
+    """The files holding compiled functions (relative to ``root``): this one and
+    every module that imports ``njit`` from it, found, not listed by hand (a
+    list missed ``core/arm_model.py``, whose change then left stale code)."""
+    found = {"delayed_arm_sim/core/jit.py"}
+    for package in PACKAGES:
+        for folder, subfolders, files in os.walk(root / package):
+            subfolders[:] = [d for d in subfolders if d != "__pycache__"]   # numba's cache
+            for name in files:
+                path = Path(folder, name)
+                try:
+                    if name.endswith(".py") and _USES_NJIT in path.read_bytes():
+                        found.add(path.relative_to(root).as_posix())
+                except OSError:
+                    pass
+    return sorted(found)
 
 
 def sources_hash(root: Path = _ROOT) -> str:
     """A short hash of the compiled sources' contents."""
     digest = hashlib.sha1()
-    for name in SOURCES:
+    for name in compiled_sources(root):
         digest.update(name.encode())
-        try:
-            digest.update((root / name).read_bytes())
-        except OSError:
-            digest.update(b"-")
+        digest.update((root / name).read_bytes())
     return digest.hexdigest()[:12]
 
 
