@@ -165,6 +165,19 @@ def _scan(path: Path) -> _Scan:
     return _Scan(schemas, channels, messages, metadata, complete, damaged)
 
 
+def _damaged_chunks(path: Path, summary) -> list:
+    """The file offsets of the chunks of a finished file that cannot be read
+    (each read and dropped in turn: nothing is kept)."""
+    damaged = []
+    with open(path, "rb") as stream:
+        for index in summary.chunk_indexes:
+            try:
+                _read_chunk(stream, index.chunk_start_offset)
+            except _BROKEN:
+                damaged.append(index.chunk_start_offset)
+    return damaged
+
+
 def _from_chunk_indexes(path: Path, summary) -> _Scan:
     """Every intact chunk of a finished file, through its chunk index; the
     damaged ones listed."""
@@ -261,9 +274,10 @@ class Bag:
         self.damaged: list = []
         if tail == MAGIC:
             self._open_summary()
-        if self._summary is not None and recover:
-            # every chunk checked at once, so that a damaged one is known (and
-            # skipped) before the first message is handed out
+        if self._summary is not None and recover and _damaged_chunks(self.mcap_path,
+                                                                     self._summary):
+            # a damaged chunk is known (and skipped) before the first message is
+            # handed out; an intact bag streams from its index as without recover
             self._scan = _from_chunk_indexes(self.mcap_path, self._summary)._replace(
                 metadata=self.metadata)
             self._summary = None
