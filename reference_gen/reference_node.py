@@ -62,8 +62,7 @@ class ReferenceNode(LoopNode):
         try:
             self.clock_ns = wire.clock(data)
         except wire.MalformedMessage as exc:
-            self.get_logger().warn(f"dropped /clock: {exc}", throttle_duration_sec=1.0)
-            return
+            return self.drop(CLOCK, str(exc))
         if self.started:
             self._publish_ahead()
 

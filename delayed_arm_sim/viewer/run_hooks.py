@@ -16,7 +16,6 @@
 
 from __future__ import annotations
 
-import os
 import threading
 
 from delayed_arm_sim.ros.interfaces import LOOP_TOPICS
@@ -77,11 +76,13 @@ class RosTap:
         from delayed_arm_sim.ros.qos import loop_qos
         from delayed_arm_sim.ros.wire import message_class
 
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        from delayed_arm_sim.ros.isolation import scoped_environ
+
         self._rclpy = rclpy
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]),
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        with scoped_environ(env):    # the run's discovery settings, for rcl's init only
+            rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]),
+                       signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node("foxglove_view", context=self.context)
         tap = view.tap
 
