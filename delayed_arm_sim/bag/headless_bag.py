@@ -92,7 +92,7 @@ def _reference_samples(result, ref_cfg, last_step: int):
     return arrays
 
 
-def headless_columns(result, plant_cfg, ref_cfg, ctl_cfg):
+def headless_columns(result, plant_cfg, ref_cfg):
     """The bag's messages as ``BagWriter.write_columns`` columns."""
     period_ns = plant_cfg.control_period_ns
     frame_id = plant_cfg.run_id
@@ -163,7 +163,7 @@ def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: st
     period = math.lcm(plant_cfg.clock_every, ctl_cfg.diagnostics_every)
     period = period if period <= 64 else 1
     try:
-        columns = headless_columns(result, plant_cfg, ref_cfg, ctl_cfg)
+        columns = headless_columns(result, plant_cfg, ref_cfg)
         for topic in [*LOOP_TOPICS, *(c[0] for c in columns if c[0] in DELAYED_TOPICS)]:
             writer.add_topic(topic, {**LOOP_TOPICS, **DELAYED_TOPICS}[topic], qos=LOOP_QOS)
         writer.add_metadata(CONFIG_METADATA, {"path": "", "text": params_text})

@@ -389,9 +389,6 @@ class BagWriter:
         })
         self._counts[topic] = 0
 
-    def channel_id(self, topic: str) -> int:
-        return self._channels[topic]
-
     def write(self, topic: str, data: bytes, log_time_ns: int,
               publish_time_ns: int | None = None) -> None:
         """Append one serialized message; log time in integer nanoseconds."""

@@ -10,7 +10,6 @@ whose header.frame_id is not the run id the reader expects raises
 
 from __future__ import annotations
 
-import functools
 import importlib
 
 from rclpy.serialization import deserialize_message
@@ -134,15 +133,10 @@ def joint_state(reader: cdr.JointStateReader, data: bytes):
     return _read(reader.read, data, JointState, _joint_state_values, reader.frame_id)
 
 
-_read_trajectory = functools.partial(cdr.read_joint_trajectory, accelerations=True)
-
-
-def joint_trajectory(data: bytes, reader: cdr.JointTrajectoryReader | None = None):
+def joint_trajectory(data: bytes, reader: cdr.JointTrajectoryReader):
     """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities, accelerations)]);
     ``reader`` (kept by the caller) reads a layout it has seen before faster, and
     refuses another run's messages (``NotThisRun``) when given a ``frame_id``."""
-    if reader is None:
-        return _read(_read_trajectory, data, JointTrajectory, _joint_trajectory_values)
     return _read(reader.read, data, JointTrajectory, _joint_trajectory_values, reader.frame_id)
 
 
