@@ -148,11 +148,16 @@ def test_run_served_live_matches_the_bag_and_the_metrics(tmp_path):
         lines = Lines(proc)
         client = watch(lines.port(), ["/joint_states", "/viewer/tf", "/viewer/series"],
                        lambda c: len(c.received("/viewer/tf")) >= 5
+                       and len(c.received("/viewer/series")) >= 5
                        and len(c.received("/joint_states")) >= 50)
         proc.wait(timeout=120)
     finally:
         kill_all(proc)
     assert proc.returncode == 0, "".join(lines.lines)
+    # the comparisons below run over what the client received: some of each
+    assert len(client.received("/joint_states")) >= 50
+    assert len(client.received("/viewer/tf")) >= 5
+    assert len(client.received("/viewer/series")) >= 5
     assert client.server_info["op"] == "serverInfo"
     for topic, type_name in EXPECTED_TYPES.items():
         channel = client.channels[topic]
