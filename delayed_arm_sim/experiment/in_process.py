@@ -17,7 +17,6 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
 from adaptive_nn_controller.controller_node import ControllerNode
-from adaptive_nn_controller.law import diagnostics_count
 from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.experiment.relays import active_relays, node_cli_args, recorded_topics
 from delayed_arm_sim.ros.isolation import scoped_environ
@@ -27,20 +26,7 @@ from delayed_arm_sim.nodes.delay_node import DelayNode
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from delayed_arm_sim.nodes.recorder_node import Recorder
 from delayed_arm_sim.ros.executor import make_executor, spin_until
-from delayed_arm_sim.ros.interfaces import CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
 from reference_gen.reference_node import ReferenceNode
-
-#: Wall seconds the recorder may take to catch up once the plant has finished,
-#: and how long without a new message counts as caught up (/clock, /reference).
-DRAIN_TIMEOUT = 30.0
-DRAIN_QUIET = 0.1
-
-
-def recorded_all(recorder, steps: int, diagnostics_every: int, clock_every: int) -> bool:
-    counts = recorder.counts()
-    return (counts.get(JOINT_STATES, 0) >= steps and counts.get(EFFORT_COMMAND, 0) >= steps
-            and counts.get(DIAGNOSTICS, 0) >= diagnostics_count(steps, diagnostics_every)
-            and counts.get(CLOCK, 0) >= -(-steps // clock_every))
 
 
 def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> LoopOutcome:
@@ -76,16 +62,10 @@ def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> Lo
             bar.update(plant.sim.k * period_s)
             return plant.done or recorder.done or bool(stop)
 
-        def drained():
-            return stop or recorder.done or (recorded_all(
-                recorder, plant.sim.k, controller.config.diagnostics_every,
-                plant.config.clock_every)
-                and recorder.idle_for(DRAIN_QUIET))
-
         try:
+            # the recorder is handed each message as it is published: once the
+            # plant has finished it holds all the loop sent, nothing to drain
             spin_until(executor, finished)
-            if plant.exit_code == 0 and not stop:
-                spin_until(executor, drained, timeout_sec=DRAIN_TIMEOUT)
         except ExternalShutdownException:
             pass
         finally:
