@@ -575,15 +575,21 @@ def load_parameter_file(path) -> dict:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ParameterError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    data = load_yaml(text, str(path))
+    return parameter_text_tree(text, str(path))
+
+
+def parameter_text_tree(text: str, what: str) -> dict:
+    """A ROS 2 parameter YAML's text (``what``: where it comes from, for the
+    one-line errors) laid over the defaults."""
+    data = load_yaml(text, what)
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ParameterError(f"{path}: must be a mapping of node names to ros__parameters")
+        raise ParameterError(f"{what}: must be a mapping of node names to ros__parameters")
     try:
         return parameter_tree(data)
     except ParameterError as exc:
-        raise ParameterError(f"{path}: {exc}") from None
+        raise ParameterError(f"{what}: {exc}") from None
 
 
 def node_parameters(tree: dict, node: str) -> dict:

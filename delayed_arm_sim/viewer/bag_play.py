@@ -12,18 +12,12 @@ from __future__ import annotations
 
 import time
 
-from delayed_arm_sim.bag import CONFIG_METADATA, open_bag
+from delayed_arm_sim.bag import open_bag
 from delayed_arm_sim.viewer.live import LiveView
 from delayed_arm_sim.viewer.scene import VIEWER_TOPICS, ArmGeometry
 
 #: Sleep at most this long at once, to notice a stop request.
 MAX_SLEEP = 0.05
-
-
-def bag_geometry(bag) -> ArmGeometry:
-    """The arm of the run the bag recorded (its parameter YAML), else the paper's."""
-    text = bag.metadata.get(CONFIG_METADATA, {}).get("text")
-    return ArmGeometry.from_config_text(text) if text else ArmGeometry.paper()
 
 
 def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = 8765,
@@ -42,7 +36,7 @@ def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = 8765,
             raise ValueError(f"--topics: {topic} is not in bag {path}")
     selected = list(topics or ros)
     fed = 0
-    with LiveView({t: ros[t] for t in selected}, bag_geometry(bag), port=port) as view:
+    with LiveView({t: ros[t] for t in selected}, ArmGeometry.from_bag(bag), port=port) as view:
         if announce:
             view.announce()
         if on_start is not None:

@@ -20,7 +20,7 @@ from pathlib import Path
 from foxglove.messages import FrameTransforms, SceneUpdate
 from mcap.writer import CompressionType, Writer
 
-from delayed_arm_sim.bag import CONFIG_METADATA, open_bag
+from delayed_arm_sim.bag import open_bag
 from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND
 from delayed_arm_sim.viewer.scene import (
     SCENE_TOPIC,
@@ -42,8 +42,7 @@ PERIOD_NS = 20_000_000
 def add_viewer_topics(bag_dir, period_ns: int = PERIOD_NS) -> int:
     """Write ``bag_dir/viewer/viewer.mcap``; returns the samples written."""
     bag = open_bag(bag_dir, recover=True)
-    text = bag.metadata.get(CONFIG_METADATA, {}).get("text")
-    geometry = ArmGeometry.from_config_text(text) if text else ArmGeometry.paper()
+    geometry = ArmGeometry.from_bag(bag)
     target = Path(bag_dir) / VIEWER_FILE
     target.parent.mkdir(exist_ok=True)
     partial = target.with_name(target.name + ".tmp")

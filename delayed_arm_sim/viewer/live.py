@@ -26,9 +26,9 @@ from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 from delayed_arm_sim.bag.msgdefs import DefinitionError, full_definition
 from delayed_arm_sim.viewer import ViewerError
 from delayed_arm_sim.viewer import scene
+from delayed_arm_sim.viewer.options import DEFAULT_PORT
 
 HOST = "127.0.0.1"
-DEFAULT_PORT = 8765
 #: Viewing topics per wall second (the issue's 50–100 Hz).
 RATE_HZ = 60.0
 #: Loop messages queued for subscribed clients before the oldest is dropped

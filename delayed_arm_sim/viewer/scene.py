@@ -19,8 +19,6 @@ messages of the three viewing topics (``viewing_messages``: all three):
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
 
 from foxglove.messages import (
@@ -89,16 +87,16 @@ class ArmGeometry:
                    delay_signal(config), Sinusoid.from_config(config.disturbance))
 
     @classmethod
-    def from_config_text(cls, text: str) -> "ArmGeometry":
-        """From a run's parameter YAML (a bag's ``delayed_arm_sim/config``)."""
-        from delayed_arm_sim.core.params import experiment_configs, load_parameter_file
-        fd, path = tempfile.mkstemp(suffix=".yaml")
-        try:
-            with os.fdopen(fd, "w") as handle:
-                handle.write(text)
-            return cls.from_config(experiment_configs(load_parameter_file(path))[0])
-        finally:
-            os.unlink(path)
+    def from_bag(cls, bag) -> "ArmGeometry":
+        """The arm of the run a bag recorded (its parameter YAML,
+        ``delayed_arm_sim/config``), else the paper's."""
+        from delayed_arm_sim.bag import CONFIG_METADATA
+        from delayed_arm_sim.core.params import experiment_configs, parameter_text_tree
+        text = bag.metadata.get(CONFIG_METADATA, {}).get("text")
+        if not text:
+            return cls.paper()
+        tree = parameter_text_tree(text, f"{bag.path}: its parameters")
+        return cls.from_config(experiment_configs(tree)[0])
 
     @classmethod
     def paper(cls) -> "ArmGeometry":
