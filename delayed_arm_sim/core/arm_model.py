@@ -23,7 +23,7 @@ from delayed_arm_sim.core.signals import (
     Sinusoid,
     clamped_sinusoid,
     sinusoid,
-    sinusoid_array,
+    sinusoid_array_of,
 )
 from delayed_arm_sim.core.timebase import ns_to_seconds
 
@@ -45,14 +45,10 @@ def plant_params(config) -> np.ndarray:
     """P of a ``params.PlantConfig``."""
     P = np.zeros(PLANT_PARAMS_SIZE)
     P[:ARM_SIZE] = ArmParameters.from_config(config).constants
-    delay = config.delay
-    P[DELAY:DELAY + SINUSOID_SIZE] = sinusoid_array(
-        delay.amplitude, delay.frequency, delay.phase, delay.offset)
+    P[DELAY:DELAY + SINUSOID_SIZE] = sinusoid_array_of(config.delay)
     P[DELAY_MAX] = config.delay_max
     P[DELAY_ON] = 1.0 if config.delay_term else 0.0
-    disturbance = config.disturbance
-    P[DISTURBANCE:DISTURBANCE + SINUSOID_SIZE] = sinusoid_array(
-        disturbance.amplitude, disturbance.frequency, disturbance.phase, disturbance.offset)
+    P[DISTURBANCE:DISTURBANCE + SINUSOID_SIZE] = sinusoid_array_of(config.disturbance)
     period = ns_to_seconds(config.control_period_ns)
     P[PERIOD] = period
     P[STEP] = period / config.substeps

@@ -31,7 +31,7 @@ from adaptive_nn_controller.law import (
 )
 from delayed_arm_sim.core.arm_model import PERIOD, plant_params
 from delayed_arm_sim.core.jit import njit
-from delayed_arm_sim.core.signals import sinusoid_array
+from delayed_arm_sim.core.signals import sinusoid_array_of
 from delayed_arm_sim.core.simulator import (
     DOMAIN_ERROR,
     EFFORT,
@@ -147,8 +147,7 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
     diag_every = ctl_cfg.diagnostics_every
     X, P = plant_state(plant_cfg), plant_params(plant_cfg)
     S, C = law_state(ctl_cfg), law_params(ctl_cfg)
-    sig = ref_cfg.signal
-    R = sinusoid_array(sig.amplitude, sig.frequency, sig.phase, sig.offset)
+    R = sinusoid_array_of(ref_cfg.signal)
     out = np.zeros(OUT_SIZE)
     pairs = [np.zeros((steps, 2)) for _ in range(7)]
     q, qdot, effort, u, y_r, y_r_dot, y_r_ddot = pairs

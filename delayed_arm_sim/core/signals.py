@@ -23,6 +23,11 @@ def sinusoid_array(amplitude, frequency, phase, offset) -> np.ndarray:
     return np.array([*amplitude, *frequency, *phase, *offset], dtype=np.float64)
 
 
+def sinusoid_array_of(config) -> np.ndarray:
+    """``sinusoid_array`` of a ``params.SinusoidParameters``."""
+    return sinusoid_array(config.amplitude, config.frequency, config.phase, config.offset)
+
+
 @njit
 def sinusoid(s, t):
     """s_i(t) = o_i + a_i sin(ω_i t + φ_i), i = 1, 2."""
