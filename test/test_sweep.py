@@ -157,7 +157,9 @@ def test_resume_runs_only_the_missing_rows(four_points, tmp_path):
 
 def test_a_killed_sweep_resumes_where_it_stopped(tmp_path):
     spec = write_spec(tmp_path / "k3.yaml", {
-        "duration": 10.0,                         # 40 points of 50,000 steps: long enough
+        # 40 points of 200,000 steps, ~0.2 s each: the SIGTERM lands with most of
+        # them still to run even on a loaded machine (10 s points took ~50 ms)
+        "duration": 40.0,
         "grid": {"controller.k3": [[float(k), float(k)] for k in range(20, 60)]}})
     out = tmp_path / "out"
     proc = start_cli("sweep", spec, "--out", out, "--workers", 1)
@@ -189,7 +191,7 @@ def test_a_killed_sweep_resumes_where_it_stopped(tmp_path):
     assert f"{40 - len(kept)} to run" in done.stderr
     rows = read_table(out)
     assert [r["point"] for r in rows] == [str(i) for i in range(40)]
-    assert all(r["status"] == "ok" and int(r["steps"]) == 50_000 for r in rows)
+    assert all(r["status"] == "ok" and int(r["steps"]) == 200_000 for r in rows)
     by_point = {r["point"]: r for r in rows}
     for row in kept:                      # the same rows, wall time included: not rerun
         assert by_point[row["point"]] == row
