@@ -223,10 +223,11 @@ class Recorder(Node):
         if topic == CLOCK:
             return self._next_tick
         prefix = cdr.frame_id_cdr(self.run_id)
-        end, run_id, type_name = 12 + len(prefix), self.run_id, _KNOWN[topic]
+        run_id, type_name, cdr_le = self.run_id, _KNOWN[topic], cdr.CDR_LE[:2]
 
         def carries_run_id(data) -> bool:
-            if data[:2] == b"\x00\x01" and data[12:end] == prefix:   # CDR_LE: the bytes
+            # CDR_LE: the frame_id's bytes after the stamp, compared in place
+            if data.startswith(cdr_le) and data.startswith(prefix, 12):
                 return True
             try:                                                    # any other encoding
                 return wire.frame_id(data, type_name) == run_id
