@@ -245,3 +245,10 @@ def loop_messages(bag_dir: Path, topics) -> dict:
 def stamp_ns(msg) -> int:
     """header.stamp of a rosbags-deserialized message, in ns."""
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def environ_of(pid: int) -> dict:
+    """The environment a running process was started with (``/proc/PID/environ``)."""
+    raw = Path(f"/proc/{pid}/environ").read_bytes()
+    return dict(item.split("=", 1) for item in raw.decode(errors="replace").split("\0")
+                if "=" in item)

@@ -110,7 +110,7 @@ def test_children_die_with_a_killed_parent_and_hold_the_domain_id_until_then(tmp
     with eh.recording_run(tmp_path / "o", "--processes") as (proc, descendants):
         children = [c for c in descendants if eh.node_executable(c)]
         assert len(children) == 4, children
-        domain = _environ_of(children[0].pid)["ROS_DOMAIN_ID"]
+        domain = eh.environ_of(children[0].pid)["ROS_DOMAIN_ID"]
         proc.kill()                                     # kill -9: no cleanup runs
         proc.wait(timeout=10)
         deadline = time.monotonic() + 15
@@ -123,12 +123,6 @@ def test_children_die_with_a_killed_parent_and_hold_the_domain_id_until_then(tmp
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         finally:
             os.close(fd)
-
-
-def _environ_of(pid: int) -> dict:
-    raw = Path(f"/proc/{pid}/environ").read_bytes()
-    return dict(item.split("=", 1) for item in raw.decode(errors="replace").split("\0")
-                if "=" in item)
 
 
 def test_a_child_holding_the_lock_keeps_the_id_claimed(tmp_path):

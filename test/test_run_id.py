@@ -350,12 +350,6 @@ def test_every_run_has_a_fresh_id_in_its_params_and_every_message(tmp_path):
         assert "foreign_messages" not in json.loads((tmp_path / d / "metrics.json").read_text())
 
 
-def _environ_of(pid: int) -> dict:
-    raw = Path(f"/proc/{pid}/environ").read_bytes()
-    return dict(item.split("=", 1) for item in raw.decode(errors="replace").split("\0")
-                if "=" in item)
-
-
 def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_path):
     """Another node on the run's domain answers 300 /joint_states samples with a
     valid command at the awaited stamp, without the run id (issue 13, item 6:
@@ -384,7 +378,7 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
         while not children and time.monotonic() < deadline:
             children = [c for c in eh.descendants(proc.pid) if eh.node_executable(c)]
             time.sleep(0.01)
-        domain = int(_environ_of(children[0].pid)["ROS_DOMAIN_ID"])
+        domain = int(eh.environ_of(children[0].pid)["ROS_DOMAIN_ID"])
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain)
         node = rclpy.create_node("intruder", context=context)
