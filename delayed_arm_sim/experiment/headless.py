@@ -47,19 +47,25 @@ from delayed_arm_sim.ros.interfaces import (
 )
 
 
+def _timed_simulation(tree, plant_cfg, ref_cfg, ctl_cfg, progress=None, stop=None):
+    """The compiled loop of the tree's configs and its relays, and its wall
+    seconds (a one-step call first compiles or loads it, untimed)."""
+    relays = transport_delay_configs(tree)
+    simulate(plant_cfg, ref_cfg, ctl_cfg, steps=1, relays=relays)
+    started = time.monotonic()
+    result = simulate(plant_cfg, ref_cfg, ctl_cfg, progress=progress, stop=stop, relays=relays)
+    return result, time.monotonic() - started
+
+
 def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
                  report: bool = True) -> LoopOutcome:
     """The run; with ``bag`` false, metrics.json (and the figures if ``report``)
     in ``out`` (the outcome carries the metrics)."""
     plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree)
-    relays = transport_delay_configs(tree)
-    simulate(plant_cfg, ref_cfg, ctl_cfg, steps=1, relays=relays)   # compile or load: not timed
     bar = Progress(progress, plant_cfg.duration)
-    started = time.monotonic()
     try:
-        result = simulate(plant_cfg, ref_cfg, ctl_cfg, progress=bar.update,
-                          stop=lambda: bool(stop), relays=relays)
-        wall = time.monotonic() - started
+        result, wall = _timed_simulation(tree, plant_cfg, ref_cfg, ctl_cfg,
+                                         progress=bar.update, stop=lambda: bool(stop))
     finally:
         bar.close()
     error = INTERRUPTED if result.interrupted else result.error
@@ -107,11 +113,7 @@ def evaluate(tree: dict, duration: float) -> dict:
     if plant_cfg.steps < 1:
         raise ParameterError(f"duration: must be at least one control period "
                              f"({ns_to_seconds(plant_cfg.control_period_ns):g} s), got {duration!r}")
-    relays = transport_delay_configs(tree)
-    simulate(plant_cfg, ref_cfg, ctl_cfg, steps=1, relays=relays)   # compile or load: not timed
-    started = time.monotonic()
-    result = simulate(plant_cfg, ref_cfg, ctl_cfg, relays=relays)
-    wall = time.monotonic() - started
+    result, wall = _timed_simulation(tree, plant_cfg, ref_cfg, ctl_cfg)
     from delayed_arm_sim.experiment.metrics import compute_metrics
     metrics = compute_metrics(recording_from_result(result, plant_cfg, ref_cfg, wall))
     metrics["status"] = "diverged" if result.error else "ok"
