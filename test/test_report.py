@@ -163,7 +163,11 @@ def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
 def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
     """issue 13 item 12: report refuses a damaged chunk in one line, and with
     --recover reports every other chunk (metrics: damaged_chunks)."""
+    import io
+
     from mcap.reader import make_reader
+    from mcap.records import MessageIndex
+    from mcap.stream_reader import StreamReader
 
     from delayed_arm_sim.bag.headless_bag import _Synthetic, write_headless_bag
     from delayed_arm_sim.core.params import experiment_configs, parameter_tree
@@ -173,10 +177,19 @@ def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
                        *experiment_configs(parameter_tree()), "", 1.0)
     (path,) = bag.glob("*.mcap")
     with open(path, "rb") as stream:
-        chunks = sorted(make_reader(stream).get_summary().chunk_indexes,
-                        key=lambda c: c.chunk_start_offset)
+        summary = make_reader(stream).get_summary()
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
     assert len(chunks) > 3
     data = bytearray(path.read_bytes())
+    # the /joint_states samples chunk 2 holds, from its message index (the mcap library)
+    states = next(c.id for c in summary.channels.values() if c.topic == "/joint_states")
+    start = chunks[2].message_index_offsets[states]
+    end = chunks[2].chunk_start_offset + chunks[2].chunk_length + chunks[2].message_index_length
+    records = StreamReader(io.BytesIO(bytes(data[start:end])), skip_magic=True).records
+    index = next(records)                  # the region ends without a footer: read one
+    assert isinstance(index, MessageIndex) and index.channel_id == states
+    lost = len(index.records)
+    assert lost > 0
     data[chunks[2].chunk_start_offset + chunks[2].chunk_length - 7] ^= 0x55
     path.write_bytes(bytes(data))
     assert_one_line_error(capsys, run_cli([str(bag)]), "damaged chunk at byte")
@@ -185,4 +198,4 @@ def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
     assert "warning" in err and "1 damaged chunk skipped" in err
     metrics = json.loads((bag / "metrics.json").read_text())
     assert metrics["damaged_chunks"] == 1
-    assert 4000 < metrics["joint_state_samples"] < 5000
+    assert metrics["joint_state_samples"] == 5000 - lost
