@@ -75,7 +75,7 @@ lint: $(VENV)/.deps
 	$(VENV)/bin/mypy $(TYPED)
 
 bench: install
-	$(VENV)/bin/delayed-arm bench
+	$(PY) -m benchmarks.bench
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis

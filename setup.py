@@ -26,7 +26,7 @@ import sys
 from glob import glob
 from pathlib import Path
 
-from setuptools import setup
+from setuptools import find_packages, setup
 
 package_name = 'delayed_arm_sim'
 
@@ -47,18 +47,8 @@ LAUNCHERS = [(f'lib/{package_name}', [f'launchers/{name}' for name in NODES])] i
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[
-        package_name,
-        f'{package_name}.core',
-        f'{package_name}.ros',
-        f'{package_name}.nodes',
-        f'{package_name}.bag',
-        f'{package_name}.experiment',
-        f'{package_name}.viewer',
-        f'{package_name}.sweep',
-        'reference_gen',
-        'adaptive_nn_controller',
-    ],
+    packages=find_packages(include=[package_name, f'{package_name}.*',
+                                    'reference_gen', 'adaptive_nn_controller']),
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{package_name}']),
         (f'share/{package_name}', ['package.xml']),

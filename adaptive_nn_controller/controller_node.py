@@ -30,8 +30,8 @@ from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, carries_diagnostics
 from delayed_arm_sim.core.params import MAX_REFERENCE_AHEAD
 from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
-from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader, JointTrajectoryReader
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.interface.cdr import JointStateEncoder, JointStateReader, JointTrajectoryReader
+from delayed_arm_sim.interface.topics import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
     JOINT_NAMES,

@@ -1,9 +1,8 @@
-"""``delayed-arm``: run, report, play and bench the delayed-arm experiment.
+"""``delayed-arm``: run, report, play and sweep the delayed-arm experiment.
 
     delayed-arm run [--config FILE] [--duration S] [--out DIR] [--processes | --headless [--no-bag]]
     delayed-arm report BAG [--out DIR]
     delayed-arm play BAG [--rate R] [--topics T ...] [--loop]
-    delayed-arm bench [--repeat N] [--duration S]
     delayed-arm sweep SPEC [--out DIR] [--workers N | --scheduler ADDRESS] [--resume | --force]
 
 Subcommands import their modules only when chosen, so ``--help`` is quick.
@@ -28,7 +27,7 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
 import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from delayed_arm_sim.arguments import positive_float, positive_int  # noqa: E402
+from delayed_arm_sim.arguments import positive_float  # noqa: E402
 
 
 def _add_run(sub):
@@ -58,7 +57,7 @@ def _add_run(sub):
 
 
 def _run(args) -> int:
-    from delayed_arm_sim.experiment.run import RunOptions, run
+    from delayed_arm_sim.run.command import RunOptions, run
     return run(RunOptions(config=args.config, duration=args.duration, out=args.out,
                           processes=args.processes, headless=args.headless,
                           no_bag=args.no_bag, force=args.force,
@@ -70,37 +69,17 @@ def _run(args) -> int:
 
 
 def _add_report(sub):
-    from delayed_arm_sim.experiment import report
+    from delayed_arm_sim.report import report
     p = sub.add_parser("report", help="metrics.json and figures from a bag alone")
     report.add_arguments(p)
     p.set_defaults(func=report.main_from_args)
 
 
 def _add_play(sub):
-    from delayed_arm_sim.experiment import play
+    from delayed_arm_sim import play
     p = sub.add_parser("play", help="republish a bag with its timing and /clock")
     play.add_arguments(p)
     p.set_defaults(func=play.main_from_args)
-
-
-def _add_bench(sub):
-    p = sub.add_parser("bench", help="measure the loop's speed; prints one JSON object")
-    p.add_argument("--repeat", type=positive_int, default=3,
-                   help="runs per figure (median reported)")
-    p.add_argument("--duration", type=positive_float, default=2.0,
-                   help="simulated seconds per lockstep run (default 2)")
-    p.add_argument("--quick", action="store_true", help="fewer, shorter measurements")
-    p.add_argument("--memory", nargs=2, type=positive_float, metavar=("SHORT", "LONG"),
-                   help="simulated s of the two memory runs (default 20 100; --quick: 4 20)")
-    p.add_argument("--sweep", action="store_true",
-                   help="only the sweep figures: throughput with 1 and 2 Dask workers, "
-                        "overhead per point")
-    p.set_defaults(func=_bench)
-
-
-def _bench(args) -> int:
-    from delayed_arm_sim.experiment.bench import main_from_args
-    return main_from_args(args)
 
 
 def _add_sweep(sub):
@@ -124,7 +103,6 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run(sub)
     _add_report(sub)
     _add_play(sub)
-    _add_bench(sub)
     _add_sweep(sub)
     from delayed_arm_sim.viewer.urdf import add_subcommand as _add_urdf
     _add_urdf(sub)

@@ -25,8 +25,8 @@ from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
 from delayed_arm_sim.ros import wire
-from delayed_arm_sim.ros.cdr import JointTrajectoryEncoder
-from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_NAMES, REFERENCE
+from delayed_arm_sim.interface.cdr import JointTrajectoryEncoder
+from delayed_arm_sim.interface.topics import CLOCK, JOINT_NAMES, REFERENCE
 from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.main import run_node
 from reference_gen.reference import PreviewSchedule, ReferenceTrajectory

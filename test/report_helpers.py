@@ -166,7 +166,7 @@ def write_bag(bag_dir, *, skip_topics=(), wall_time=WALL_TIME, chunk_size=None):
 
 def recording(**overrides):
     """The run as a Recording built straight from the table (no CDR)."""
-    from delayed_arm_sim.experiment.series import Recording
+    from delayed_arm_sim.report.recording import Recording
 
     t_ns = np.arange(STEPS, dtype=np.int64) * T_S_NS
     y_r = np.array(Y_R)

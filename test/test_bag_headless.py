@@ -2,7 +2,7 @@
 message-by-message headless loop wrote before issue 9 (rebuilt here as
 ``_one_by_one`` from the single-message encoders and the reference node's
 ``PreviewSchedule``); the bag reads back through the mcap library and rosbags.
-(Checked also against that loop itself, ``experiment/headless.py`` before
+(Checked also against that loop itself, ``run/headless.py`` before
 issue 9: the same messages in the same order.)"""
 
 from __future__ import annotations
@@ -60,8 +60,8 @@ def _one_by_one(out, result, plant_cfg, ref_cfg, ctl_cfg):
     single-message encoders and the node's PreviewSchedule), from the same arrays."""
     from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
     from delayed_arm_sim.bag import BagWriter
-    from delayed_arm_sim.ros import cdr
-    from delayed_arm_sim.ros.interfaces import LOOP_QOS, LOOP_TOPICS
+    from delayed_arm_sim.interface import cdr
+    from delayed_arm_sim.interface.topics import LOOP_QOS, LOOP_TOPICS
     from reference_gen.reference import ReferenceTrajectory
 
     period, preview = plant_cfg.control_period_ns, ref_cfg.preview_points

@@ -219,7 +219,7 @@ def test_chunks_packed_in_the_background_read_back_in_order(tmp_path):
     written in order, with metadata after them; the mcap library reads every
     message back with its bytes and log time, and the file is the same as the
     one written without the thread."""
-    from delayed_arm_sim.ros.cdr import JointStateEncoder
+    from delayed_arm_sim.interface.cdr import JointStateEncoder
     enc = JointStateEncoder(("joint1", "joint2"))
     messages = [(k * T_S, enc.encode(k * T_S, (0.001 * k, 2.0), (3.0, -k), (5.0, 6.0)))
                 for k in range(3000)]

@@ -23,7 +23,7 @@ def positive(x):
 
 
 def test_bench_quick_prints_every_figure():
-    out = subprocess.run([sys.executable, "-m", "delayed_arm_sim.cli", "bench", "--quick",
+    out = subprocess.run([sys.executable, "-m", "benchmarks.bench", "--quick",
                           "--duration", "0.2", "--memory", "0.4", "2"],
                          capture_output=True, text=True, timeout=300, check=True).stdout
     result = json.loads(out)                       # one JSON object, nothing else on stdout

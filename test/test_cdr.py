@@ -15,7 +15,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from delayed_arm_sim.ros import cdr, wire
+from delayed_arm_sim.interface import cdr
+from delayed_arm_sim.ros import wire
 
 NAMES = ("joint1", "joint2")
 LABELS = tuple(f"signal_{i}.joint{1 + i % 2}" for i in range(17))   # odd lengths: padding
@@ -228,7 +229,7 @@ def test_float64_multi_array_reader():
 
 
 def test_cdr_module_imports_no_ros(tmp_path):
-    """ros/cdr.py, the interfaces, the bag code and the report's decoding import no rclpy."""
+    """interface/cdr.py, the interfaces, the bag code and the report's decoding import no rclpy."""
     import subprocess
     import sys
 
@@ -238,9 +239,9 @@ def test_cdr_module_imports_no_ros(tmp_path):
             "        if name.split('.')[0] in ('rclpy', 'rosgraph_msgs', 'sensor_msgs'):\n"
             "            raise ImportError('no ROS here: ' + name)\n"
             "sys.meta_path.insert(0, Block())\n"
-            "import delayed_arm_sim.ros.cdr, delayed_arm_sim.ros.interfaces\n"
-            "import delayed_arm_sim.bag.headless_bag, delayed_arm_sim.experiment.series\n"
-            "import delayed_arm_sim.experiment.report\n"
+            "import delayed_arm_sim.interface.cdr, delayed_arm_sim.interface.topics\n"
+            "import delayed_arm_sim.bag.headless_bag, delayed_arm_sim.report.recording\n"
+            "import delayed_arm_sim.report.report\n"
             "print(sorted(m for m in sys.modules if m.startswith(('rclpy', 'sensor_msgs'))))\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           cwd=str(tmp_path.parent), env={"PYTHONPATH": str(

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
-from delayed_arm_sim.core.closed_loop import simulate
+from delayed_arm_sim.run.closed_loop import simulate
 from delayed_arm_sim.core.params import experiment_configs, parameter_tree
 
 Y_INDEX = DIAGNOSTIC_LABELS.index("Y")
@@ -144,7 +144,7 @@ def test_plain_python_gives_the_same_samples(tmp_path):
     script = tmp_path / "loop.py"
     script.write_text(
         "import json, sys\n"
-        "from delayed_arm_sim.core.closed_loop import simulate\n"
+        "from delayed_arm_sim.run.closed_loop import simulate\n"
         "from delayed_arm_sim.core.params import experiment_configs, parameter_tree\n"
         "tree = parameter_tree({'plant': {'ros__parameters': {'duration': 0.1}}})\n"
         "r = simulate(*experiment_configs(tree))\n"

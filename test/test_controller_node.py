@@ -18,7 +18,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from adaptive_nn_controller.controller_node import ControllerNode
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, AdaptiveNNController
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.interface.topics import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
     JOINT_STATES,

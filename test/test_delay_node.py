@@ -13,7 +13,7 @@ from sensor_msgs.msg import JointState
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.core import transport_delay as td
 from delayed_arm_sim.nodes.delay_node import DelayNode
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.interface.topics import (
     COMMAND_DELAYED,
     EFFORT_COMMAND,
     FEEDBACK_DELAYED,

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from delayed_arm_sim.core.params import SCHEMA, parameter_table
-from delayed_arm_sim.ros.interfaces import LOOP_TOPICS
+from delayed_arm_sim.interface.topics import LOOP_TOPICS
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = {"MODEL.md": REPO / "docs" / "MODEL.md", "INTERFACES.md": REPO / "docs" / "INTERFACES.md"}

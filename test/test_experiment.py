@@ -27,8 +27,8 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from adaptive_nn_controller.controller_node import ControllerNode
-from delayed_arm_sim.experiment.report import report
-from delayed_arm_sim.experiment.run import RunOptions, run
+from delayed_arm_sim.report.report import report
+from delayed_arm_sim.run.command import RunOptions, run
 from delayed_arm_sim.nodes.player_node import Player
 from delayed_arm_sim.ros.executor import make_executor
 from delayed_arm_sim.ros.qos import loop_qos

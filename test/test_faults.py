@@ -21,11 +21,11 @@ import pytest
 
 from delayed_arm_sim.bag import BagWriter
 from delayed_arm_sim.core.params import ParameterError, parameter_tree
-from delayed_arm_sim.experiment import completeness
-from delayed_arm_sim.experiment.layout import OutputError, prepare_output
+from delayed_arm_sim.report import completeness
+from delayed_arm_sim.run.output import OutputError, prepare_output
 from delayed_arm_sim.ros import isolation
-from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder
-from delayed_arm_sim.ros.interfaces import JOINT_NAMES, LOOP_TOPICS
+from delayed_arm_sim.interface.cdr import ClockEncoder, JointStateEncoder
+from delayed_arm_sim.interface.topics import JOINT_NAMES, LOOP_TOPICS
 
 sys.path.insert(0, str(Path(__file__).parent))
 import experiment_helpers as eh  # noqa: E402
@@ -55,7 +55,7 @@ def test_a_clock_far_in_the_future_costs_the_reference_a_bounded_number_of_messa
     from trajectory_msgs.msg import JointTrajectory
 
     from delayed_arm_sim.ros.executor import make_executor
-    from delayed_arm_sim.ros.interfaces import CLOCK, REFERENCE
+    from delayed_arm_sim.interface.topics import CLOCK, REFERENCE
     from delayed_arm_sim.ros.qos import loop_qos
 
     params = write(tmp_path / "p.yaml", "reference:\n  ros__parameters:\n"
@@ -510,7 +510,7 @@ def test_sigterm_before_any_bag_does_not_claim_one(tmp_path):
 
 def test_params_yaml_is_whole_or_absent(tmp_path):
     """install_file writes beside and renames: a failure leaves no empty params.yaml."""
-    from delayed_arm_sim.experiment.layout import install_file
+    from delayed_arm_sim.run.output import install_file
     src = write(tmp_path / "src.yaml", "a: 1\n")
     blocked = tmp_path / "dst"
     blocked.mkdir()
@@ -523,6 +523,6 @@ def test_params_yaml_is_whole_or_absent(tmp_path):
 
 
 def test_experiment_tree_refuses_before_touching_anything():
-    from delayed_arm_sim.experiment.run import RunOptions, experiment_tree
+    from delayed_arm_sim.run.command import RunOptions, experiment_tree
     with pytest.raises(ParameterError, match="--duration"):
         experiment_tree(RunOptions(duration=float("inf")))

@@ -13,7 +13,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import report_helpers as rh  # noqa: E402
 
-from delayed_arm_sim.experiment.figures import FILES, envelope, write_figures  # noqa: E402
+from delayed_arm_sim.report.figures import FILES, envelope, write_figures  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -92,7 +92,7 @@ def test_envelope_leaves_short_lines_and_gaps():
 
 def test_no_display_and_no_pyplot(tmp_path):
     code = ("import sys; sys.path.insert(0, 'test'); import report_helpers as rh; "
-            "from delayed_arm_sim.experiment.figures import write_figures; "
+            "from delayed_arm_sim.report.figures import write_figures; "
             f"write_figures(rh.recording(), {str(tmp_path)!r}); "
             "assert 'matplotlib.pyplot' not in sys.modules")
     env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MPLBACKEND")}

@@ -17,7 +17,7 @@ import pytest
 
 import experiment_helpers as eh
 from delayed_arm_sim.core.params import ParameterError, parameter_tree
-from delayed_arm_sim.experiment.headless import evaluate
+from delayed_arm_sim.run.headless import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("delayed_arm_sim", "reference_gen", "adaptive_nn_controller")
@@ -94,7 +94,7 @@ def test_evaluate_and_no_bag_run_without_rclpy(tmp_path):
     script = NO_RCLPY + (
         "import json\n"
         "from delayed_arm_sim.core.params import parameter_tree\n"
-        "from delayed_arm_sim.experiment.headless import evaluate\n"
+        "from delayed_arm_sim.run.headless import evaluate\n"
         "from delayed_arm_sim.cli import main\n"
         "m = evaluate(parameter_tree(), 0.2)\n"
         "code = main(['run', '--headless', '--no-bag', '--duration', '0.2', '--out', 'run',\n"

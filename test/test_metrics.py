@@ -14,7 +14,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import report_helpers as rh  # noqa: E402
 
-from delayed_arm_sim.experiment.metrics import compute_metrics, write_metrics  # noqa: E402
+from delayed_arm_sim.report.metrics import compute_metrics, write_metrics  # noqa: E402
 
 INTERFACE_KEYS = {"rms_tracking_error", "max_tracking_error", "max_abs_effort",
                   "max_abs_effort_after_1s", "steps", "sim_duration", "wall_time",

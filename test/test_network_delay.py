@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import yaml
 
-from delayed_arm_sim.experiment.run import RunOptions, run
+from delayed_arm_sim.run.command import RunOptions, run
 
 sys.path.insert(0, str(Path(__file__).parent))
 import experiment_helpers as eh  # noqa: E402
@@ -164,7 +164,7 @@ def test_the_controller_node_runs_a_baseline_as_headless_does(tmp_path_factory):
 def test_evaluate_for_sweeps_sees_the_relays(mixed_runs):
     """``headless.evaluate`` (the sweep's entry, no bag) runs the same delayed loop."""
     from delayed_arm_sim.core.params import parameter_tree
-    from delayed_arm_sim.experiment.headless import evaluate
+    from delayed_arm_sim.run.headless import evaluate
 
     metrics = evaluate(parameter_tree(MIXED), DURATION)
     recorded = mixed_runs["headless"][2]

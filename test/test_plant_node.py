@@ -17,7 +17,7 @@ from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.core.simulator import PlantSimulator
 from delayed_arm_sim.nodes.plant_node import PlantNode
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.interface.topics import (
     CLOCK,
     EFFORT_COMMAND,
     JOINT_STATES,

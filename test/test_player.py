@@ -25,9 +25,9 @@ from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.bag import BagWriter
 from delayed_arm_sim.core.params import ParameterError
-from delayed_arm_sim.experiment import play as play_cli
+from delayed_arm_sim import play as play_cli
 from delayed_arm_sim.nodes.player_node import Player
-from delayed_arm_sim.ros.interfaces import CLOCK, JOINT_STATES, set_stamp, stamp_to_ns
+from delayed_arm_sim.interface.topics import CLOCK, JOINT_STATES, set_stamp, stamp_to_ns
 from delayed_arm_sim.ros.qos import loop_qos
 
 

@@ -20,7 +20,7 @@ CHILD = r"""
 import sys
 import rclpy
 from rclpy.logging import get_logger
-from delayed_arm_sim.experiment.progress import Progress
+from delayed_arm_sim.run.progress import Progress
 
 bar = Progress(True, 1.0)
 bar.update(0.3)

@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, open_bag
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.nodes.recorder_node import Recorder, cdr_stamp_ns
-from delayed_arm_sim.ros.interfaces import CLOCK, DIAGNOSTICS, JOINT_STATES, set_stamp
+from delayed_arm_sim.interface.topics import CLOCK, DIAGNOSTICS, JOINT_STATES, set_stamp
 
 
 T_S = 200_000
@@ -56,7 +56,7 @@ def test_stamp_of_other_encapsulations_is_not_guessed():
     """PL_CDR_LE, CDR2_LE, D_CDR2_LE, PL_CDR2_LE: the stamp is not at byte 4 in all of
     them, so the CDR module does not read it there (issue 15); the recorder hands
     such a buffer to rclpy, and keeps one nobody reads at log time 0."""
-    from delayed_arm_sim.ros import cdr
+    from delayed_arm_sim.interface import cdr
 
     body = (3).to_bytes(4, "little") + (5).to_bytes(4, "little")
     for kind in (0x03, 0x07, 0x09, 0x0B):

@@ -14,7 +14,7 @@ import pytest
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from delayed_arm_sim.ros.interfaces import CLOCK, REFERENCE, set_stamp, stamp_to_ns
+from delayed_arm_sim.interface.topics import CLOCK, REFERENCE, set_stamp, stamp_to_ns
 from reference_gen.reference import ReferenceTrajectory
 from reference_gen.reference_node import ReferenceNode
 

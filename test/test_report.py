@@ -10,8 +10,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import report_helpers as rh  # noqa: E402
 
-from delayed_arm_sim.experiment import report as report_mod  # noqa: E402
-from delayed_arm_sim.experiment.figures import FILES  # noqa: E402
+from delayed_arm_sim.report import report as report_mod  # noqa: E402
+from delayed_arm_sim.report.figures import FILES  # noqa: E402
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -23,9 +23,9 @@ from sensor_msgs.msg import JointState
 
 from adaptive_nn_controller.controller_node import ControllerNode
 from delayed_arm_sim.core.params import load_parameter_file
-from delayed_arm_sim.experiment.run import RunOptions, run
+from delayed_arm_sim.run.command import RunOptions, run
 from delayed_arm_sim.nodes.plant_node import PlantNode
-from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND, JOINT_STATES, REFERENCE
+from delayed_arm_sim.interface.topics import EFFORT_COMMAND, JOINT_STATES, REFERENCE
 from delayed_arm_sim.ros.parameters import command_line_overrides
 
 from test_controller_node import joint_state, reference

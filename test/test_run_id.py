@@ -30,7 +30,7 @@ from adaptive_nn_controller.controller_node import ControllerNode
 from adaptive_nn_controller.law import AdaptiveNNController
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriter, open_bag
 from delayed_arm_sim.core.params import ParameterError, experiment_configs, parameter_tree
-from delayed_arm_sim.experiment.report import report
+from delayed_arm_sim.report.report import report
 from delayed_arm_sim.nodes.delay_node import DelayNode
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from delayed_arm_sim.nodes.recorder_node import Recorder
@@ -359,9 +359,9 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
     metrics.json counts the 300 refused."""
     import rclpy
 
-    from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
+    from delayed_arm_sim.interface.cdr import JointStateEncoder, JointStateReader
     from delayed_arm_sim.ros.executor import make_executor, spin_until
-    from delayed_arm_sim.ros.interfaces import JOINT_NAMES
+    from delayed_arm_sim.interface.topics import JOINT_NAMES
     from delayed_arm_sim.ros.qos import loop_qos
 
     duration = 5                          # the intruder is ready a few wall seconds in

@@ -10,7 +10,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import report_helpers as rh  # noqa: E402
 
-from delayed_arm_sim.experiment.series import (  # noqa: E402
+from delayed_arm_sim.report.recording import (  # noqa: E402
     Recording,
     SeriesError,
     load_recording,
@@ -73,7 +73,7 @@ def test_mixed_layouts_and_joint_order():
 def test_joint_order_nodes_take_the_two_joints_report_also_more():
     """Indices of joint1, joint2 in a message's names: the nodes' exact rule and
     the report's, which also reads a message naming a third joint."""
-    from delayed_arm_sim.ros.interfaces import joint_order
+    from delayed_arm_sim.interface.topics import joint_order
 
     assert joint_order(("joint1", "joint2")) == (0, 1)
     assert joint_order(["joint2", "joint1"]) == (1, 0)
@@ -224,8 +224,8 @@ def test_empty_sequences_from_an_exact_length_writer():
 
 
 def test_columns_takes_one_layout_and_refuses_two():
-    """The column decoder of ros/cdr.py (formerly experiment/cdr_columns.py)."""
-    from delayed_arm_sim.ros import cdr
+    """The column decoder of interface/cdr.py (formerly experiment/cdr_columns.py)."""
+    from delayed_arm_sim.interface import cdr
 
     def take(datas):
         layout = cdr.layout_of_joint_state(datas[0])
@@ -257,7 +257,7 @@ def test_foreign_loop_messages_are_skipped_and_counted(tmp_path):
     import json
 
     from delayed_arm_sim.bag import BagWriter
-    from delayed_arm_sim.experiment.metrics import compute_metrics
+    from delayed_arm_sim.report.metrics import compute_metrics
 
     period = rh.T_S_NS
     good = rh.bag_messages()

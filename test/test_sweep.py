@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from delayed_arm_sim.experiment.layout import parameter_file_text
+from delayed_arm_sim.run.output import parameter_file_text
 from delayed_arm_sim.sweep.point import run_point
 from delayed_arm_sim.sweep.results import row_for
 from delayed_arm_sim.sweep.spec import load_spec
@@ -278,7 +278,7 @@ def test_no_scheduler_there_is_one_line(tmp_path, capsys):
 def test_sweep_bench_figures_are_measured_and_consistent():
     """No timing is judged here (the bench reports it); each figure is there and
     follows from the others."""
-    from delayed_arm_sim.sweep.bench import sweep_bench
+    from benchmarks.sweep import sweep_bench
     result = sweep_bench(duration=0.05, points_per_worker=1, workers=(1, 2))
     for n in ("1", "2"):
         fig = result["by_workers"][n]

@@ -263,7 +263,7 @@ def test_run_point_turns_any_failure_into_one_line():
 
 
 def _has_evaluate() -> bool:
-    from delayed_arm_sim.experiment import headless
+    from delayed_arm_sim.run import headless
     return hasattr(headless, "evaluate")
 
 
@@ -285,7 +285,7 @@ def test_a_point_runs_without_ros():
 
 def test_the_spec_as_run_is_the_same_sweep(tmp_path):
     """DIR/spec.yaml with DIR/base.yaml reloads to the same points (what --resume compares)."""
-    from delayed_arm_sim.experiment.layout import parameter_file_text
+    from delayed_arm_sim.run.output import parameter_file_text
     from delayed_arm_sim.sweep.runner import spec_as_run_text
     spec = load_spec(REPO / "config" / "sweeps" / "disturbance_monte_carlo.yaml")
     (tmp_path / "base.yaml").write_text(parameter_file_text(spec.base_tree))

@@ -2,7 +2,7 @@
 
 ``write_headless_bag`` writes the messages the nodes would have published, in
 the order the lockstep graph publishes them, byte for byte those of the
-nodes' encoders (``ros/cdr.py``): /clock every ``clock_every`` samples, the
+nodes' encoders (``interface/cdr.py``): /clock every ``clock_every`` samples, the
 /reference chunks on the reference node's ``PreviewSchedule`` (the first ones
 before any /clock, then after the /clock that makes them due, reaching
 ``lookahead`` past it, so beyond the last sample), /joint_states and
@@ -28,8 +28,8 @@ import numpy as np
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
 from delayed_arm_sim.bag.writer import BagWriter
 from delayed_arm_sim.core.timebase import ns_to_seconds
-from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.interface.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
+from delayed_arm_sim.interface.topics import (
     CLOCK,
     COMMAND_DELAYED,
     DELAYED_TOPICS,

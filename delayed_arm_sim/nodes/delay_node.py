@@ -27,8 +27,8 @@ from sensor_msgs.msg import JointState
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.core.transport_delay import TransportDelay
 from delayed_arm_sim.ros import wire
-from delayed_arm_sim.ros.cdr import JointStateEncoder, JointStateReader
-from delayed_arm_sim.ros.interfaces import DELAY_ROUTES, JOINT_NAMES, joint_order
+from delayed_arm_sim.interface.cdr import JointStateEncoder, JointStateReader
+from delayed_arm_sim.interface.topics import DELAY_ROUTES, JOINT_NAMES, joint_order
 from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.main import run_node
 

@@ -21,8 +21,8 @@ from sensor_msgs.msg import JointState
 from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
 from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
-from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder, JointStateReader
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.interface.cdr import ClockEncoder, JointStateEncoder, JointStateReader
+from delayed_arm_sim.interface.topics import (
     CLOCK,
     EFFORT_COMMAND,
     JOINT_NAMES,

@@ -49,9 +49,10 @@ from delayed_arm_sim.core.params import (
     parameter_tree,
     plant_config,
 )
-from delayed_arm_sim.ros import cdr, wire
+from delayed_arm_sim.interface import cdr
+from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.executor import steady_timer
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.interface.topics import (
     CLOCK,
     DELAYED_TOPICS,
     DIAGNOSTICS,
@@ -152,7 +153,7 @@ class Recorder(Node):
             raise ParameterError(f"parameter 'topics': {unknown[0]} is not a loop topic "
                                  f"({', '.join(_KNOWN)})")
         unstamped = [t for t in topics if _KNOWN[t] not in STAMPED_TYPES]
-        if unstamped:            # a contract change: interfaces.py names a type without stamp
+        if unstamped:            # a contract change: topics.py names a type without stamp
             raise ParameterError(f"parameter 'topics': {unstamped[0]} has type "
                                  f"{_KNOWN[unstamped[0]]}, which carries no stamp")
         if config_file and config_text:

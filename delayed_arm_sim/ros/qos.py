@@ -9,7 +9,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-from delayed_arm_sim.ros.interfaces import LOOP_QUEUE_DEPTH
+from delayed_arm_sim.interface.topics import LOOP_QUEUE_DEPTH
 
 
 def loop_qos(depth: int = LOOP_QUEUE_DEPTH) -> QoSProfile:

@@ -17,8 +17,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from delayed_arm_sim.ros import cdr
-from delayed_arm_sim.ros.interfaces import NOT_THIS_RUN, stamp_to_ns
+from delayed_arm_sim.interface import cdr
+from delayed_arm_sim.interface.topics import NOT_THIS_RUN, stamp_to_ns
 
 
 class Refused(ValueError):

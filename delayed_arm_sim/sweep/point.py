@@ -44,7 +44,7 @@ def run_batch(jobs) -> list:
 
 def _evaluate(tree: dict, duration: float) -> dict:
     """The compiled headless loop, no bag, no ROS import."""
-    from delayed_arm_sim.experiment.headless import evaluate
+    from delayed_arm_sim.run.headless import evaluate
     return evaluate(tree, duration)
 
 
@@ -52,10 +52,10 @@ def _recorded(tree: dict, duration: float, bag: Path) -> dict:
     """The headless loop recorded into the bag directory ``bag`` (replaced if
     there: a resumed sweep reruns a point whose row was lost), metrics from it."""
     from delayed_arm_sim.core.params import SHARED
-    from delayed_arm_sim.experiment.headless import run_headless
-    from delayed_arm_sim.experiment.layout import parameter_file_text
-    from delayed_arm_sim.experiment.metrics import compute_metrics
-    from delayed_arm_sim.experiment.series import load_recording
+    from delayed_arm_sim.run.headless import run_headless
+    from delayed_arm_sim.run.output import parameter_file_text
+    from delayed_arm_sim.report.metrics import compute_metrics
+    from delayed_arm_sim.report.recording import load_recording
 
     tree = copy.deepcopy(tree)
     tree["plant"]["duration"] = float(duration)

@@ -21,7 +21,7 @@ from foxglove.messages import FrameTransforms, SceneUpdate
 from mcap.writer import CompressionType, Writer
 
 from delayed_arm_sim.bag import open_bag
-from delayed_arm_sim.ros.interfaces import EFFORT_COMMAND
+from delayed_arm_sim.interface.topics import EFFORT_COMMAND
 from delayed_arm_sim.viewer.scene import (
     SCENE_TOPIC,
     SERIES_SCHEMA,

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import threading
 
-from delayed_arm_sim.ros.interfaces import LOOP_TOPICS
+from delayed_arm_sim.interface.topics import LOOP_TOPICS
 from delayed_arm_sim.viewer.live import LiveView, ViewerError  # noqa: F401 (re-export)
 from delayed_arm_sim.viewer.scene import ArmGeometry
 

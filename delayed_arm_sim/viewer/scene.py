@@ -40,8 +40,8 @@ from delayed_arm_sim.core.arm_model import delay_signal
 from delayed_arm_sim.core.kinematics import forward_kinematics
 from delayed_arm_sim.core.signals import ClampedSinusoid, Sinusoid
 from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds
-from delayed_arm_sim.ros.cdr import read_joint_state, read_joint_trajectory
-from delayed_arm_sim.ros.interfaces import DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES, REFERENCE
+from delayed_arm_sim.interface.cdr import read_joint_state, read_joint_trajectory
+from delayed_arm_sim.interface.topics import DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES, REFERENCE
 
 TF_TOPIC = "/viewer/tf"
 SCENE_TOPIC = "/viewer/scene"

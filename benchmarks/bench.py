@@ -65,8 +65,8 @@ def _pingpong_nodes(context, rounds):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from delayed_arm_sim.ros.cdr import JointStateEncoder
-    from delayed_arm_sim.ros.interfaces import JOINT_NAMES
+    from delayed_arm_sim.interface.cdr import JointStateEncoder
+    from delayed_arm_sim.interface.topics import JOINT_NAMES
     from delayed_arm_sim.ros.qos import loop_qos
 
     class Pinger(Node):
@@ -129,7 +129,7 @@ class Listener:
 
 
 def _spawn(role: str, domain_id: int):
-    return subprocess.Popen([sys.executable, "-m", __name__, role],
+    return subprocess.Popen([sys.executable, "-m", "benchmarks.bench", role],
                             env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)},
                             stdin=subprocess.DEVNULL)
 
@@ -199,7 +199,7 @@ def _peer_main(role: str):
 
 def timed_run(duration: float, mode: str, out: Path) -> dict:
     """One recorded run; its metrics (stdout of the run swallowed)."""
-    from delayed_arm_sim.experiment.run import RunOptions, run
+    from delayed_arm_sim.run.command import RunOptions, run
     options = RunOptions(duration=duration, out=out, processes=mode == "processes",
                          headless=mode.startswith("headless"), no_bag=mode == "headless_no_bag",
                          force=True, progress=False, report=mode != "headless_no_bag")
@@ -239,10 +239,10 @@ def unrecorded_processes_step(duration: float, domain_id: int) -> float:
     from rclpy.context import Context
 
     from delayed_arm_sim.core.params import SHARED
-    from delayed_arm_sim.experiment.layout import parameter_file_text
-    from delayed_arm_sim.experiment.processes import Child, environment_for_children, \
+    from delayed_arm_sim.run.output import parameter_file_text
+    from delayed_arm_sim.run.processes import Child, environment_for_children, \
         find_executable
-    from delayed_arm_sim.experiment.run import RunOptions, experiment_tree
+    from delayed_arm_sim.run.command import RunOptions, experiment_tree
     from delayed_arm_sim.nodes.plant_node import PlantNode
     from delayed_arm_sim.ros.executor import make_executor, spin_until
 
@@ -288,9 +288,9 @@ def message_pattern_step(domain_id: int, rounds: int = PINGPONG_ROUNDS) -> float
     from sensor_msgs.msg import JointState
 
     from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
-    from delayed_arm_sim.ros.cdr import ClockEncoder, JointStateEncoder
+    from delayed_arm_sim.interface.cdr import ClockEncoder, JointStateEncoder
     from delayed_arm_sim.ros.executor import make_executor, spin_until
-    from delayed_arm_sim.ros.interfaces import JOINT_NAMES
+    from delayed_arm_sim.interface.topics import JOINT_NAMES
     from delayed_arm_sim.ros.qos import loop_qos
 
     every = 5
@@ -538,7 +538,7 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
         result["lockstep_over_pingpong"] = {**paired, "targets": dict(LOCKSTEP_TARGETS)}
         result["in_process_floor"] = in_process_floor(claim.domain_id, repeat)
         result["processes_floor"] = processes_floor(duration, claim.domain_id, repeat)
-        from delayed_arm_sim.viewer.bench import foxglove_cost
+        from benchmarks.viewer import foxglove_cost
         result["foxglove"] = foxglove_cost(duration, repeat, tmp)
         if memory_durations:
             short, long = memory_durations
@@ -568,7 +568,7 @@ def _stdout_for_figures_only():
 def main_from_args(args) -> int:
     with _stdout_for_figures_only() as stdout:
         if getattr(args, "sweep", False):
-            from delayed_arm_sim.sweep.bench import sweep_bench
+            from benchmarks.sweep import sweep_bench
             figures = {"machine": {"python": platform.python_version(),
                                    "cpus": os.cpu_count()},
                        "sweep": sweep_bench(1.0, 2) if args.quick else sweep_bench()}
@@ -582,6 +582,28 @@ def main_from_args(args) -> int:
     return 0
 
 
+def main(argv=None) -> int:
+    import argparse
+
+    from delayed_arm_sim.arguments import positive_float, positive_int
+
+    p = argparse.ArgumentParser(prog="python -m benchmarks.bench",
+                                description="measure the loop's speed; prints one JSON object")
+    p.add_argument("--repeat", type=positive_int, default=3,
+                   help="runs per figure (median reported)")
+    p.add_argument("--duration", type=positive_float, default=2.0,
+                   help="simulated seconds per lockstep run (default 2)")
+    p.add_argument("--quick", action="store_true", help="fewer, shorter measurements")
+    p.add_argument("--memory", nargs=2, type=positive_float, metavar=("SHORT", "LONG"),
+                   help="simulated s of the two memory runs (default 20 100; --quick: 4 20)")
+    p.add_argument("--sweep", action="store_true",
+                   help="only the sweep figures: throughput with 1 and 2 Dask workers, "
+                        "overhead per point")
+    return main_from_args(p.parse_args(argv))
+
+
 if __name__ == "__main__":
     if sys.argv[1:] in (["--echo"], ["--listen"]):
         _peer_main(sys.argv[1])
+    else:
+        raise SystemExit(main())

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds
-from delayed_arm_sim.ros.interfaces import JOINT_NAMES
+from delayed_arm_sim.interface.topics import JOINT_NAMES
 
 #: Commands stamped at or after this count for ``max_abs_effort_after_1s``.
 AFTER_NS = 1 * NS_PER_S

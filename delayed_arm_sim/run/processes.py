@@ -26,15 +26,15 @@ from pathlib import Path
 
 import yaml
 
-from delayed_arm_sim.experiment.relays import active_relays, recorded_topics, remappings
+from delayed_arm_sim.run.relays import active_relays, recorded_topics, remappings
 from delayed_arm_sim.ros.isolation import scoped_environ
-from delayed_arm_sim.experiment.loop import (
+from delayed_arm_sim.run.outcome import (
     INTERRUPTED,
     LoopOutcome,
     RunError,
     planned_steps,
 )
-from delayed_arm_sim.experiment.progress import Progress
+from delayed_arm_sim.run.progress import Progress
 
 PACKAGE = "delayed_arm_sim"
 #: Wall seconds the recorder may take to catch up once the plant has finished
@@ -241,7 +241,7 @@ class _ClockWatch:
 
         from delayed_arm_sim.ros import wire
         from delayed_arm_sim.ros.executor import make_executor
-        from delayed_arm_sim.ros.interfaces import CLOCK
+        from delayed_arm_sim.interface.topics import CLOCK
         from delayed_arm_sim.ros.qos import loop_qos
 
         self._rclpy = rclpy

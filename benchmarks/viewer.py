@@ -1,7 +1,7 @@
 """``bench``'s ``foxglove`` figure: the RTF of an in-process run served to one
 Foxglove client, against the same run without the server, in one invocation.
 
-The client is a separate process (``python -m delayed_arm_sim.viewer.bench``,
+The client is a separate process (``python -m benchmarks.viewer``,
 the ``websockets`` package) that subscribes to what the shipped layout shows
 (the ``/viewer/...`` topics) and reads until the server ends.  Runs alternate
 (without, with, without, ...) so that load on the machine hits both alike.
@@ -29,7 +29,7 @@ def _free_port() -> int:
 
 
 def _run(duration: float, out: Path, port: int | None) -> float:
-    from delayed_arm_sim.experiment.run import RunOptions, run
+    from delayed_arm_sim.run.command import RunOptions, run
     options = RunOptions(duration=duration, out=out, force=True, progress=False,
                          foxglove_port=port)
     with contextlib.redirect_stdout(io.StringIO()):
@@ -50,7 +50,7 @@ def foxglove_cost(duration: float, repeat: int, tmp: Path) -> dict:
     for i in range(repeat):
         without.append(_run(duration, tmp / f"fox_without{i}", None))
         port = _free_port()
-        client = subprocess.Popen([sys.executable, "-m", "delayed_arm_sim.viewer.bench",
+        client = subprocess.Popen([sys.executable, "-m", "benchmarks.viewer",
                                    str(port)], stdout=subprocess.PIPE, text=True)
         try:
             served.append(_run(duration, tmp / f"fox_with{i}", port))

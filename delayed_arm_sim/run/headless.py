@@ -27,16 +27,16 @@ from pathlib import Path
 import numpy as np
 
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
-from delayed_arm_sim.core.closed_loop import SimulationResult, simulate
+from delayed_arm_sim.run.closed_loop import SimulationResult, simulate
 from delayed_arm_sim.core.params import (
     ParameterError,
     experiment_configs,
     transport_delay_configs,
 )
 from delayed_arm_sim.core.timebase import ns_to_seconds
-from delayed_arm_sim.experiment.loop import INTERRUPTED, LoopOutcome, RunError
-from delayed_arm_sim.experiment.progress import Progress
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.run.outcome import INTERRUPTED, LoopOutcome, RunError
+from delayed_arm_sim.run.progress import Progress
+from delayed_arm_sim.interface.topics import (
     CLOCK,
     COMMAND_DELAYED,
     DIAGNOSTICS,
@@ -79,8 +79,8 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
         except BagWriteError as exc:
             raise RunError(str(exc)) from None
         return LoopOutcome(code, error, result.steps)
-    from delayed_arm_sim.experiment.metrics import compute_metrics, write_metrics
-    from delayed_arm_sim.experiment.layout import METRICS_FILE
+    from delayed_arm_sim.report.metrics import compute_metrics, write_metrics
+    from delayed_arm_sim.run.output import METRICS_FILE
     recording = recording_from_result(result, plant_cfg, ref_cfg, wall)
     out = Path(out)
     try:
@@ -88,7 +88,7 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
         metrics = compute_metrics(recording)
         write_metrics(out / METRICS_FILE, metrics)
         if report:
-            from delayed_arm_sim.experiment.figures import write_figures
+            from delayed_arm_sim.report.figures import write_figures
             write_figures(recording, out)
     except OSError as exc:
         raise RunError(f"cannot write into {exc.filename or out}: "
@@ -114,7 +114,7 @@ def evaluate(tree: dict, duration: float) -> dict:
         raise ParameterError(f"duration: must be at least one control period "
                              f"({ns_to_seconds(plant_cfg.control_period_ns):g} s), got {duration!r}")
     result, wall = _timed_simulation(tree, plant_cfg, ref_cfg, ctl_cfg)
-    from delayed_arm_sim.experiment.metrics import compute_metrics
+    from delayed_arm_sim.report.metrics import compute_metrics
     metrics = compute_metrics(recording_from_result(result, plant_cfg, ref_cfg, wall))
     metrics["status"] = "diverged" if result.error else "ok"
     metrics["error"] = result.error
@@ -146,7 +146,7 @@ def recording_from_result(result: SimulationResult, plant_cfg, ref_cfg,
                           wall_time: float | None):
     """A ``series.Recording`` of the arrays, as ``report`` would read it from the
     bag (the reference as its samples on the control grid)."""
-    from delayed_arm_sim.experiment.series import Recording
+    from delayed_arm_sim.report.recording import Recording
     t_ns = result.t_ns
     t = ns_to_seconds(t_ns)
     return Recording(

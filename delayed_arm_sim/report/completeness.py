@@ -16,7 +16,7 @@ import numpy as np
 
 from delayed_arm_sim.core.params import experiment_configs
 from delayed_arm_sim.core.timebase import ns_to_seconds
-from delayed_arm_sim.ros.interfaces import CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
+from delayed_arm_sim.interface.topics import CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
 
 #: Stamps listed in a message at most.
 SHOWN = 5

@@ -24,7 +24,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from delayed_arm_sim.core.timebase import seconds_to_ns
-from delayed_arm_sim.experiment.metrics import second_half, tracking_error
+from delayed_arm_sim.report.metrics import second_half, tracking_error
 
 #: Points drawn per line at most (besides the first and last sample).
 MAX_POINTS = 5000

@@ -26,7 +26,7 @@ Encapsulations: CDR_LE and CDR_BE are read here; every other one (PL_CDR,
 XCDR2 in its plain, delimited and parameter-list forms) makes the readers
 return ``None`` (``stamp_ns`` too), so that the caller refuses the buffer or
 hands it to the one fallback, rclpy's deserializer (``ros/wire.py``, and
-``experiment/series.py`` only where rclpy exists).  ``test_cdr`` checks every
+``report/recording.py`` only where rclpy exists).  ``test_cdr`` checks every
 layout against rclpy's own serializer.
 """
 

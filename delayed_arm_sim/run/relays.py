@@ -10,7 +10,7 @@ remapping, ``-r``); the originals and the delayed copies are all recorded.
 from __future__ import annotations
 
 from delayed_arm_sim.core.params import transport_delay_configs
-from delayed_arm_sim.ros.interfaces import DELAY_ROUTES, LOOP_TOPICS
+from delayed_arm_sim.interface.topics import DELAY_ROUTES, LOOP_TOPICS
 
 #: The node whose input each relay replaces.
 RECEIVER = {"feedback_delay": "controller", "command_delay": "plant"}

@@ -14,10 +14,10 @@ import sys
 from pathlib import Path
 
 from delayed_arm_sim.bag.reader import BagError
-from delayed_arm_sim.experiment.figures import write_figures
-from delayed_arm_sim.experiment.layout import METRICS_FILE
-from delayed_arm_sim.experiment.metrics import compute_metrics, write_metrics
-from delayed_arm_sim.experiment.series import SeriesError, load_recording
+from delayed_arm_sim.report.figures import write_figures
+from delayed_arm_sim.run.output import METRICS_FILE
+from delayed_arm_sim.report.metrics import compute_metrics, write_metrics
+from delayed_arm_sim.report.recording import SeriesError, load_recording
 
 PROG = "delayed-arm report"
 

@@ -4,7 +4,7 @@ The contract is ``docs/INTERFACES.md``; this module is its single copy in code.
 No ROS import (the bag code, ``report`` and the headless run use it where
 rclpy is absent): the QoS is data here (``LOOP_QOS``, as a bag records it), and
 ``loop_qos()``, the rclpy ``QoSProfile``, is built in ``ros/qos.py``.  The
-message layouts are in ``ros/cdr.py``.
+message layouts are in ``interface/cdr.py``.
 """
 
 from delayed_arm_sim.core.timebase import NS_PER_S

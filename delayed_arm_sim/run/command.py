@@ -29,7 +29,7 @@ from pathlib import Path
 from delayed_arm_sim.core.params import SHARED, ParameterError, experiment_configs
 from delayed_arm_sim.core.params import load_parameter_file, parameter_tree
 from delayed_arm_sim.core.params import transport_delay_configs
-from delayed_arm_sim.experiment.layout import (
+from delayed_arm_sim.run.output import (
     PARAMS_FILE,
     OutputError,
     install_file,
@@ -37,7 +37,7 @@ from delayed_arm_sim.experiment.layout import (
     prepare_output,
 )
 from delayed_arm_sim.ros.isolation import claim_domain_id, ros_environment
-from delayed_arm_sim.experiment.loop import (
+from delayed_arm_sim.run.outcome import (
     INTERRUPTED_NO_BAG,
     LoopOutcome,
     RunError,
@@ -247,7 +247,7 @@ def _run(options: RunOptions, tree, view, stop: "StopRequest") -> int:
         return code
     if not options.report or code == 130 or not (options.out / "metadata.yaml").exists():
         return code
-    from delayed_arm_sim.experiment.report import report
+    from delayed_arm_sim.report.report import report
     try:
         metrics = report(options.out)
     except (ValueError, OSError) as exc:
@@ -259,7 +259,7 @@ def _run(options: RunOptions, tree, view, stop: "StopRequest") -> int:
 
 def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | None:
     """The recording against the loop's own counts; one line naming any gap."""
-    from delayed_arm_sim.experiment.completeness import gaps
+    from delayed_arm_sim.report.completeness import gaps
     planned = planned_steps(tree)
     steps = outcome.steps
     if steps is None:
@@ -274,7 +274,7 @@ def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | No
 
 def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> LoopOutcome:
     if options.headless:
-        from delayed_arm_sim.experiment.headless import run_headless
+        from delayed_arm_sim.run.headless import run_headless
         outcome = run_headless(tree, bag_dir, params_path, progress, stop,
                                bag=not options.no_bag, report=options.report)
         if view is not None and not options.no_bag:     # --foxglove: the bag at real time
@@ -288,10 +288,10 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
     with claim:
         env = ros_environment(claim.domain_id, options.open_network)
         if options.processes:
-            from delayed_arm_sim.experiment.processes import run_processes
+            from delayed_arm_sim.run.processes import run_processes
             return run_processes(tree, bag_dir, params_path, env, progress, stop,
                                  view=view, keep_fds=(claim.fileno(),))
-        from delayed_arm_sim.experiment.in_process import run_in_process
+        from delayed_arm_sim.run.in_process import run_in_process
         return run_in_process(tree, bag_dir, params_path, env, progress, stop, view=view)
 
 

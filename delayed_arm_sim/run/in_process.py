@@ -18,10 +18,10 @@ from rclpy.signals import SignalHandlerOptions
 
 from adaptive_nn_controller.controller_node import ControllerNode
 from delayed_arm_sim.core.timebase import NS_PER_S
-from delayed_arm_sim.experiment.relays import active_relays, node_cli_args, recorded_topics
+from delayed_arm_sim.run.relays import active_relays, node_cli_args, recorded_topics
 from delayed_arm_sim.ros.isolation import scoped_environ
-from delayed_arm_sim.experiment.loop import INTERRUPTED, LoopOutcome, RunError
-from delayed_arm_sim.experiment.progress import Progress
+from delayed_arm_sim.run.outcome import INTERRUPTED, LoopOutcome, RunError
+from delayed_arm_sim.run.progress import Progress
 from delayed_arm_sim.nodes.delay_node import DelayNode
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from delayed_arm_sim.nodes.recorder_node import Recorder

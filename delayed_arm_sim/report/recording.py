@@ -31,8 +31,8 @@ import numpy as np
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
 from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds, seconds_to_ns
-from delayed_arm_sim.ros import cdr
-from delayed_arm_sim.ros.interfaces import (
+from delayed_arm_sim.interface import cdr
+from delayed_arm_sim.interface.topics import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
     JOINT_STATES,
@@ -209,7 +209,7 @@ def wall_time_from_metadata(metadata: dict) -> float | None:
 
 # ---------------------------------------------------------------- decoding
 #
-# Our own CDR readers (``ros/cdr.py``): a topic's messages of one layout as
+# Our own CDR readers (``interface/cdr.py``): a topic's messages of one layout as
 # numpy columns, the rest one at a time; a buffer in an encapsulation they do
 # not read goes to rclpy's deserializer where rclpy is installed, and is
 # refused in one line where it is not.

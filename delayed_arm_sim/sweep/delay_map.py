@@ -5,7 +5,7 @@ run stayed bounded, and the rms tracking error against the delay.  Bounded
 means: the divergence guard did not trip (status ``ok``) and the rms error
 over the second half stayed below ``BOUNDED_RMS``.
 
-    python -m delayed_arm_sim.experiment.delay_map runs/sweeps/network_delay/results.csv \
+    python -m delayed_arm_sim.sweep.delay_map runs/sweeps/network_delay/results.csv \
         [--out docs/results]
 
 writes ``network_delay.png`` and ``network_delay.md`` (the table) into ``--out``

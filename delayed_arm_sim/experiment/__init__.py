@@ -1,1 +1,0 @@
-"""Running, recording, replaying, reporting and benchmarking the experiment."""

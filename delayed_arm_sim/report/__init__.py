@@ -1,0 +1,1 @@
+"""From a recording to the paper's numbers and figures: ``delayed-arm report``."""

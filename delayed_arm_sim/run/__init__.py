@@ -1,0 +1,1 @@
+"""``delayed-arm run``: the lockstep experiment in-process, one process per node, or headless."""
