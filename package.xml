@@ -25,7 +25,6 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-numba</exec_depend>
   <!-- The MCAP Python library (PyPI "mcap").  rosdistro's rosdep/python.yaml
        has no key for "mcap" itself; its key mcap-ros2-support installs the
        PyPI package of that name with pip, which depends on "mcap". -->
