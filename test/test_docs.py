@@ -1,15 +1,16 @@
 """The repository carries its own documents, and they agree with the code.
 
-- docs/MODEL.md and docs/INTERFACES.md exist; every mention of them is by
-  their place in the repository, and no file names a path outside it;
-- the parameter tables of README.md and docs/INTERFACES.md are the ones the
-  schema (core/params.py) gives, for every section;
-- docs/INTERFACES.md names every topic, command and second-wave name;
-- package.xml names only rosdep keys rosdistro has (issue 12, item 6).
+- README.md and docs/*.md cite documents by their place in the repository,
+  and no file names a path outside it;
+- docs/INTERFACES.md names every executable, topic, subcommand and flag;
+- the parameter tables of README.md and docs/INTERFACES.md are the ones the schema
+  (core/params.py) gives, for every section;
+- package.xml names only rosdep keys rosdistro has.
 """
 
 from __future__ import annotations
 
+import argparse
 import re
 import subprocess
 import xml.etree.ElementTree as ET
@@ -17,11 +18,16 @@ from pathlib import Path
 
 import pytest
 
+from delayed_arm_sim.cli import build_parser
 from delayed_arm_sim.core.params import SCHEMA, parameter_table
-from delayed_arm_sim.interface.topics import LOOP_TOPICS
+from delayed_arm_sim.interface.topics import DELAYED_TOPICS, LOOP_TOPICS
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = {"MODEL.md": REPO / "docs" / "MODEL.md", "INTERFACES.md": REPO / "docs" / "INTERFACES.md"}
+#: The user's documents: the README and every page of docs/.
+GUIDES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+#: The ROS executables, one launcher each (setup.py reads the same directory).
+EXECUTABLES = sorted(p.name for p in (REPO / "launchers").iterdir())
 
 
 def tracked_text_files():
@@ -31,7 +37,7 @@ def tracked_text_files():
         ).stdout.split()
     except (OSError, subprocess.CalledProcessError):
         pytest.skip("not a git checkout")
-    names += [str(p.relative_to(REPO)) for p in DOCS.values()]
+    names += [str(p.relative_to(REPO)) for p in GUIDES]
     for name in sorted(set(names)):
         path = REPO / name
         if path.suffix in (".png", ".mcap") or not path.is_file():
@@ -78,28 +84,22 @@ def test_the_parameter_tables_are_the_schemas(document):
         assert table == parameter_table(section), f"{document}: the {section} table"
 
 
-def test_interfaces_names_every_topic_command_and_second_wave_name():
+def subcommands() -> dict[str, argparse.ArgumentParser]:
+    """`delayed-arm`'s subcommand name -> its parser, from the real CLI."""
+    (action,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    return dict(action.choices)
+
+
+def test_interfaces_names_every_executable_topic_subcommand_and_flag():
     text = DOCS["INTERFACES.md"].read_text(encoding="utf-8")
-    names = [
-        *LOOP_TOPICS,
-        "delayed-arm run",
-        "delayed-arm report",
-        "delayed-arm play",
-        "delayed-arm bench",
-        "--headless --no-bag",
-        "delayed-arm sweep",
-        "results.csv",
-        "feedback_delay",
-        "command_delay",
-        "controller.law",
-        "pd_gravity",
-        "computed_torque",
-        "--foxglove-port",
-        "/viewer/",
-        "use_sim_time",
-    ]
+    names = [f"`{name}`" for name in (*EXECUTABLES, *LOOP_TOPICS, *DELAYED_TOPICS)]
+    names += ["`feedback_delay`", "`command_delay`", "`controller.law`", "/viewer/", "results.csv"]
     for name in names:
-        assert f"`{name}" in text or name in text, name
+        assert name in text, name
+    for command, parser in subcommands().items():
+        assert f"delayed-arm {command}" in text, command
+        for flag in (f for f in parser._option_string_actions if f.startswith("--")):
+            assert re.search(rf"(?<![\w-]){flag}(?![\w-])", text), f"{command} {flag}"
     for params in SCHEMA.values():
         for p in params:
             assert f"`{p.name}`" in text, p.name
