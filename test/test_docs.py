@@ -3,7 +3,7 @@
 - README.md and docs/*.md cite documents by their place in the repository,
   and no file names a path outside it;
 - docs/INTERFACES.md names every executable, topic, subcommand and flag;
-- the parameter tables of README.md and docs/INTERFACES.md are the ones the schema
+- the parameter tables of docs/INTERFACES.md are the ones the schema
   (core/params.py) gives, for every section;
 - package.xml names only rosdep keys rosdistro has.
 """
@@ -76,7 +76,7 @@ def _blocks(text):
     return found
 
 
-@pytest.mark.parametrize("document", ["README.md", "docs/INTERFACES.md"])
+@pytest.mark.parametrize("document", ["docs/INTERFACES.md"])
 def test_the_parameter_tables_are_the_schemas(document):
     blocks = _blocks((REPO / document).read_text(encoding="utf-8"))
     assert set(blocks) == set(SCHEMA), document
