@@ -1,10 +1,13 @@
 """The repository carries its own documents, and they agree with the code.
 
 - README.md and docs/*.md cite documents by their place in the repository,
-  and no file names a path outside it;
-- docs/INTERFACES.md names every executable, topic, subcommand and flag;
+  no file names a path outside it, and every relative link resolves;
+- every `delayed-arm` command and flag and every `make` target they show
+  exists, and docs/INTERFACES.md names every executable, topic, subcommand
+  and flag;
 - the parameter tables of docs/INTERFACES.md are the ones the schema
   (core/params.py) gives, for every section;
+- the README's ROS workspace commands keep the form the contract pins;
 - package.xml names only rosdep keys rosdistro has.
 """
 
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import shlex
 import subprocess
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -111,6 +115,116 @@ def test_model_has_every_equation_and_reading():
         assert eq in text, eq
     readings = re.findall(r"^\| (\d) \|", text, flags=re.M)
     assert readings == [str(n) for n in range(1, 10)]
+
+
+def code_pieces(text: str):
+    """(piece, is_code_line) for what a Markdown text shows as code: every
+    inline span, and every line of a code block without its `# comment` (a
+    line that starts with `[` continues the command above it)."""
+    prose, lines, fenced = [], [], False
+    for line in text.splitlines():
+        if line.lstrip().startswith("```"):
+            fenced = not fenced
+            continue
+        if fenced or (line.startswith("    ") and "`" not in line):
+            code = re.sub(r"(^|\s)#(\s.*|$)", "", line).strip()
+            if code.startswith("[") and lines:
+                lines[-1] += " " + code
+            elif code:
+                lines.append(code)
+            continue
+        prose.append(line)
+    for span in re.findall(r"`([^`]+)`", "\n".join(prose)):
+        yield " ".join(span.split()), False
+    for line in lines:
+        yield line, True
+
+
+def documented(program: str):
+    """(document, what follows `program`, is_code_line) for every time a
+    README.md or docs/*.md shows `program` followed by something."""
+    start = re.compile(rf"(?<![\w-]){re.escape(program)}(?![\w-])")
+    for doc in GUIDES:
+        for piece, is_line in code_pieces(doc.read_text(encoding="utf-8")):
+            for after in start.split(piece)[1:]:
+                if after.strip():
+                    yield doc.relative_to(REPO), after.strip(), is_line
+
+
+def test_every_documented_delayed_arm_command_and_flag_exists():
+    parsers, shown = subcommands(), set()
+    for doc, after, is_line in documented("delayed-arm"):
+        command = after.split()[0]
+        if not re.fullmatch(r"[a-z][\w-]*", command):
+            continue  # a placeholder: `delayed-arm COMMAND --help`
+        assert command in parsers, f"{doc}: delayed-arm {after}"
+        for flag in re.findall(r"(?<![\w-])--[a-z][\w-]*", after):
+            assert flag in parsers[command]._option_string_actions, f"{doc}: delayed-arm {after}"
+        # a concrete command line (no [options], | or UPPER placeholders) parses whole
+        if is_line and not re.search(r"[][|…]|\.\.\.|\b[A-Z][A-Z_]*\b", after):
+            try:
+                build_parser().parse_args(shlex.split(after))
+            except SystemExit:
+                pytest.fail(f"{doc}: the parser refuses delayed-arm {after}")
+        shown.add(command)
+    readme = {c.split()[0] for d, c, _ in documented("delayed-arm") if d.name == "README.md"}
+    assert readme >= set(parsers), f"the README shows no delayed-arm {set(parsers) - readme}"
+
+
+def test_every_documented_make_target_exists():
+    makefile = (REPO / "Makefile").read_text(encoding="utf-8")
+    targets = set(re.findall(r"^([\w-]+):(?!=)", makefile, flags=re.M))
+    shown = set()
+    for doc, after, _ in documented("make"):
+        target = after.split()[0]
+        assert target in targets, f"{doc}: make {after}"
+        shown.add(target)
+    assert {"run", "test", "lint", "bench", "install", "clean"} <= shown
+
+
+def anchors(text: str) -> set[str]:
+    """The anchors GitHub gives a Markdown text's headings."""
+    headings = re.findall(r"^#{1,6} +(.+?) *$", text, flags=re.M)
+    return {re.sub(r"[^\w\- ]", "", h.lower()).replace(" ", "-") for h in headings}
+
+
+def test_every_relative_link_resolves_inside_the_repository():
+    for doc in GUIDES:
+        text = doc.read_text(encoding="utf-8")
+        for target in re.findall(r"\]\(([^)\s]+)\)", text):
+            if re.match(r"[a-z]+:", target):
+                continue  # https:, mailto:
+            path, _, anchor = target.partition("#")
+            file = (doc.parent / path).resolve() if path else doc
+            where = f"{doc.relative_to(REPO)}: ({target})"
+            assert file.is_relative_to(REPO) and file.exists(), where
+            if anchor:
+                assert anchor in anchors(file.read_text(encoding="utf-8")), where
+
+
+def test_every_python_file_the_documents_name_exists():
+    for doc in GUIDES:
+        for path in re.findall(r"[\w/]+/\w+\.py\b", doc.read_text(encoding="utf-8")):
+            found = (REPO / path).is_file() or (REPO / "delayed_arm_sim" / path).is_file()
+            assert found, f"{doc.relative_to(REPO)} names {path}"
+
+
+def test_the_readme_starts_each_node_on_one_line_by_its_executable():
+    """The contract: the README's "In a ROS 2 workspace" commands are lines
+    that begin `ros2 run delayed_arm_sim <executable>`, each complete on one
+    line, runnable as printed from the workspace root."""
+    readme = (REPO / "README.md").read_text(encoding="utf-8")
+    section = readme.split("\n## In a ROS 2 workspace\n", 1)[1].split("\n## ", 1)[0]
+    started = set()
+    for line in (line.strip() for line in section.splitlines()):
+        if not line.startswith("ros2 run"):
+            continue
+        match = re.match(r"ros2 run delayed_arm_sim (\S+)( |$)", line)
+        assert match and match[1] in EXECUTABLES and not line.endswith("\\"), line
+        started.add(match[1])
+        for path in re.findall(r"--params-file (\S+)", line):
+            assert (REPO / path.removeprefix("src/delayed_arm_sim/")).is_file(), line
+    assert started >= {"plant", "reference", "controller", "recorder", "player"}
 
 
 #: Keys checked against ros/rosdistro rosdep/base.yaml and rosdep/python.yaml
