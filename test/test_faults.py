@@ -1,6 +1,6 @@
 """Faults and bad inputs that must lose nothing and hang nothing (issue 13).
 
-Each test is one row of the README's fault table.  The processes are the
+Each test is one row of a table in docs/FAULTS.md.  The processes are the
 installed ones (``make install``); runs are kept to fractions of a second of
 simulated time so the file stays cheap on a loaded two-core machine.
 """

@@ -26,5 +26,5 @@ def add_foxglove_arguments(parser: argparse.ArgumentParser, run: bool = False) -
                         help=f"the Foxglove server's port (default {DEFAULT_PORT}; 0: any free)")
     if run:
         parser.add_argument("--viewer-topics", action="store_true",
-                            help="also write the viewing topics (/viewer/...) into the bag, "
-                                 "so Foxglove shows the 3D arm from the bag")
+                            help="also write the viewing topics (/viewer/...) to "
+                                 "DIR/viewer/viewer.mcap, for Foxglove to open")
