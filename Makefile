@@ -23,8 +23,9 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip --disable-pip-version-check
 
 PACKAGES := delayed_arm_sim reference_gen adaptive_nn_controller
-# every module, and the directories (a removed module changes its directory)
-SOURCES := $(shell find $(PACKAGES) \( -name __pycache__ -prune \) -o \( -name '*.py' -o -type d \) -print) \
+# every module, the parameter table, and the directories (a removed module
+# changes its directory)
+SOURCES := $(shell find $(PACKAGES) \( -name __pycache__ -prune \) -o \( -name '*.py' -o -name '*.yaml' -o -type d \) -print) \
 	$(wildcard config/*.yaml config/sweeps/*.yaml launchers/*) resource/delayed_arm_sim \
 	urdf/two_link_arm.urdf docs/foxglove/layout.json
 PACKAGING := setup.py setup.cfg pyproject.toml package.xml

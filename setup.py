@@ -49,6 +49,8 @@ setup(
     version='0.1.0',
     packages=find_packages(include=[package_name, f'{package_name}.*',
                                     'reference_gen', 'adaptive_nn_controller']),
+    # the parameter table, read at import (core/params.py)
+    package_data={f'{package_name}.core': ['parameters.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{package_name}']),
         (f'share/{package_name}', ['package.xml']),

@@ -38,12 +38,12 @@ B_SIZE = ARM + ARM_SIZE
 
 
 def baseline_params(config) -> np.ndarray:
-    """B of a ``params.ControllerConfig`` (the gains of its law; zeros for adaptive_nn)."""
+    """B of the controller's ``params.Config`` (the gains of its law; zeros for adaptive_nn)."""
     B = np.zeros(B_SIZE)
     if config.law == "pd_gravity":
-        B[KP:KP + 2], B[KD:KD + 2] = config.pd_kp, config.pd_kd
+        B[KP:KP + 2], B[KD:KD + 2] = config.pd_gravity_kp, config.pd_gravity_kd
     elif config.law == "computed_torque":
-        B[KP:KP + 2], B[KD:KD + 2] = config.ct_kp, config.ct_kd
+        B[KP:KP + 2], B[KD:KD + 2] = config.computed_torque_kp, config.computed_torque_kd
     B[ARM:] = ArmParameters(*config.nominal).constants
     return B
 

@@ -202,7 +202,7 @@ class RBFNetwork:
 
 
 def law_params(config) -> np.ndarray:
-    """C of a ``params.ControllerConfig``."""
+    """C of the controller's ``params.Config``."""
     nodes = config.nn_nodes
     C = np.zeros(CENTERS + 3 * nodes)
     C[K1:K1 + 2], C[K2:K2 + 2] = config.k1, config.k2

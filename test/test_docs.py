@@ -5,8 +5,8 @@
 - every `delayed-arm` command and flag and every `make` target they show
   exists, and docs/INTERFACES.md names every executable, topic, subcommand
   and flag;
-- the parameter tables of docs/INTERFACES.md are the ones the schema
-  (core/params.py) gives, for every section;
+- the parameter tables of docs/INTERFACES.md are the ones the parameter
+  table (core/parameters.yaml) gives, for every section;
 - the README's ROS workspace commands keep the form the contract pins;
 - package.xml names only rosdep keys rosdistro has.
 """
@@ -23,7 +23,7 @@ from pathlib import Path
 import pytest
 
 from delayed_arm_sim.cli import build_parser
-from delayed_arm_sim.core.params import SCHEMA, parameter_table
+from delayed_arm_sim.core.params import SPECS, parameter_table
 from delayed_arm_sim.interface.topics import DELAYED_TOPICS, LOOP_TOPICS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -83,7 +83,7 @@ def _blocks(text):
 @pytest.mark.parametrize("document", ["docs/INTERFACES.md"])
 def test_the_parameter_tables_are_the_schemas(document):
     blocks = _blocks((REPO / document).read_text(encoding="utf-8"))
-    assert set(blocks) == set(SCHEMA), document
+    assert set(blocks) == set(SPECS), document
     for section, table in blocks.items():
         assert table == parameter_table(section), f"{document}: the {section} table"
 
@@ -104,9 +104,9 @@ def test_interfaces_names_every_executable_topic_subcommand_and_flag():
         assert f"delayed-arm {command}" in text, command
         for flag in (f for f in parser._option_string_actions if f.startswith("--")):
             assert re.search(rf"(?<![\w-]){flag}(?![\w-])", text), f"{command} {flag}"
-    for params in SCHEMA.values():
-        for p in params:
-            assert f"`{p.name}`" in text, p.name
+    for params in SPECS.values():
+        for name in params:
+            assert f"`{name}`" in text, name
 
 
 def test_model_has_every_equation_and_reading():

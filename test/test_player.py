@@ -120,10 +120,10 @@ def test_topic_selection_and_loop_until_shutdown(bag):
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"rate": 0.0}, "parameter 'rate' must be a number > 0"),
-    ({"rate": -2.0}, "parameter 'rate' must be a number > 0"),
+    ({"rate": 0.0}, "rate: must be > 0"),
+    ({"rate": -2.0}, "rate: must be > 0"),
     ({"topics": ["/nope"]}, "parameter 'topics': /nope is not in bag"),
-    ({"wait_for_subscribers": -1}, "parameter 'wait_for_subscribers' must be an integer >= 0"),
+    ({"wait_for_subscribers": -1}, "wait_for_subscribers: must be an integer >= 0"),
 ])
 def test_bad_parameters_are_one_line(h, bag, kwargs, message):
     with pytest.raises(ParameterError) as err:

@@ -26,7 +26,7 @@ from delayed_arm_sim.core.params import load_parameter_file
 from delayed_arm_sim.run.command import RunOptions, run
 from delayed_arm_sim.nodes.plant_node import PlantNode
 from delayed_arm_sim.interface.topics import EFFORT_COMMAND, JOINT_STATES, REFERENCE
-from delayed_arm_sim.ros.parameters import command_line_overrides
+from delayed_arm_sim.ros.parameters import ros_arguments
 
 from test_controller_node import joint_state, reference
 
@@ -222,12 +222,13 @@ def test_a_p_after_the_params_file_wins(h):
     assert "finished: 50 steps" in out, out
 
 
-def test_command_line_overrides_take_the_last_and_this_nodes():
+def test_command_line_overrides_take_the_last_and_this_nodes(tmp_path):
+    (tmp_path / "x.yaml").write_text("plant:\n  ros__parameters:\n    duration: 5.0\n")
     argv = [
         "plant",
         "--ros-args",
         "--params-file",
-        "x.yaml",
+        str(tmp_path / "x.yaml"),
         "-p",
         "duration:=1.0",
         "-p",
@@ -237,7 +238,7 @@ def test_command_line_overrides_take_the_last_and_this_nodes():
         "-p",
         "plant:substeps:=3",
     ]
-    got = {p.name: p.value for p in command_line_overrides(argv, "plant")}
+    got = {p.name: p.value for p in ros_arguments(argv, "plant", str(tmp_path))[1]}
     assert got == {"duration": 2.0, "substeps": 3}
 
 

@@ -4,7 +4,7 @@ The model (eq. (67) with the delays and the disturbance of docs/MODEL.md) is kep
 apart from what steps it (``simulator.plant_step``), as python-control and
 Drake keep a system apart from its integrator.  Its parameters are one
 float64 array ``P`` (``plant_params``, layout below) built once from a
-``params.PlantConfig``; it also carries the integrator's few numbers, so
+the plant's ``params.Config``; it also carries the integrator's few numbers, so
 that the compiled step takes one state array and this one array.
 """
 
@@ -42,7 +42,7 @@ PLANT_PARAMS_SIZE = LIMIT + 2
 
 
 def plant_params(config) -> np.ndarray:
-    """P of a ``params.PlantConfig``."""
+    """P of the plant's ``params.Config``."""
     P = np.zeros(PLANT_PARAMS_SIZE)
     P[:ARM_SIZE] = ArmParameters.from_config(config).constants
     P[DELAY:DELAY + SINUSOID_SIZE] = sinusoid_array_of(config.delay)
@@ -89,7 +89,7 @@ def derivatives(P, hist, t, q1, q2, v1, v2, u1, u2, th1, th2, p1, p2):
 
 
 def delay_signal(config) -> ClampedSinusoid | None:
-    """ϑ(t) of a ``params.PlantConfig`` (docs/MODEL.md reading 1); None when the
+    """ϑ(t) of the plant's ``params.Config`` (docs/MODEL.md reading 1); None when the
     delay term is off (ϑ = 0)."""
     if not config.delay_term:
         return None

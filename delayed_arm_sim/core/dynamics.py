@@ -38,7 +38,7 @@ class ArmParameters:
 
     @classmethod
     def from_config(cls, config) -> "ArmParameters":
-        """From a ``params.PlantConfig``."""
+        """From the plant's ``params.Config``."""
         (m_a, m_b), (L_a, L_b) = config.link_mass, config.link_length
         (L_ca, L_cb), (I_a, I_b) = config.link_com, config.link_inertia
         return cls(m_a, m_b, L_a, L_b, L_ca, L_cb, I_a, I_b, config.gravity)

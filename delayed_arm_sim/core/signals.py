@@ -24,7 +24,7 @@ def sinusoid_array(amplitude, frequency, phase, offset) -> np.ndarray:
 
 
 def sinusoid_array_of(config) -> np.ndarray:
-    """``sinusoid_array`` of a ``params.SinusoidParameters``."""
+    """``sinusoid_array`` of a ``params.Config`` of amplitude, frequency, phase, offset."""
     return sinusoid_array(config.amplitude, config.frequency, config.phase, config.offset)
 
 
@@ -63,7 +63,7 @@ class Sinusoid:
 
     @classmethod
     def from_config(cls, config) -> "Sinusoid":
-        """From a ``params.SinusoidParameters``."""
+        """From a ``params.Config`` of amplitude, frequency, phase, offset."""
         return cls(config.amplitude, config.frequency, config.phase, config.offset)
 
     def value(self, t: float) -> tuple[float, float]:

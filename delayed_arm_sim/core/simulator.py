@@ -58,7 +58,7 @@ class DivergenceError(RuntimeError):
 
 
 def plant_state(config) -> np.ndarray:
-    """X at t_0 = 0 for a ``params.PlantConfig``."""
+    """X at t_0 = 0 for the plant's ``params.Config``."""
     h = ns_to_seconds(config.control_period_ns) / config.substeps
     X = np.zeros(HISTORY + history_size(h, config.delay_max))
     X[Q1], X[Q2] = config.initial_position

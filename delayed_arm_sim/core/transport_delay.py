@@ -13,7 +13,7 @@ headless loop compute the same delays without sharing any state.  Everything
 here is ``@njit`` (``core.jit``); the node and the closed loop call the same functions.
 
 Parameters are one float64 vector ``p`` (``PARAM_*`` indices) and two seeds,
-made from a ``params.TransportDelayConfig`` by ``parameter_vector``.
+made from a relay's ``params.Config`` by ``parameter_vector``.
 """
 
 from __future__ import annotations
@@ -208,7 +208,7 @@ class TransportDelay:
 
 
 def parameter_vector(config):
-    """(p, jitter_seed, loss_seed) of a ``params.TransportDelayConfig``."""
+    """(p, jitter_seed, loss_seed) of a relay's ``params.Config``."""
     p = np.zeros(N_PARAMS)
     p[PARAM_MODEL] = MODELS[config.model]
     p[PARAM_DELAY] = config.delay

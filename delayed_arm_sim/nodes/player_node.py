@@ -6,9 +6,10 @@ the recorded topics and is replayed like the others.  The scheduler sleeps
 until the next message is due and publishes every message already due in one
 go, so a 25 kHz stream costs no busy core.
 
-Parameters: ``bag`` (path), ``rate`` (> 0, default 1.0), ``topics`` (default:
-all in the bag), ``loop`` (start over when done), ``wait_for_subscribers``
-(before the first message, wait until every topic has this many subscribers).
+Parameters (the table's ``player`` section, README "Parameters"): ``bag``
+(path), ``rate`` (> 0, default 1.0), ``topics`` (default: all in the bag),
+``loop`` (start over when done), ``wait_for_subscribers`` (before the first
+message, wait until every topic has this many subscribers).
 The node exits when done: ``main`` is ``run_node`` with ``Player.run`` in place
 of the spin (the player paces itself; it ends without waiting for its readers'
 acknowledgements, as ``delayed-arm play`` does).  Publishers use the loop QoS.
@@ -20,17 +21,13 @@ import time
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rcl_interfaces.msg import ParameterDescriptor
 
 from delayed_arm_sim.bag import BagError, open_bag
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.parameters import refuse_unknown
+from delayed_arm_sim.ros.parameters import declare_and_check
 from delayed_arm_sim.ros.wire import MalformedMessage, message_class
-
-#: The player's own parameters (README "Parameters").
-PARAMETERS = ("bag", "rate", "topics", "loop", "wait_for_subscribers")
 
 #: Sleep at most this long at once, to notice a shutdown.
 MAX_SLEEP = 0.1
@@ -52,35 +49,22 @@ class Player(Node):
                  "topics": None if topics is None else list(topics), "loop": loop,
                  "wait_for_subscribers": wait_for_subscribers}
         overrides += [Parameter(k, value=v) for k, v in given.items() if v is not None]
-        super().__init__(self.NODE_NAME, parameter_overrides=overrides, **kwargs)
+        super().__init__(self.NODE_NAME, parameter_overrides=overrides,
+                         automatically_declare_parameters_from_overrides=True, **kwargs)
         self.done = False               # set once run() returns
         self.exit_code = None
-        refuse_unknown(self, dict.fromkeys(PARAMETERS), self.NODE_NAME)
-        dynamic = ParameterDescriptor(dynamic_typing=True)
-        bag_path = self.declare_parameter("bag", "").value
-        rate = self.declare_parameter("rate", 1.0, dynamic).value
-        topics = list(self.declare_parameter("topics", [""]).value)
-        self.loop = bool(self.declare_parameter("loop", False).value)
-        wait = self.declare_parameter("wait_for_subscribers", 0, dynamic).value
+        c = declare_and_check(self, self.NODE_NAME)
+        bag_path, topics = c.bag, c.topics
+        self.rate, self.loop, self.wait_for_subscribers = c.rate, c.loop, c.wait_for_subscribers
         if not bag_path:
             raise ParameterError("parameter 'bag' (bag directory) is required")
-        try:
-            self.rate = float(rate)
-        except (TypeError, ValueError):
-            raise ParameterError(f"parameter 'rate' must be a number > 0, got {rate!r}") from None
-        if not self.rate > 0 or self.rate == float("inf"):
-            raise ParameterError(f"parameter 'rate' must be a number > 0, got {rate!r}")
-        if isinstance(wait, bool) or not isinstance(wait, int) or wait < 0:
-            raise ParameterError(
-                f"parameter 'wait_for_subscribers' must be an integer >= 0, got {wait!r}")
-        self.wait_for_subscribers = wait
         try:
             self.bag = open_bag(bag_path, recover=True)
         except BagError as err:
             raise BagError(f"parameter 'bag': {err}") from None
         if self.bag.truncated:
             self.get_logger().warning(f"{self.bag.mcap_path}: {self.bag.note}")
-        topics = [t for t in topics if t] or list(self.bag.topics)
+        topics = topics or list(self.bag.topics)
         for topic in topics:
             if topic not in self.bag.topics:
                 raise ParameterError(f"parameter 'topics': {topic} is not in bag {bag_path}")

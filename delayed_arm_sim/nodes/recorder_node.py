@@ -5,9 +5,10 @@ bag, with the message's simulated stamp as log time, read from the bytes
 themselves (a builtin_interfaces/Time opens Clock and every Header; every loop
 topic carries one).
 
-Parameters: ``output`` (bag directory, required), ``topics`` (default: all
-loop topics), ``config_file`` or ``config_text`` (the run's parameter YAML,
-stored as MCAP metadata ``delayed_arm_sim/config``).  ``close()`` (also on
+Parameters (the table's ``recorder`` section, README "Parameters"):
+``output`` (bag directory, required), ``topics`` (default: all loop topics),
+``config_file`` or ``config_text`` (the run's parameter YAML, stored as MCAP
+metadata ``delayed_arm_sim/config``), ``stop_after_steps``.  ``close()`` (also on
 SIGINT/SIGTERM) finishes the bag and adds ``delayed_arm_sim/run``: wall time
 between first and last message and per-topic counts.  Once subscribed it logs
 ``recording ...`` at INFO.
@@ -41,13 +42,10 @@ from rclpy.parameter import Parameter
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriteError, BagWriter
 from delayed_arm_sim.core.params import (
     SHARED,
-    SPECS,
     ParameterError,
-    check,
-    load_yaml,
-    node_parameters,
+    experiment_configs,
+    parameter_text_tree,
     parameter_tree,
-    plant_config,
 )
 from delayed_arm_sim.interface import cdr
 from delayed_arm_sim.ros import wire
@@ -63,13 +61,10 @@ from delayed_arm_sim.interface.topics import (
 )
 from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.parameters import descriptor, refuse_unknown
+from delayed_arm_sim.ros.parameters import declare_and_check
 
 #: What it can record: the loop topics and the relays' delayed copies (issue 11).
 _KNOWN = {**LOOP_TOPICS, **DELAYED_TOPICS}
-
-#: The recorder's own parameters (README "Parameters").
-PARAMETERS = ("output", "topics", "config_file", "config_text", "stop_after_steps")
 
 #: Types whose CDR body starts with a builtin_interfaces/Time (own or header's).
 STAMPED_TYPES = frozenset({
@@ -120,7 +115,8 @@ class Recorder(Node):
                  "config_file": config_file}
         overrides += [Parameter(k, value=list(v) if k == "topics" else str(v))
                       for k, v in given.items() if v is not None]
-        super().__init__(self.NODE_NAME, parameter_overrides=overrides, **kwargs)
+        super().__init__(self.NODE_NAME, parameter_overrides=overrides,
+                         automatically_declare_parameters_from_overrides=True, **kwargs)
         self.done = False           # run_node's stop condition: set when recording failed
         self.exit_code = None
         self._lock = threading.Lock()
@@ -134,18 +130,11 @@ class Recorder(Node):
             raise
 
     def _start(self) -> None:
-        refuse_unknown(self, dict.fromkeys(PARAMETERS), self.NODE_NAME)
-        output = self.declare_parameter("output", "").value
-        topics = list(self.declare_parameter("topics", list(LOOP_TOPICS)).value)
-        config_file = self.declare_parameter("config_file", "").value
-        config_text = self.declare_parameter("config_text", "").value
-        stop_after = self.declare_parameter("stop_after_steps", 0).value
-        run_spec = SPECS[SHARED]["run_id"]
-        self.run_id = check(run_spec, self.declare_parameter(
-            "run_id", "", descriptor(run_spec)).value, "parameter 'run_id'")
-        if isinstance(stop_after, bool) or not isinstance(stop_after, int) or stop_after < 0:
-            raise ParameterError(f"parameter 'stop_after_steps': must be an integer >= 0, "
-                                 f"got {stop_after!r}")
+        c = declare_and_check(self, self.NODE_NAME)
+        output, config_file, config_text, stop_after = (
+            c.output, c.config_file, c.config_text, c.stop_after_steps)
+        topics = c.topics or list(LOOP_TOPICS)
+        self.run_id = c.run_id
         if not output:
             raise ParameterError("parameter 'output' (bag directory) is required")
         unknown = [t for t in topics if t not in _KNOWN]
@@ -165,8 +154,12 @@ class Recorder(Node):
                 raise ParameterError(f"parameter 'config_file': cannot read {config_file}: "
                                      f"{getattr(err, 'strerror', None) or err}") from None
         self._refused: dict[str, int] = {}
-        self._clock_period = self._run_clock_period(
-            config_text, "config_file" if config_file else "config_text") if self.run_id else 0
+        source = "config_file" if config_file else "config_text"
+        # the run's parameters, when the run id or the stop count needs them
+        tree = (parameter_text_tree(config_text, f"parameter '{source}'") if config_text and
+                (self.run_id or stop_after) else parameter_tree())
+        plant, _, controller = self._run_configs(tree, source, config_text)
+        self._clock_period = plant.clock_period_ns
         self._next_clock = 0
 
         try:
@@ -189,33 +182,27 @@ class Recorder(Node):
                 self.create_subscription(wire.message_class(_KNOWN[topic]), topic, callback,
                                          qos, raw=True)
         self._stop_after = stop_after
-        self._stop_counts = self._lockstep_counts(config_text, stop_after) if stop_after else {}
+        self._stop_counts = self._lockstep_counts(plant, controller, stop_after)
         if stop_after:
             self._stop_timer = steady_timer(self, STOP_POLL, self._check_stop)
         self.get_logger().info(
             f"recording {len(self._callbacks)} topics to {self.output}"
             f"{' (intra-process)' if self._intra_process else ''}")
 
-    def _run_clock_period(self, config_text: str, source: str) -> int:
-        """The /clock period (ns) of the run, from its config, which must name this run."""
-        if not config_text:
+    def _run_configs(self, tree: dict, source: str, config_text: str):
+        """The plant's, the reference's and the controller's configs of the run
+        (its /clock period, its rates); with a run id, the config must name it."""
+        if self.run_id and not config_text:
             raise ParameterError("parameter 'run_id': needs the run's config_file or "
                                  "config_text (its /clock period)")
-        data = load_yaml(config_text, f"parameter '{source}'")
-        if not isinstance(data, dict):
-            raise ParameterError(f"parameter '{source}': not a parameter file")
         try:
-            tree = parameter_tree(data)
+            configs = experiment_configs(tree)
         except ParameterError as exc:
             raise ParameterError(f"parameter '{source}': {exc}") from None
-        try:
-            plant = plant_config(node_parameters(tree, "plant"))
-        except ParameterError as exc:
-            raise ParameterError(f"parameter '{source}': plant.{exc}") from None
-        if tree[SHARED]["run_id"] != self.run_id:
+        if self.run_id and tree[SHARED]["run_id"] != self.run_id:
             raise ParameterError(f"parameter 'run_id': {self.run_id!r} is not the run of "
                                  f"{source} (/**.run_id {tree[SHARED]['run_id']!r})")
-        return plant.clock_period_ns
+        return configs
 
     def _run_filter(self, topic: str):
         """``accept(data)`` of a recorder with a run id (None without one)."""
@@ -272,22 +259,15 @@ class Recorder(Node):
             self.exit_code = 0
             self.done = True
 
-    def _lockstep_counts(self, config_text: str, steps: int) -> dict[str, int]:
+    def _lockstep_counts(self, plant, controller, steps: int) -> dict[str, int]:
         """What a lockstep loop of ``steps`` steps sends on each recorded topic
         (the run's parameters fix /clock's and the diagnostics' rates), so that
         ``stop_after_steps`` waits for all of it, not only for the two lockstep
-        topics (it used to close with the last /clock messages still to come)."""
-        counts = {JOINT_STATES: steps, EFFORT_COMMAND: steps}
-        try:
-            import yaml
-
-            from delayed_arm_sim.core.params import experiment_configs, parameter_tree
-            plant, _, controller = experiment_configs(parameter_tree(yaml.safe_load(config_text)))
-        except Exception:                 # no or another config: the two lockstep topics
-            return {t: n for t, n in counts.items() if t in self._callbacks}
-        counts[CLOCK] = -(-steps // plant.clock_every)
-        counts[DIAGNOSTICS] = -(-steps // controller.diagnostics_every)
-        return {t: n for t, n in counts.items() if t in self._callbacks}
+        topics."""
+        counts = {JOINT_STATES: steps, EFFORT_COMMAND: steps,
+                  CLOCK: -(-steps // plant.clock_every),
+                  DIAGNOSTICS: -(-steps // controller.diagnostics_every)}
+        return {t: n for t, n in counts.items() if t in self._callbacks} if steps else {}
 
     def idle_for(self, seconds: float) -> bool:
         """Whether no message has come for ``seconds`` (wall) or more."""

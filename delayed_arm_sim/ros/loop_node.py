@@ -26,7 +26,8 @@ class LoopNode(Node):
     """A node of the loop: ``config``, ``done``, ``exit_code``, ``dropped``."""
 
     def __init__(self, node_name: str, *, on_live=None, record=None, **kwargs):
-        super().__init__(node_name, **kwargs)
+        # every override a declared parameter: what declare_and_check reads
+        super().__init__(node_name, automatically_declare_parameters_from_overrides=True, **kwargs)
         self._record = record               # topic -> its recorder callback, or None
         self.config = declare_and_check(self, self.parameter_section(), on_live=on_live)
         self.dropped = Counter()            # reason -> messages refused

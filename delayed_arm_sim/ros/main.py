@@ -4,7 +4,7 @@ A bad parameter ends the process with one line on stderr and exit status 2,
 never a traceback; Ctrl-C and SIGTERM end it cleanly.  A node says it is
 finished by setting ``done`` and ``exit_code``.  ``-p name:=value`` given on
 the command line is handed to the node as an explicit override, so it wins
-over ``--params-file`` (see ``ros.parameters.command_line_overrides``).
+over ``--params-file`` (see ``ros.parameters.ros_arguments``).
 
 Between start and shutdown runs ``spin`` (until ``done``, then the flush), or
 the ``run`` given for a node that paces itself instead of reacting to
@@ -27,11 +27,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.ros.executor import make_executor, spin_until
-from delayed_arm_sim.ros.parameters import (
-    command_line_overrides,
-    node_arguments,
-    prepare_arguments,
-)
+from delayed_arm_sim.ros.parameters import ros_arguments
 
 RCLError = _rclpy.RCLError
 #: rclpy's own refusals of a parameter value (e.g. ``use_sim_time:=1``).
@@ -45,11 +41,9 @@ UnknownROSArgsError = _rclpy.UnknownROSArgsError
 def init(name: str, args=None):
     """rclpy.init and the node's command-line ``-p`` overrides; None (after
     printing one line) if it cannot start."""
-    argv = node_arguments(args)
     with tempfile.TemporaryDirectory(prefix=f"delayed_arm_{name}-") as scratch:
         try:
-            overrides = command_line_overrides(argv, name)
-            argv = prepare_arguments(argv, scratch)
+            argv, overrides = ros_arguments(sys.argv if args is None else args, name, scratch)
         except ParameterError as exc:
             print(f"{name}: bad parameter: {exc}", file=sys.stderr)
             return None

@@ -17,7 +17,7 @@ RECEIVER = {"feedback_delay": "controller", "command_delay": "plant"}
 
 
 def active_relays(tree: dict) -> dict:
-    """{relay name: TransportDelayConfig} of the relays the tree switches on."""
+    """{relay name: its params.Config} of the relays the tree switches on."""
     return transport_delay_configs(tree)
 
 

@@ -82,7 +82,7 @@ class ArmGeometry:
 
     @classmethod
     def from_config(cls, config) -> "ArmGeometry":
-        """From a ``params.PlantConfig``."""
+        """From the plant's ``params.Config``."""
         return cls(float(config.link_length[0]), float(config.link_length[1]),
                    delay_signal(config), Sinusoid.from_config(config.disturbance))
 

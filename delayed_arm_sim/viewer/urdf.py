@@ -19,7 +19,7 @@ LIMIT_VELOCITY = 500.0   # rad/s, the plant's max_speed default
 
 
 def urdf_text(config) -> str:
-    """The URDF of ``config`` (a ``params.PlantConfig``)."""
+    """The URDF of ``config`` (the plant's ``params.Config``)."""
     (m_a, m_b), (L_a, L_b) = config.link_mass, config.link_length
     (c_a, c_b), (I_a, I_b) = config.link_com, config.link_inertia
 
