@@ -30,13 +30,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from delayed_arm_sim.core.params import (
     SHARED,
     ParameterError,
+    check,
     experiment_configs,
     load_parameter_file,
+    Param,
+    load_yaml,
     parameter_tree,
     transport_delay_configs,
 )
@@ -46,6 +48,16 @@ RANDOM_KEYS = ("count", "seed", "uniform")
 DEFAULT_DURATION = 20.0
 #: A spec beyond this many points is surely a typo (and would not fit a table).
 MAX_POINTS = 1_000_000
+#: The spec's own values as parameters, and what a uniform bound is: a
+#: number, or a per-joint pair.
+SPEC_PARAMS = {p.name: p for p in (
+    Param("duration", "float", DEFAULT_DURATION, bounds="> 0"),
+    Param("bags", "bool", False),
+    Param("random.count", "int", 0, bounds=">= 0"),
+    Param("random.seed", "int", 0, bounds=">= 0"),
+    Param("number", "float", 0.0),
+    Param("pair", "pair", [0.0, 0.0]),
+)}
 
 
 class SpecError(ValueError):
@@ -170,35 +182,17 @@ def _read_yaml(path: Path):
     except OSError as exc:
         raise SpecError(f"{path}: cannot read sweep spec ({exc.strerror})") from None
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f" at line {mark.line + 1}" if mark else ""
-        raise SpecError(f"{path}: not valid YAML{line}") from None
+        return load_yaml(text, str(path))
+    except ParameterError as exc:
+        raise SpecError(str(exc)) from None
 
 
-def _number(name, value, *, positive=False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-            not math.isfinite(value) or (positive and value <= 0):
-        kind = "a number > 0" if positive else "a finite number"
-        raise SpecError(f"{name}: must be {kind}, got {value!r}")
-    return float(value)
-
-
-def _integer(name, value, minimum=0) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise SpecError(f"{name}: must be a whole number >= {minimum}, got {value!r}")
-    return value
-
-
-def _numbers_like(name, value, shape_of):
-    """A number, or a list of numbers shaped like the parameter's value."""
-    if isinstance(shape_of, list):
-        if not isinstance(value, list) or len(value) != len(shape_of):
-            raise SpecError(f"{name}: must be a list of {len(shape_of)} numbers, "
-                            f"like the parameter, got {value!r}")
-        return [_number(name, v) for v in value]
-    return _number(name, value)
+def _checked(key: str, value, name: str | None = None):
+    """``value`` through the parameters' check of ``SPEC_PARAMS[key]``."""
+    try:
+        return check(SPEC_PARAMS[key], value, name)
+    except ParameterError as exc:
+        raise SpecError(str(exc)) from None
 
 
 def load_spec(path) -> SweepSpec:
@@ -229,10 +223,8 @@ def parse_spec(doc: dict, root: Path, path: Path | None = None) -> SweepSpec:
             tree = load_parameter_file(base_path)
         except ParameterError as exc:
             raise SpecError(f"base: {exc}") from None
-    duration = _number("duration", doc.get("duration", DEFAULT_DURATION), positive=True)
-    bags = doc.get("bags", False)
-    if not isinstance(bags, bool):
-        raise SpecError(f"bags: must be true or false, got {bags!r}")
+    duration = _checked("duration", doc.get("duration", DEFAULT_DURATION))
+    bags = _checked("bags", doc.get("bags", False))
 
     grid = doc.get("grid") or {}
     if not isinstance(grid, dict):
@@ -265,8 +257,8 @@ def _parse_random(spec: SweepSpec, random, tree) -> None:
     unknown = [k for k in random if k not in RANDOM_KEYS]
     if unknown:
         raise SpecError(f"random.{unknown[0]}: unknown key (expected {', '.join(RANDOM_KEYS)})")
-    spec.random_count = _integer("random.count", random.get("count", 0))
-    spec.random_seed = _integer("random.seed", random.get("seed", 0))
+    spec.random_count = _checked("random.count", random.get("count", 0))
+    spec.random_seed = _checked("random.seed", random.get("seed", 0))
     uniform = random.get("uniform") or {}
     if not isinstance(uniform, dict):
         raise SpecError("random.uniform: must map keys to [low, high]")
@@ -280,7 +272,8 @@ def _parse_random(spec: SweepSpec, random, tree) -> None:
         shape_of = get_value(tree, key)
         if isinstance(shape_of, bool) or not isinstance(shape_of, (int, float, list)):
             raise SpecError(f"{name}: {key} is not numeric; sweep it in the grid")
-        low, high = (_numbers_like(name, b, shape_of) for b in bounds)
+        kind = "pair" if isinstance(shape_of, list) else "number"
+        low, high = (np.asarray(_checked(kind, b, name)).tolist() for b in bounds)
         if np.any(np.asarray(low) > np.asarray(high)):
             raise SpecError(f"{name}: low must not exceed high, got {bounds!r}")
         spec.uniform[key] = (low, high)
