@@ -4,137 +4,129 @@
 #   ros2 run delayed_arm_sim plant --ros-args --params-file config/paper.yaml -p duration:=2.0
 #   delayed-arm run --config config/paper.yaml
 #
-# (a -p after the file wins over the file.)  Symbols and equation numbers are
-# the paper's; docs/MODEL.md pins the reading where the paper is silent or
-# misprints (its "Readings" table, cited here as "reading N");
-# docs/INTERFACES.md lists every parameter with its unit, bounds and whether
-# a running node takes a new value.  Keys marked "project" are this
+# (a -p wins over the file.)  Everything below this header is generated from
+# the parameter table, delayed_arm_sim/core/parameters.yaml
+# (params.defaults_file_text(); test/test_config_paper.py keeps them equal).
+# Symbols and equation numbers are the paper's; docs/MODEL.md pins the
+# reading where the paper is silent or misprints (its "Readings" table, cited
+# as "reading N"); docs/INTERFACES.md lists every parameter with its bounds
+# and whether a running node takes a new value.  "(project)" marks this
 # project's additions, not in the paper.  Lists are [joint 1, joint 2].
 # Floats are written as floats: a ROS parameter's type comes from its default.
 
 /**:
   ros__parameters:
-    control_period: 0.0002          # T_s, s: controller sample period, zero-order hold (reading 9; docs/MODEL.md "Sampling")
-    expected_recorders: 0           # project: recorders each publisher waits for before its first message
-    run_id: ""                      # project: the run id in every loop message's header.frame_id; "": a node takes every message (delayed-arm run sets a fresh one)
-    use_sim_time: false             # ROS: the nodes' ROS clock follows /clock (the plant publishes it)
+    control_period: 0.0002              # T_s, the control sample period (zero-order hold; reading 9) [s]
+    expected_recorders: 0               # recorders each publisher waits for before its first message (project)
+    run_id: ""                          # the run's id in every loop message's header.frame_id; a node takes only messages that carry it (empty: every message, a node started alone) (project)
+    use_sim_time: false                 # rclpy's own: the node's ROS clock follows /clock
 
 plant:
   ros__parameters:
-    # Arm, eq. (67)-(71), section 4
-    link_mass: [1.0, 0.7]           # m_a, m_b, kg
-    link_length: [0.36, 0.32]       # L_a, L_b, m
-    link_com: [0.18, 0.16]          # L_ca, L_cb, m: link midpoints, L_a/2 and L_b/2
-    link_inertia: [0.05612, 0.01978]  # I_a, I_b, kg m^2 (56.12e-3, 19.78e-3)
-    gravity: 9.81                   # g, m/s^2, in G(q) of eq. (68)
-    initial_position: [0.0, 0.0]    # q_1(0), q_2(0), rad
-    initial_velocity: [0.0, 0.0]    # q̇_1(0), q̇_2(0), rad/s
-    delay_term: paper               # T(q_d) of eq. (72) ("paper"), or T = 0 ("none")
-    # ϑ_i(t) = clamp(offset + amplitude sin(frequency t + phase), 0, max), reading 1;
-    # paper: ϑ_1 = 1.5 sin(0.8 t), ϑ_2 = 0.7 cos(1.2 t)
+    link_mass: [1.0, 0.7]               # m_a, m_b, eq. (67) [kg]
+    link_length: [0.36, 0.32]           # L_a, L_b [m]
+    link_com: [0.18, 0.16]              # L_ca, L_cb, joint to centre of mass (L_a/2, L_b/2) [m]
+    link_inertia: [0.05612, 0.01978]    # I_a, I_b [kg m^2]
+    gravity: 9.81                       # g in G(q), eq. (68) [m/s^2]
+    initial_position: [0.0, 0.0]        # q(0) [rad]
+    initial_velocity: [0.0, 0.0]        # q̇(0) [rad/s]
+    delay_term: paper                   # paper: T(q_d) of eq. (72); none: T = 0 (project)
     delay:
-      amplitude: [1.5, 0.7]
-      frequency: [0.8, 1.2]         # rad/s
-      phase: [0.0, 1.5707963267948966]  # rad; cos = sin(. + π/2)
-      offset: [0.0, 0.0]            # s
-      max: 1.5                      # ϑ_max, s
-    # p(t) in eq. (67): p_i = offset + amplitude sin(frequency t + phase);
-    # paper: p = [0.5 sin t + 1.5, 1.5 cos t + 0.5]
+      amplitude: [1.5, 0.7]             # ϑ_i = clamp(offset + amplitude sin(frequency t + phase), 0, max), reading 1; paper: 1.5 sin(0.8 t), 0.7 cos(1.2 t) [s]
+      frequency: [0.8, 1.2]             # ϑ_i frequency [rad/s]
+      phase: [0.0, 1.5707963267948966]  # ϑ_i phase (cos = sin(. + π/2)) [rad]
+      offset: [0.0, 0.0]                # ϑ_i offset [s]
+      max: 1.5                          # ϑ_max, the clamp of reading 1 [s] (project)
     disturbance:
-      amplitude: [0.5, 1.5]
-      frequency: [1.0, 1.0]         # rad/s
-      phase: [0.0, 1.5707963267948966]  # rad
-      offset: [1.5, 0.5]
-    # project: how the plant node runs
-    lockstep: true                  # project: step only on the command stamped t_k
-    substeps: 1                     # project: RK4 steps per control period
-    duration: 0.0                   # project: simulated s, then stop; 0: until stopped
-    effort_limit: [0.0, 0.0]        # project: |u_i| clamp, N m; 0: no limit (the paper's)
-    max_speed: 500.0                # project: divergence guard on |q̇_i|, rad/s
-    clock_rate: 1000.0              # project: /clock messages per simulated second
-    clock_readers: 1                # project: lockstep: /clock readers awaited before the first sample (the reference)
-    command_timeout: 2.0            # project: wall s without the awaited command: warn
-    command_timeout_limit: 30.0     # project: wall s without it: stop with an error
+      amplitude: [0.5, 1.5]             # p_i = offset + amplitude sin(frequency t + phase) in eq. (67); paper: 0.5 sin t + 1.5, 1.5 cos t + 0.5 [N m]
+      frequency: [1.0, 1.0]             # p_i frequency [rad/s]
+      phase: [0.0, 1.5707963267948966]  # p_i phase [rad]
+      offset: [1.5, 0.5]                # p_i offset [N m]
+    lockstep: true                      # step only on the command stamped t_k (project)
+    substeps: 1                         # RK4 steps per control period (project)
+    duration: 0.0                       # simulated time, then stop; 0: until stopped [s] (project)
+    effort_limit: [0.0, 0.0]            # |u_i| clamp; 0: none (the paper's) [N m] (project)
+    max_speed: 500.0                    # divergence guard on |q̇_i| [rad/s] (project)
+    clock_rate: 1000.0                  # /clock messages per simulated second [Hz] (project)
+    clock_readers: 1                    # lockstep: /clock readers awaited before the first sample, besides expected_recorders (the reference; 0 for a loop without one) (project)
+    command_timeout: 2.0                # wall time without the awaited command: warn [s] (project)
+    command_timeout_limit: 30.0         # wall time without it: stop with an error [s] (project)
 
 reference:
   ros__parameters:
-    # y_r,i(t) = offset + amplitude sin(frequency t + phase), assumption 1;
-    # paper: y_r = [1.5 sin t, 1.5 cos t]
-    amplitude: [1.5, 1.5]           # rad
-    frequency: [1.0, 1.0]           # rad/s
-    phase: [0.0, 1.5707963267948966]  # rad
-    offset: [0.0, 0.0]              # rad
-    preview_points: 100             # project: points per /reference message, T_s apart
-    lookahead: 0.05                 # project: simulated s published ahead of /clock
+    amplitude: [1.5, 1.5]               # y_r,i = offset + amplitude sin(frequency t + phase), assumption 1; paper: 1.5 sin t, 1.5 cos t [rad]
+    frequency: [1.0, 1.0]               # y_r,i frequency [rad/s]
+    phase: [0.0, 1.5707963267948966]    # y_r,i phase [rad]
+    offset: [0.0, 0.0]                  # y_r,i offset [rad]
+    preview_points: 100                 # points per /reference message, T_s apart (project)
+    lookahead: 0.05                     # simulated time published ahead of /clock, at most 200,000 control periods [s] (project)
 
 controller:
   ros__parameters:
-    k1: [19.0, 19.0]                # k_1 = diag{19, 19}: virtual control s_2^0, eq. (73)/(10)
-    k2: [37.0, 37.0]                # k_2: compensating signal r_2, eq. (15); not given, k_2 = k_3 (reading 6)
-    k3: [37.0, 37.0]                # k_3 = diag{37, 37}: control u, eq. (74)
-    eta: [0.01, 0.02]               # η = diag{0.01, 0.02}, eq. (74)
-    rho: 0.02                       # ϱ, eq. (74)
-    sigma: [0.005, 0.001]           # σ_1, σ_2: leakage of the adaptation, eq. (75)
-    beta: 10.0                      # β, eq. (75)
-    gamma: [0.5, 0.3]               # Γ_i = γ_i I_l: Γ_1 = 0.5 diag{ones(1, 20)}, Γ_2 = 0.3 ..., eq. (75)
-    filter:                         # command filter F(t) ṡ_2 + s_2 = s_2^0, F(t) = a e^(-ω t) + c, eq. (76)
-      a: 0.001                      # a
-      omega: 0.001                  # ω, 1/s
-      c: 0.001                      # c
-    nn:                             # RBF networks Ŵ_i^T S(Z), one per joint (reading 7)
-      nodes: 20                     # l_1 = l_2 = 20
-      center_min: -2.0              # c_1 (centres c_j evenly from center_min to center_max)
-      center_max: 2.0               # c_l
-      width: 2.0                    # b in S_j(Z) = exp(-||Z - c_j 1||^2 / b^2)
-      enabled: true                 # project: false drops the Ŵ^T S(Z) term (an ablation)
-    singularity_tolerance: 0.0      # ε_Y of the switch Y(z̃_2), eq. (26); paper: exact zero
-    diagnostics_every: 5            # project: /controller/diagnostics on every 5th sample (1 kHz)
-    # project (issue 11): the law, and the baselines' gains and nominal model
-    law: adaptive_nn                # adaptive_nn (the paper's) | pd_gravity | computed_torque
-    pd_gravity:                     # u = -K_p z_1 - K_d ż_1 + Ĝ(q); the poles of the paper's law
-      kp: [1890.5, 1415.5]          #   linearised at q = 0 without the NN: K_i k_1, N m/rad,
-      kd: [99.5, 74.5]              #   K_i = k_3 + 1/(2 η_i) + 1/(4 ϱ), N m s/rad
-    computed_torque:                # u = M̂(q)(ÿ_r - K_d ż_1 - K_p z_1) + Ĉ q̇ + Ĝ(q), same poles:
-      kp: [6353.0, 37546.0]         #   K_i k_1 / M_ii(0), 1/s^2
-      kd: [334.4, 1976.1]           #   K_i / M_ii(0), 1/s
-    nominal:                        # M̂, Ĉ, Ĝ of the baselines; a key left out of a file takes plant's value
-      link_mass: [1.0, 0.7]
-      link_length: [0.36, 0.32]
-      link_com: [0.18, 0.16]
-      link_inertia: [0.05612, 0.01978]
-      gravity: 9.81
+    k1: [19.0, 19.0]                    # k_1, virtual control s_2^0, eq. (10)
+    k2: [37.0, 37.0]                    # k_2, compensating signal r_2, eq. (15); not given, k_2 = k_3 (reading 6)
+    k3: [37.0, 37.0]                    # k_3, control u, eq. (30)
+    eta: [0.01, 0.02]                   # η, control u, eq. (30)
+    rho: 0.02                           # ϱ, control u, eq. (30)
+    sigma: [0.005, 0.001]               # σ_i, leakage of the adaptation, eq. (32)
+    beta: 10.0                          # β, adaptation, eq. (32)
+    gamma: [0.5, 0.3]                   # γ_i in Γ_i = γ_i I, adaptation, eq. (32)
+    filter:
+      a: 0.001                          # a in F(t) = a e^(-ω t) + c of the command filter F(t) ṡ_2 + s_2 = s_2^0, eq. (76)
+      omega: 0.001                      # ω in F(t), eq. (76) [1/s]
+      c: 0.001                          # c in F(t), eq. (76)
+    nn:
+      nodes: 20                         # l, RBF nodes per joint
+      center_min: -2.0                  # first RBF centre (reading 7) (project)
+      center_max: 2.0                   # last RBF centre (reading 7) (project)
+      width: 2.0                        # b, RBF width (reading 7) (project)
+      enabled: true                     # false drops Ŵ^T S(Z) (an ablation) (project)
+    singularity_tolerance: 0.0          # ε_Y of the switch Y(z̃_2), eq. (26); the paper's is an exact zero (project)
+    diagnostics_every: 5                # /controller/diagnostics on every N-th sample (project)
+    law: adaptive_nn                    # the control law (project)
+    pd_gravity:
+      kp: [1890.5, 1415.5]              # K_p of pd_gravity, K_i k1 [N m/rad] (project)
+      kd: [99.5, 74.5]                  # K_d of pd_gravity, K_i [N m s/rad] (project)
+    computed_torque:
+      kp: [6353.0, 37546.0]             # K_p of computed_torque, K_i k1 / M_ii(0) [1/s^2] (project)
+      kd: [334.4, 1976.1]               # K_d of computed_torque, K_i / M_ii(0) [1/s] (project)
+    nominal:
+      link_mass: [1.0, 0.7]             # m̂_a, m̂_b of the baselines' model (unset in a file: the plant's) [kg] (project)
+      link_length: [0.36, 0.32]         # L̂_a, L̂_b [m] (project)
+      link_com: [0.18, 0.16]            # L̂_ca, L̂_cb [m] (project)
+      link_inertia: [0.05612, 0.01978]  # Î_a, Î_b [kg m^2] (project)
+      gravity: 9.81                     # ĝ [m/s^2] (project)
 
-# project (issue 11): transport delays on the loop's topics, relay node `delay`;
-# model none: no relay.  A message stamped t_j reaches the receiver at t_j + d(t_j).
-feedback_delay:                     # /joint_states -> /feedback_delay/joint_states -> controller
+feedback_delay:
   ros__parameters:
-    model: none                     # none | constant | sinusoid | jitter
-    delay: 0.0                      # constant: d, s
-    amplitude: 0.0                  # sinusoid: clamp(offset + amplitude sin(frequency t + phase), 0, max), s
-    frequency: 0.0                  #   rad/s
-    phase: 0.0                      #   rad
-    offset: 0.0                     #   s
-    max: 0.1                        #   s
-    jitter:                         # jitter: uniform on [min, max), s, drawn from (seed, message index)
-      min: 0.0
-      max: 0.0
-      seed: 0
-    loss:                           # a lost message is never delivered; drawn from (seed, message index)
-      probability: 0.0
-      seed: 0
-command_delay:                      # /effort_command -> /command_delay/effort_command -> plant
-  ros__parameters:
-    model: none
-    delay: 0.0
-    amplitude: 0.0
-    frequency: 0.0
-    phase: 0.0
-    offset: 0.0
-    max: 0.1
+    model: none                         # the delay model; none: no relay (project)
+    delay: 0.0                          # constant: d [s] (project)
+    amplitude: 0.0                      # sinusoid: clamp(offset + amplitude sin(frequency t + phase), 0, max) [s] (project)
+    frequency: 0.0                      # sinusoid frequency [rad/s] (project)
+    phase: 0.0                          # sinusoid phase [rad] (project)
+    offset: 0.0                         # sinusoid offset [s] (project)
+    max: 0.1                            # sinusoid clamp [s] (project)
     jitter:
-      min: 0.0
-      max: 0.0
-      seed: 0
+      min: 0.0                          # jitter: uniform on [min, max), drawn from (seed, message index) [s] (project)
+      max: 0.0                          # jitter: upper end [s] (project)
+      seed: 0                           # jitter seed (project)
     loss:
-      probability: 0.0
-      seed: 0
+      probability: 0.0                  # a lost message is never delivered; drawn from (seed, message index) (project)
+      seed: 0                           # loss seed (project)
+
+command_delay:
+  ros__parameters:
+    model: none                         # the delay model; none: no relay (project)
+    delay: 0.0                          # constant: d [s] (project)
+    amplitude: 0.0                      # sinusoid: clamp(offset + amplitude sin(frequency t + phase), 0, max) [s] (project)
+    frequency: 0.0                      # sinusoid frequency [rad/s] (project)
+    phase: 0.0                          # sinusoid phase [rad] (project)
+    offset: 0.0                         # sinusoid offset [s] (project)
+    max: 0.1                            # sinusoid clamp [s] (project)
+    jitter:
+      min: 0.0                          # jitter: uniform on [min, max), drawn from (seed, message index) [s] (project)
+      max: 0.0                          # jitter: upper end [s] (project)
+      seed: 0                           # jitter seed (project)
+    loss:
+      probability: 0.0                  # a lost message is never delivered; drawn from (seed, message index) (project)
+      seed: 0                           # loss seed (project)

@@ -5,7 +5,12 @@ from pathlib import Path
 
 import pytest
 
-from delayed_arm_sim.core.params import DEFAULTS, flatten, load_parameter_file
+from delayed_arm_sim.core.params import (
+    DEFAULTS,
+    defaults_file_text,
+    flatten,
+    load_parameter_file,
+)
 
 PAPER_YAML = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
 
@@ -28,6 +33,25 @@ def test_loads_to_exactly_the_defaults(tree):
     assert tree == DEFAULTS
     # a ROS parameter's type is fixed by its default: 1 and 1.0 would differ
     assert _types(tree) == _types(DEFAULTS)
+
+
+def test_the_file_is_its_header_and_the_tables_defaults():
+    """Below its opening comments the file is generated from the parameter table
+    (regenerate it with params.defaults_file_text() after a change of the table)."""
+    text = PAPER_YAML.read_text(encoding="utf-8")
+    body = text[text.index("\n/**:") + 1 :]
+    header = text[: -len(body)].splitlines()
+    assert all(line.startswith("#") or not line.strip() for line in header), header
+    assert body == defaults_file_text()
+
+
+def test_the_generated_file_is_commented_from_the_table():
+    lines = defaults_file_text().splitlines()
+    assert "    link_mass: [1.0, 0.7]               # m_a, m_b, eq. (67) [kg]" in lines
+    assert any(
+        line.startswith("    lockstep: true ") and line.endswith(" (project)") for line in lines
+    )
+    assert lines[lines.index("    nn:") + 1].startswith("      nodes: 20 ")
 
 
 def test_every_parameter_is_written_out():
