@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from rclpy.parameter import Parameter
 
 from adaptive_nn_controller.controller_node import ControllerNode
 from delayed_arm_sim.core.params import ParameterError
@@ -183,3 +184,54 @@ def test_an_executable_refuses_a_bad_file_in_one_line(tmp_path, content):
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and lines[0].startswith(f"plant: bad parameter: {path}: "), lines
+
+
+# ------------------------------------------------ the overrides, through rclpy's public API
+
+
+def test_a_node_reads_its_file_and_its_overrides_and_skips_anothers_key(tmp_path):
+    """The values rcl resolved from --params-file, with the constructor's
+    overrides over them; a /** key of another loop node is skipped (and not
+    declared); each parameter is declared with its own descriptor."""
+    import rclpy
+
+    path = tmp_path / "p.yaml"
+    path.write_text(
+        "/**:\n  ros__parameters:\n    duration: 3.0\n"
+        "plant:\n  ros__parameters:\n    gravity: 5.0\n    substeps: 2\n"
+    )
+    context = rclpy.Context()
+    rclpy.init(args=["--ros-args", "--params-file", str(path)], context=context)
+    nodes = []
+    try:
+        plant = PlantNode(context=context, parameter_overrides=[Parameter("substeps", value=4)])
+        nodes.append(plant)
+        assert (plant.config.gravity, plant.config.substeps, plant.config.duration) == (5.0, 4, 3.0)
+        gravity = plant.describe_parameter("gravity")
+        assert gravity.read_only and gravity.description == "g in G(q), eq. (68) [m/s^2]"
+        ctrl = ControllerNode(context=context)
+        nodes.append(ctrl)
+        assert not ctrl.has_parameter("duration") and ctrl.has_parameter("k3")
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+def test_a_relay_is_configured_from_the_section_of_its_name(h):
+    from delayed_arm_sim.nodes.delay_node import DelayNode
+
+    relay = h.add(
+        DelayNode(
+            "command_delay",
+            context=h.context,
+            parameter_overrides=[Parameter("model", value="constant")],
+        )
+    )
+    assert (relay.config.initial, relay.config.model) == ("zero", "constant")
+    with pytest.raises(ParameterError, match=r"^jitter\.max: must be at least jitter\.min"):
+        DelayNode(
+            "feedback_delay",
+            context=h.context,
+            parameter_overrides=[Parameter("jitter.min", value=0.002)],
+        )

@@ -13,11 +13,18 @@ from pathlib import Path
 
 import pytest
 
+from delayed_arm_sim.core import params
 from delayed_arm_sim.core.params import (
+    CONFIGS,
     ParameterError,
+    add_parameters,
     experiment_configs,
     load_parameter_file,
+    load_table,
+    node_parameters,
+    parameter_table,
     parameter_tree,
+    transport_delay_configs,
 )
 
 PAPER_YAML = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
@@ -365,3 +372,66 @@ def test_whole_numbers_of_float_parameters_are_floats_in_the_tree():
     assert type(tree["plant"]["gravity"]) is float and type(tree["plant"]["delay"]["max"]) is float
     assert type(tree["/**"]["control_period"]) is float
     assert type(tree["plant"]["substeps"]) is int  # an int parameter stays an int
+
+
+# ------------------------------------------------ the table
+
+
+def test_a_relay_takes_its_initial_value_from_its_own_section():
+    """feedback_delay holds the sample of t_0, command_delay zero torque, and each
+    is checked as its own section (its errors name it)."""
+    on = {"ros__parameters": {"model": "constant", "delay": 0.001}}
+    tree = parameter_tree({"feedback_delay": on, "command_delay": on})
+    configs = transport_delay_configs(tree)
+    assert {name: c.initial for name, c in configs.items()} == {
+        "feedback_delay": "first",
+        "command_delay": "zero",
+    }
+    bad = parameter_tree(
+        {"command_delay": {"ros__parameters": {"jitter": {"min": 0.002, "max": 0.001}}}}
+    )
+    with pytest.raises(ParameterError, match=r"^command_delay\.jitter\.max: must be at least"):
+        transport_delay_configs(bad)
+    assert CONFIGS["feedback_delay"](node_parameters(bad, "feedback_delay")).initial == "first"
+
+
+def test_a_law_table_extends_the_controller_section(monkeypatch):
+    """A plug-in law's own table, in the package's form, under controller.<law>.*:
+    read from a file, checked, in its config, its docs table."""
+    for table in (params.SPECS, params.DEFAULTS):
+        monkeypatch.setitem(table, "controller", table["controller"])
+    law = load_table(
+        "gains:\n  kp: {type: pair, default: [2.0, 3.0], bounds: '> 0', live: true, text: K}\n",
+        "my_law",
+    )
+    add_parameters("controller", law["gains"], prefix="my_law.")
+    _, _, controller = configs(controller={"my_law": {"kp": [4, 5]}})
+    assert controller.my_law_kp == (4.0, 5.0)
+    assert configs()[2].my_law_kp == (2.0, 3.0)
+    assert "must be a list of 2 numbers > 0" in refused(
+        "my_law.kp", controller={"my_law": {"kp": [0.0, 1.0]}}
+    )
+    assert "| `my_law.kp` | [2.0, 3.0] |  | each > 0 | live | K (project) |" in (
+        parameter_table("controller")
+    )
+
+
+@pytest.mark.parametrize(
+    "entry, words",
+    [
+        ({"type": "float"}, ["x.gain", "default"]),
+        ({"type": "number", "default": 1.0}, ["x.gain: type", "float"]),
+        ({"type": "float", "default": 1.0, "colour": "red"}, ["x.gain", "colour"]),
+        ({"type": "float", "default": 1.0, "bounds": "< 2"}, ["x.gain: bounds", "'< 2'"]),
+        ({"type": "float", "default": 0.0, "bounds": "> 0"}, ["x.gain: its default", "> 0"]),
+        ({"type": "str", "default": "c", "choices": ["a", "b"]}, ["its default", "'a'"]),
+        (1.0, ["x.gain", "mapping"]),
+    ],
+)
+def test_a_bad_table_is_refused_in_one_line_naming_the_entry(entry, words):
+    with pytest.raises(ParameterError) as info:
+        load_table({"x": {"gain": entry}}, "law table")
+    text = str(info.value)
+    assert "\n" not in text and text.startswith("law table: ")
+    for word in words:
+        assert word in text, text

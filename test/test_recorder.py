@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 from rclpy.duration import Duration
+from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
@@ -25,8 +26,9 @@ from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, open_bag
 from delayed_arm_sim.core.params import ParameterError
-from delayed_arm_sim.nodes.recorder_node import Recorder, cdr_stamp_ns
-from delayed_arm_sim.interface.topics import CLOCK, DIAGNOSTICS, JOINT_STATES, set_stamp
+from delayed_arm_sim.nodes.recorder_node import STOP_GRACE, Recorder, cdr_stamp_ns
+from delayed_arm_sim.interface.topics import (CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES,
+                                             set_stamp)
 
 
 T_S = 200_000
@@ -205,3 +207,43 @@ def test_missing_output_exits_2_with_one_line(tmp_path):
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
         "recorder: bad parameter: parameter 'output' (bag directory) is required"]
+
+
+def test_the_recorder_reads_2e_4_in_its_config_file_as_rcl_does(h, tmp_path):
+    """stop_after_steps waits for every recorded topic of the run in config_file:
+    at T_s = 1e-3 and /clock at 1 kHz, 2 steps send 2 /clock messages (the
+    defaults, T_s = 0.2 ms, would send 1)."""
+    config = tmp_path / "run.yaml"
+    config.write_text("/**:\n  ros__parameters:\n    control_period: 1e-3\n")
+    topics = [JOINT_STATES, EFFORT_COMMAND, CLOCK]
+    recorder = h.add(
+        Recorder(
+            output=str(tmp_path / "bag"),
+            topics=topics,
+            config_file=str(config),
+            context=h.context,
+            parameter_overrides=[Parameter("stop_after_steps", value=2)],
+        )
+    )
+    publishers = {t: h.publisher(Clock if t == CLOCK else JointState, t) for t in topics}
+    for pub in publishers.values():
+        h.wait_matched(pub)
+
+    def publish(topic, t_ns):
+        msg = Clock() if topic == CLOCK else JointState()
+        set_stamp(msg.clock if topic == CLOCK else msg.header.stamp, t_ns)
+        publishers[topic].publish(msg)
+
+    for k in range(2):
+        publish(JOINT_STATES, k * 1_000_000)
+        publish(EFFORT_COMMAND, k * 1_000_000)
+    publish(CLOCK, 0)
+    h.spin_until(
+        lambda: recorder.counts()[CLOCK] == 1 and recorder.idle_for(4 * STOP_GRACE),
+        "the first messages, then a quiet while",
+    )
+    h.executor.spin_once(timeout_sec=0.2)
+    assert not recorder.done  # the second /clock is still to come
+    publish(CLOCK, 1_000_000)
+    h.spin_until(lambda: recorder.done, "the recorder to stop")
+    assert recorder.counts() == {JOINT_STATES: 2, EFFORT_COMMAND: 2, CLOCK: 2}
