@@ -36,8 +36,6 @@ from types import SimpleNamespace
 from delayed_arm_sim.core.param_yaml import ParameterError, load_yaml, read_text
 from delayed_arm_sim.core.timebase import ns_to_seconds, seconds_to_ns
 
-__all__ = ["ParameterError", "load_yaml"]  # the loader's, named here too
-
 SHARED = "/**"
 NODE_NAMES = ("plant", "reference", "controller")
 #: The relay sections (node ``delay`` under these names), in the order the
@@ -290,21 +288,6 @@ def check(spec: Param, value, name: str | None = None):
     return value
 
 
-def _value(section: str, params: dict, name: str):
-    """The checked value of (dotted) ``name`` in a node's nested parameters ``params``."""
-    *groups, leaf = name.split(".")
-    node = params
-    for depth, group in enumerate(groups):
-        node = node[group]
-        if not isinstance(node, dict):
-            prefix = ".".join(groups[: depth + 1]) + "."
-            keys = [n[len(prefix) :] for n in SPECS[section] if n.startswith(prefix)]
-            raise ParameterError(f"{prefix[:-1]}: must be a mapping of {', '.join(keys)}")
-    spec = spec_of(name, section)
-    assert spec is not None, name  # the configs ask only for the table's names
-    return check(spec, node[leaf])
-
-
 _TABLE = load_table(
     Path(__file__).with_name("parameters.yaml").read_text("utf-8"), "parameters.yaml"
 )
@@ -328,8 +311,9 @@ class Config(SimpleNamespace):
 def config_of(section: str, params: dict) -> Config:
     """Check a node's nested parameters (the shared ones and ``section``'s) in
     the table's order, then what ties them together (docs/MODEL.md)."""
+    flat = flatten(params)
     specs = [s for s in node_specs(section).values() if not s.ros]
-    config = Config(**{s.name.replace(".", "_"): _value(section, params, s.name) for s in specs})
+    config = Config(**{s.name.replace(".", "_"): check(s, flat[s.name]) for s in specs})
     ns = seconds_to_ns(config.control_period)
     if ns <= 0 or abs(ns - config.control_period * 1e9) > 1e-3:
         raise ParameterError(

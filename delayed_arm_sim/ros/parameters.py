@@ -1,23 +1,20 @@
 """A node's parameters from the table (``core.params``): declared, checked, live.
 
-- The values a node starts with are the ones rcl resolved from its command
-  line and parameter files, read through rclpy's public API: every node of
-  the project is made with ``automatically_declare_parameters_from_overrides``,
-  so each override is a declared parameter when ``declare_and_check`` runs.
-  It reads them, refuses one the node does not have (a key of another loop
-  node, which a ``/**`` section hands to every node, is skipped with a log
-  line), checks every value, then declares each parameter anew with its own
-  ``ParameterDescriptor``.
-- A descriptor holds the parameter's name, a description with unit and
-  bounds, ``floating_point_range`` or ``integer_range`` where a bound pair
-  applies, and ``read_only`` unless the table marks it live.  Dynamic typing
-  lets a wrong type reach the project's own check (one line naming the
-  parameter) instead of rclpy's exception.
+- Every node of the project is made with rclpy's
+  ``automatically_declare_parameters_from_overrides``: what rcl resolved from
+  its command line and parameter files, and its constructor's overrides, are
+  then declared parameters, read through rclpy's public API.
+  ``declare_and_check`` takes the node's own (a key of another loop node,
+  which a ``/**`` section hands to every node, is skipped with a log line;
+  any other is refused), checks them all, and declares each anew with its
+  descriptor: its text with unit and bounds, ``floating_point_range`` or
+  ``integer_range`` where both bounds are set, ``read_only`` unless live, and
+  dynamic typing, so that a wrong type meets the project's one-line check.
 - At run time a read-only parameter refuses ``set_parameters`` (rclpy gives the
-  reason); a live one is checked like at start and then handed to the node.
-- ``-p name:=value`` on the command line wins over ``--params-file``, whatever
-  their order (``ros_arguments``): rcl would let a file's node-specific entry
-  win over the wildcard ``-p``.
+  reason); a live one is checked as at start, then handed to the node.
+- ``-p name:=value`` wins over ``--params-file`` whatever their order
+  (``ros_arguments``): rcl would let a file's node-specific entry win over
+  the wildcard ``-p``.
 """
 
 from __future__ import annotations
