@@ -63,6 +63,7 @@ BAD = [
     (ControllerNode, "filter.c", 0.0),
     (ControllerNode, "singularity_tolerance", -0.1),
     (ControllerNode, "expected_recorders", -1),
+    (ReferenceNode, "use_sim_time", 1),  # rclpy's own, which rclpy takes with a log line
 ]
 
 
@@ -235,3 +236,10 @@ def test_a_relay_is_configured_from_the_section_of_its_name(h):
             context=h.context,
             parameter_overrides=[Parameter("jitter.min", value=0.002)],
         )
+
+
+def test_a_wrong_type_for_rclpys_own_parameter_is_refused_before_rclpy_starts(tmp_path):
+    from delayed_arm_sim.ros.parameters import ros_arguments
+
+    with pytest.raises(ParameterError, match=r"^use_sim_time: must be true or false, got 1$"):
+        ros_arguments(["plant", "--ros-args", "-p", "use_sim_time:=1"], "plant", str(tmp_path))

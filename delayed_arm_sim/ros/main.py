@@ -30,7 +30,7 @@ from delayed_arm_sim.ros.executor import make_executor, spin_until
 from delayed_arm_sim.ros.parameters import ros_arguments
 
 RCLError = _rclpy.RCLError
-#: rclpy's own refusals of a parameter value (e.g. ``use_sim_time:=1``).
+#: rclpy's own refusals of a parameter value.
 RCLPY_PARAMETER_ERRORS = (InvalidParameterTypeException, InvalidParameterValueException)
 #: Wall seconds a finished node waits for its readers to acknowledge what it
 #: published (Fast DDS repairs a lost sample on its next heartbeat, ~3 s).

@@ -38,6 +38,7 @@ from delayed_arm_sim.core.params import (
     NODE_NAMES,
     SPECS,
     Param,
+    check,
     coerce,
     node_specs,
     spec_of,
@@ -104,6 +105,9 @@ def declare_and_check(node, section: str, on_live=None):
     Raises ``ParameterError`` (one line) for a bad value.
     """
     specs = {key: spec for key, spec in node_specs(section).items() if not spec.ros}
+    for spec in node_specs(section).values():  # rclpy's own (it only logs a wrong type)
+        if spec.ros and node.has_parameter(spec.name):
+            check(spec, node.get_parameter(spec.name).value)
     flat = {key: coerce(spec, spec.default) for key, spec in specs.items()}
     flat.update(_given(node, specs, section))
     config = CONFIGS[section](unflatten(flat))  # every value checked first
@@ -188,6 +192,8 @@ def ros_arguments(argv, node_name: str, scratch_dir: str) -> tuple[list, list[Pa
     for name, (text, value) in values.items():
         try:
             spec = spec_of(name, node_name if node_name in SPECS else None)
+            if spec is not None and spec.ros:  # checked before rclpy logs a wrong type
+                check(spec, value)
             overrides.append(Parameter(name, value=coerce(spec, value)))
         except TypeError:
             raise ParameterError(
