@@ -19,9 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import secrets
-import signal
 import sys
-import threading
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,21 +27,10 @@ from pathlib import Path
 from delayed_arm_sim.core.params import SHARED, ParameterError, experiment_configs
 from delayed_arm_sim.core.params import load_parameter_file, parameter_tree
 from delayed_arm_sim.core.params import transport_delay_configs
-from delayed_arm_sim.run.output import (
-    PARAMS_FILE,
-    OutputError,
-    install_file,
-    parameter_file_text,
-    prepare_output,
-)
 from delayed_arm_sim.ros.isolation import claim_domain_id, ros_environment
-from delayed_arm_sim.run.outcome import (
-    INTERRUPTED_NO_BAG,
-    LoopOutcome,
-    RunError,
-    interrupted_text,
-    planned_steps,
-)
+from delayed_arm_sim.run.loop import INTERRUPTED_NO_BAG, LoopOutcome, RunError, StopRequest
+from delayed_arm_sim.run.output import PARAMS_FILE, OutputError, has_bag, install_file
+from delayed_arm_sim.run.output import parameter_file_text, prepare_output
 from delayed_arm_sim.viewer import ViewerError
 
 
@@ -68,36 +55,6 @@ MAX_DURATION_S = 2**31 - 1
 
 #: The length of a run when neither --duration nor the config's plant.duration gives one.
 DEFAULT_DURATION_S = 20.0
-
-
-class StopRequest:
-    """Ctrl-C and SIGTERM set this flag instead of raising.
-
-    An exception raised at an arbitrary point could land inside the MCAP
-    writer and leave a half-written record in the bag; the loops poll the
-    flag between steps instead, and finish the bag cleanly.
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self):
-        self.signum = None
-        self._previous = {}
-
-    def _handle(self, signum, frame):
-        self.signum = signum
-
-    def __bool__(self):
-        return self.signum is not None
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            self._previous = {sig: signal.signal(sig, self._handle) for sig in self.SIGNALS}
-        return self
-
-    def __exit__(self, *exc):
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
 
 
 def experiment_tree(options: RunOptions) -> dict:
@@ -134,7 +91,7 @@ def experiment_tree(options: RunOptions) -> dict:
     tree["plant"]["duration"] = float(duration)
     tree["plant"]["lockstep"] = True
     plant = experiment_configs(tree)[0]          # every value checked before anything starts
-    transport_delay_configs(tree)                # and the relays' (issue 11)
+    transport_delay_configs(tree)                # and the relays'
     period_ns = plant.control_period_ns
     if duration * 1e9 < period_ns:
         raise ParameterError(f"--duration: must be at least one control period "
@@ -164,10 +121,21 @@ def run(options: RunOptions) -> int:
             # a port in use ends the command before anything is written
             view = _open_view(options, tree)
         except (ParameterError, ViewerError) as exc:
-            print(f"delayed-arm run: {exc}", file=sys.stderr)
-            return 2
+            return _fail(str(exc), 2)
         with view or contextlib.nullcontext():
-            return _run(options, tree, view, stop)
+            try:
+                plan = prepare_output(options.out, options.force)
+            except OutputError as exc:
+                return _fail(str(exc), 2)
+            if stop:
+                plan.abort()
+                return _fail(INTERRUPTED_NO_BAG, 130)
+            return _run(options, tree, plan, view, stop)
+
+
+def _fail(error: str, code: int) -> int:
+    print(f"delayed-arm run: {error}", file=sys.stderr)
+    return code
 
 
 def _open_view(options: RunOptions, tree):
@@ -182,55 +150,33 @@ def _open_view(options: RunOptions, tree):
     return run_hooks.open_view(options.foxglove_port, tree, options.processes)
 
 
-def _run(options: RunOptions, tree, view, stop: "StopRequest") -> int:
-    try:
-        plan = prepare_output(options.out, options.force)
-    except OutputError as exc:
-        print(f"delayed-arm run: {exc}", file=sys.stderr)
-        return 2
-    if stop:
-        plan.abort()
-        print(f"delayed-arm run: {INTERRUPTED_NO_BAG}", file=sys.stderr)
-        return 130
+def _run(options: RunOptions, tree, plan, view, stop) -> int:
+    """The loop into ``plan.write_dir``; params.yaml beside the bag, the run put
+    in place, then the report."""
     progress = sys.stderr.isatty() if options.progress is None else options.progress
     bag_dir = plan.write_dir
     with tempfile.TemporaryDirectory(prefix="delayed_arm_run-") as tmp:
         params_path = Path(tmp) / PARAMS_FILE
-        try:
-            params_path.write_text(parameter_file_text(tree))
-        except OSError as exc:
-            plan.abort()
-            print(f"delayed-arm run: cannot write the run's parameters to {tmp} "
-                  f"({exc.strerror}); nothing was run", file=sys.stderr)
-            return 1
+        params_path.write_text(parameter_file_text(tree))
         try:
             outcome = _drive(options, tree, params_path, progress, bag_dir, stop, view)
             if options.viewer_topics:
                 from delayed_arm_sim.viewer.run_hooks import add_viewer_topics
-                add_viewer_topics(bag_dir, True)
+                add_viewer_topics(bag_dir)
         except (RunError, OutputError) as exc:
-            if plan.replacing:
-                plan.abort()
-            print(f"delayed-arm run: {exc}", file=sys.stderr)
-            return 1
+            plan.abort()
+            return _fail(str(exc), 1)
         except BaseException:
-            if plan.replacing and not any(bag_dir.glob("*.mcap")):
+            if not has_bag(bag_dir):
                 plan.abort()
             raise
-        recorded = outcome.metrics is not None or (   # --no-bag: metrics.json only
-            bag_dir.is_dir() and any(bag_dir.glob("*.mcap")))
-        if not recorded:
-            if plan.replacing:
-                plan.abort()                     # nothing new: the old run stays
-            if outcome.exit_code == 130:
-                outcome.error = interrupted_text(bag_dir)
-            print(f"delayed-arm run: {outcome.error or 'no bag was written'}", file=sys.stderr)
-            return outcome.exit_code or 1
-        errors = [outcome.error] if outcome.error else []
-        gap = _check_complete(bag_dir, tree, outcome) if (bag_dir / "metadata.yaml").exists() \
-            else None
-        if gap:
-            errors.append(gap)
+        if outcome.metrics is None and not has_bag(bag_dir):   # --no-bag: metrics.json only
+            plan.abort()                         # nothing new: the old run stays
+            error = INTERRUPTED_NO_BAG if outcome.exit_code == 130 else outcome.error
+            return _fail(error or "no bag was written", outcome.exit_code or 1)
+        errors = [outcome.error]
+        if (bag_dir / "metadata.yaml").exists():
+            errors.append(_check_complete(bag_dir, tree, outcome))
         try:
             install_file(params_path, bag_dir / PARAMS_FILE)
         except OutputError as exc:
@@ -239,20 +185,19 @@ def _run(options: RunOptions, tree, view, stop: "StopRequest") -> int:
             plan.commit()
         except OutputError as exc:
             errors.append(str(exc))
+    errors = [error for error in errors if error]
     code = outcome.exit_code or (1 if errors else 0)
     for error in errors:
         print(f"delayed-arm run: {error}", file=sys.stderr)
-    if outcome.metrics is not None:
-        print(summary_table(outcome.metrics, options.out))
-        return code
-    if not options.report or code == 130 or not (options.out / "metadata.yaml").exists():
-        return code
-    from delayed_arm_sim.report.report import report
-    try:
-        metrics = report(options.out)
-    except (ValueError, OSError) as exc:
-        print(f"delayed-arm run: report: {exc}", file=sys.stderr)
-        return code or 1
+    metrics = outcome.metrics
+    if metrics is None:
+        if not options.report or code == 130 or not (options.out / "metadata.yaml").exists():
+            return code
+        from delayed_arm_sim.report.report import report
+        try:
+            metrics = report(options.out)
+        except (ValueError, OSError) as exc:
+            return _fail(f"report: {exc}", code or 1)
     print(summary_table(metrics, options.out))
     return code
 
@@ -260,7 +205,7 @@ def _run(options: RunOptions, tree, view, stop: "StopRequest") -> int:
 def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | None:
     """The recording against the loop's own counts; one line naming any gap."""
     from delayed_arm_sim.report.completeness import gaps
-    planned = planned_steps(tree)
+    planned = experiment_configs(tree)[0].steps
     steps = outcome.steps
     if steps is None:
         if outcome.exit_code != 0:
@@ -295,23 +240,24 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
         return run_in_process(tree, bag_dir, params_path, env, progress, stop, view=view)
 
 
+#: The summary a run prints: (label, metrics.json key, unit).
+SUMMARY = (
+    ("steps", "steps", ""),
+    ("simulated time", "sim_duration", "s"),
+    ("wall time", "wall_time", "s"),
+    ("real-time factor", "real_time_factor", ""),
+    ("rms tracking error (2nd half)", "rms_tracking_error", "rad"),
+    ("max tracking error (2nd half)", "max_tracking_error", "rad"),
+    ("max |u|", "max_abs_effort", "N m"),
+    ("max |u| after 1 s", "max_abs_effort_after_1s", "N m"),
+)
+
+
 def summary_table(metrics: dict, out: Path) -> str:
-    rows = [
-        ("steps", metrics.get("steps"), ""),
-        ("simulated time", metrics.get("sim_duration"), "s"),
-        ("wall time", metrics.get("wall_time"), "s"),
-        ("real-time factor", metrics.get("real_time_factor"), ""),
-        ("rms tracking error (2nd half)", metrics.get("rms_tracking_error"), "rad"),
-        ("max tracking error (2nd half)", metrics.get("max_tracking_error"), "rad"),
-        ("max |u|", metrics.get("max_abs_effort"), "N m"),
-        ("max |u| after 1 s", metrics.get("max_abs_effort_after_1s"), "N m"),
-    ]
-    width = max(len(r[0]) for r in rows)
+    width = max(len(label) for label, _, _ in SUMMARY)
     lines = [f"run in {out}"]
-    for name, value, unit in rows:
-        if isinstance(value, float):
-            text = f"{value:.4g}"
-        else:
-            text = "-" if value is None else str(value)
-        lines.append(f"  {name:<{width}}  {text} {unit}".rstrip())
+    for label, key, unit in SUMMARY:
+        value = metrics.get(key)
+        text = f"{value:.4g}" if isinstance(value, float) else "-" if value is None else value
+        lines.append(f"  {label:<{width}}  {text} {unit}".rstrip())
     return "\n".join(lines)

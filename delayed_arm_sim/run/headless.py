@@ -34,7 +34,7 @@ from delayed_arm_sim.core.params import (
     transport_delay_configs,
 )
 from delayed_arm_sim.core.timebase import ns_to_seconds
-from delayed_arm_sim.run.outcome import INTERRUPTED, LoopOutcome, RunError
+from delayed_arm_sim.run.loop import INTERRUPTED, LoopOutcome, RunError
 from delayed_arm_sim.run.progress import Progress
 from delayed_arm_sim.interface.topics import (
     CLOCK,

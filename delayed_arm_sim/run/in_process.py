@@ -17,10 +17,16 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
 from adaptive_nn_controller.controller_node import ControllerNode
+from delayed_arm_sim.core.params import transport_delay_configs
 from delayed_arm_sim.core.timebase import NS_PER_S
-from delayed_arm_sim.run.relays import active_relays, node_cli_args, recorded_topics
 from delayed_arm_sim.ros.isolation import scoped_environ
-from delayed_arm_sim.run.outcome import INTERRUPTED, LoopOutcome, RunError
+from delayed_arm_sim.run.loop import (
+    INTERRUPTED,
+    LoopOutcome,
+    RunError,
+    node_cli_args,
+    recorded_topics,
+)
 from delayed_arm_sim.run.progress import Progress
 from delayed_arm_sim.nodes.delay_node import DelayNode
 from delayed_arm_sim.nodes.plant_node import PlantNode
@@ -38,7 +44,7 @@ def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> Lo
                    domain_id=int(env["ROS_DOMAIN_ID"]),
                    signal_handler_options=SignalHandlerOptions.NO)
     nodes = []
-    relays = active_relays(tree)
+    relays = transport_delay_configs(tree)
     bar = Progress(progress, tree["plant"]["duration"])
     try:
         try:

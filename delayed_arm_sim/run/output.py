@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from delayed_arm_sim.core.params import SHARED, ParameterError
+from delayed_arm_sim.core.params import SHARED
 
 PARAMS_FILE = "params.yaml"
 METRICS_FILE = "metrics.json"
@@ -44,10 +44,6 @@ class OutputPlan:
         self.out = out
         self.write_dir = write_dir
         self._staging = staging           # the directory holding write_dir, if replacing
-
-    @property
-    def replacing(self) -> bool:
-        return self._staging is not None
 
     def commit(self) -> None:
         """Put the new run in place of the old one (a no-op when written in place)."""
@@ -95,28 +91,38 @@ def _exchange(a: Path, b: Path) -> None:
     os.rename(aside, a)
 
 
+def has_bag(directory) -> bool:
+    """Whether ``directory`` holds a bag's ``*.mcap`` (the recorder has started)."""
+    return any(Path(directory).glob("*.mcap"))
+
+
+def own_files(out: Path, patterns, what: str) -> list[Path]:
+    """The files of ``out`` that ``patterns`` name (what a run or a sweep
+    writes); anything else there is refused, and is never touched."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a directory")
+    present = list(out.iterdir()) if out.is_dir() else []
+    ours = {p for pattern in patterns for p in out.glob(pattern)}
+    foreign = sorted(p.name for p in present if p not in ours)
+    if foreign:
+        raise OutputError(f"{out}: holds files that are not a {what}'s "
+                          f"({', '.join(foreign[:3])}); choose an empty or new --out")
+    return sorted(ours)
+
+
 def prepare_output(out: Path, replace: bool) -> OutputPlan:
     """Make sure ``out`` can take a new run's files; returns where to write them.
 
     An existing run there is kept unless ``replace``; anything else in the
-    directory is never touched, and makes the run refuse to start.  Nothing is
-    removed here: a replaced run goes only on ``OutputPlan.commit()``.
+    directory makes the run refuse to start.  Nothing is removed here: a
+    replaced run goes only on ``OutputPlan.commit()``.
     """
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a directory")
-    if out.is_dir():
-        present = list(out.iterdir())
-        ours = {p for pattern in RUN_FILES for p in out.glob(pattern)}
-        foreign = [p.name for p in present if p not in ours]
-        if foreign:
-            names = ", ".join(foreign[:3])
-            raise OutputError(f"{out}: holds files that are not a run's ({names}); "
-                              f"choose an empty or new --out")
-        if ours and not replace:
+    if own_files(out, RUN_FILES, "run"):
+        if not replace:
             raise OutputError(f"{out}: already holds a run; pass --force to replace it")
-        if ours:
-            return _staged(out)
+        return _staged(out)
+    if out.is_dir():
         _probe(out, out)                  # empty: written in place, mode kept
         return OutputPlan(out, out)
     parent = out.resolve().parent
@@ -165,12 +171,6 @@ def install_file(src: Path, dst: Path) -> None:
         shutil.copyfile(src, part)
         os.replace(part, dst)
     except OSError as exc:
-        try:
-            part.unlink()
-        except OSError:
-            pass
+        part.unlink(missing_ok=True)
         raise OutputError(f"{dst}: cannot write ({exc.strerror})") from None
 
-
-__all__ = ["OutputError", "OutputPlan", "ParameterError", "prepare_output", "parameter_file_text",
-           "install_file", "PARAMS_FILE", "METRICS_FILE"]

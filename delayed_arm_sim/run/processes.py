@@ -26,14 +26,10 @@ from pathlib import Path
 
 import yaml
 
-from delayed_arm_sim.run.relays import active_relays, recorded_topics, remappings
+from delayed_arm_sim.core.params import experiment_configs, transport_delay_configs
+from delayed_arm_sim.interface.topics import CLOCK, LOOP_TOPICS
 from delayed_arm_sim.ros.isolation import scoped_environ
-from delayed_arm_sim.run.outcome import (
-    INTERRUPTED,
-    LoopOutcome,
-    RunError,
-    planned_steps,
-)
+from delayed_arm_sim.run.loop import INTERRUPTED, LoopOutcome, RunError, recorded_topics, remappings
 from delayed_arm_sim.run.progress import Progress
 
 PACKAGE = "delayed_arm_sim"
@@ -81,9 +77,7 @@ def _die_with_parent(signum: int, parent: int):
     libc = ctypes.CDLL(None, use_errno=True)
 
     def preexec():
-        if libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) != 0:
-            os._exit(125)
-        if os.getppid() != parent:
+        if libc.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0) != 0 or os.getppid() != parent:
             os._exit(125)
     return preexec
 
@@ -101,14 +95,11 @@ class Child:
                                      start_new_session=True, pass_fds=tuple(keep_fds),
                                      preexec_fn=_die_with_parent(death_signal, os.getpid()))
 
-    def poll(self):
-        return self.proc.poll()
-
-    def stop(self, timeout: float = STOP_TIMEOUT) -> int:
+    def stop(self) -> int:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
-                self.proc.wait(timeout)
+                self.proc.wait(STOP_TIMEOUT)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
@@ -117,11 +108,7 @@ class Child:
 
     def last_error(self) -> str:
         """The last error line it logged, or ""."""
-        try:
-            lines = self.log_path.read_text(errors="replace").splitlines()
-        except OSError:
-            return ""
-        for line in reversed(lines):
+        for line in reversed(self.log_path.read_text(errors="replace").splitlines()):
             if "ERROR" in line or "error" in line:
                 return line.split("]: ", 1)[-1].strip()
         return ""
@@ -142,67 +129,59 @@ def run_processes(tree, out, params_path, env, progress, stop, view=None,
                   keep_fds=()) -> LoopOutcome:
     """``keep_fds``: descriptors every child inherits (the domain-id lock)."""
     env = environment_for_children(env)
-    steps = planned_steps(tree)
-    ros_args = ["--ros-args", "--params-file", str(params_path)]
-    relays = active_relays(tree)
+    steps = experiment_configs(tree)[0].steps
+    relays = transport_delay_configs(tree)
     executables = {name: find_executable(name, env)
                    for name in ("recorder", "controller", "reference", "plant",
                                 *(["delay"] if relays else []))}
+    ros_args = ["--ros-args", "--params-file", str(params_path)]
     children: dict[str, Child] = {}
     bar = Progress(progress, tree["plant"]["duration"])
-    clock = _ClockWatch(env) if progress else None
-    tap = None
+    watch = _Watch(env, view) if progress or view is not None else None
     with tempfile.TemporaryDirectory(prefix="delayed_arm_logs-") as logs:
         try:
-            if view is not None:                                  # --foxglove
-                from delayed_arm_sim.viewer.run_hooks import RosTap
-                tap = RosTap(env, view)
             # a parameter file, not -p: rcl reads -p values as YAML, so an --out
             # named 42 or true would reach the recorder as a number or a bool
             recorder_params = Path(logs) / "recorder.yaml"
             recorder_params.write_text(yaml.safe_dump({"recorder": {"ros__parameters": {
                 "output": str(out), "config_file": str(params_path),
                 "topics": recorded_topics(relays), "stop_after_steps": steps}}}))
-            recorder_args = ["--params-file", str(recorder_params)]
             for name in ("recorder", "controller", "reference", *relays, "plant"):
                 if name in relays:      # a relay: the node ``delay`` under its name
                     argv = [executables["delay"], *ros_args, "-r", f"__node:={name}"]
                 else:
-                    argv = [executables[name], *ros_args, *remappings(relays, name),
-                            *(recorder_args if name == "recorder" else [])]
+                    argv = [executables[name], *ros_args, *remappings(relays, name)]
+                if name == "recorder":
+                    argv += ["--params-file", str(recorder_params)]
                 children[name] = Child(
                     name, argv, env, Path(logs), keep_fds,
                     signal.SIGTERM if name == "recorder" else signal.SIGKILL)
-            return _supervise(children, stop, bar, clock, steps)
+            return _supervise(children, stop, bar, watch, steps)
         finally:
-            for name in ("plant", "controller", "reference", *relays):
+            for name in ("plant", "controller", "reference", *relays, "recorder"):
                 if name in children:
                     children[name].stop()
-            if "recorder" in children:
-                children["recorder"].stop()
-            if clock is not None:
-                clock.close()
-            if tap is not None:
-                tap.close()
+            if watch is not None:
+                watch.close()
             bar.close()
 
 
-def _supervise(children, stop, bar, clock, steps) -> LoopOutcome:
+def _supervise(children, stop, bar, watch, steps) -> LoopOutcome:
     plant, recorder = children["plant"], children["recorder"]
     drain_deadline = None
     while True:
         if stop:
             return LoopOutcome(130, INTERRUPTED)
-        if clock is not None:
-            bar.update(clock.spin())
+        if watch is not None:
+            bar.update(watch.spin())
         else:
             time.sleep(0.05)
-        code = plant.poll()
+        code = plant.proc.poll()
         for name, child in children.items():
-            other = child.poll()
+            other = child.proc.poll()
             if name not in ("plant", "recorder") and other is not None:
                 return LoopOutcome(1, child.exit_text(other))
-        rec = recorder.poll()
+        rec = recorder.proc.poll()
         if code is None and rec == 0:
             # the recorder holds every step (stop_after_steps): the plant has
             # finished and is waiting for its last messages' acknowledgements
@@ -231,35 +210,45 @@ def _supervise(children, stop, bar, clock, steps) -> LoopOutcome:
                                   f"{DRAIN_TIMEOUT:g} s after the plant finished", steps)
 
 
-class _ClockWatch:
-    """Follows /clock for the progress bar (a node of this process, on the run's domain)."""
+class _Watch:
+    """A node of this process on the run's domain: /clock for the progress bar
+    and, for ``--foxglove``, every loop topic handed to the live view."""
 
-    def __init__(self, env):
+    def __init__(self, env, view=None):
         import rclpy
         from rclpy.context import Context
-        from rosgraph_msgs.msg import Clock
 
-        from delayed_arm_sim.ros import wire
+        from delayed_arm_sim.nodes.recorder_node import cdr_stamp_ns
         from delayed_arm_sim.ros.executor import make_executor
-        from delayed_arm_sim.interface.topics import CLOCK
         from delayed_arm_sim.ros.qos import loop_qos
+        from delayed_arm_sim.ros.wire import message_class
 
         self._rclpy = rclpy
         self.context = Context()
         with scoped_environ(env):        # the discovery range rcl reads at init
             rclpy.init(context=self.context, domain_id=int(env["ROS_DOMAIN_ID"]),
                        signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-        self.node = rclpy.create_node("run_progress", context=self.context)
+        self.node = rclpy.create_node("run_watch", context=self.context)
         self.sim_s = 0.0
+        tap = view.tap if view is not None else None
 
-        def on_clock(data):
-            self.sim_s = wire.clock(data) / 1e9
+        def callback(topic):
+            def take(data):
+                t_ns = cdr_stamp_ns(data)
+                if topic == CLOCK:
+                    self.sim_s = t_ns / 1e9
+                if tap is not None:
+                    tap(topic, data, t_ns)
+            return take
 
-        self.node.create_subscription(Clock, CLOCK, on_clock, loop_qos(10), raw=True)
+        topics = LOOP_TOPICS if view is not None else {CLOCK: LOOP_TOPICS[CLOCK]}
+        for topic, type_name in topics.items():
+            self.node.create_subscription(message_class(type_name), topic, callback(topic),
+                                          loop_qos(), raw=True)
         self.executor = make_executor([self.node], context=self.context)
 
     def spin(self) -> float:
-        """Take /clock for a moment (a timed spin of the EventsExecutor alone
+        """Take messages for a moment (a timed spin of the EventsExecutor alone
         would not return while messages keep coming); the latest sim time."""
         from delayed_arm_sim.ros.executor import spin_until
         spin_until(self.executor, lambda: False, timeout_sec=0.05)

@@ -135,7 +135,7 @@ class _Bar:
 def sweep(options: SweepOptions) -> int:
     """Carry out a sweep; the exit status (0: every point has its row and none
     is ``error``; diverged points are results, not failures)."""
-    from delayed_arm_sim.run.command import StopRequest
+    from delayed_arm_sim.run.loop import StopRequest
     from delayed_arm_sim.sweep.execute import ClusterError, Interrupted
     try:
         spec = load_spec(options.spec)
