@@ -22,7 +22,7 @@ import pytest
 import yaml
 
 from delayed_arm_sim.run.output import parameter_file_text
-from delayed_arm_sim.sweep.point import run_point
+from delayed_arm_sim.sweep.execute import run_point
 from delayed_arm_sim.sweep.results import row_for
 from delayed_arm_sim.sweep.spec import load_spec
 from experiment_helpers import REPO, cli_env, descendants, kill_all, run_cli, start_cli

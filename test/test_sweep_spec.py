@@ -253,7 +253,7 @@ def test_the_figure_follows_the_shape_of_the_sweep(tmp_path):
 
 def test_run_point_turns_any_failure_into_one_line():
     from delayed_arm_sim.core.params import parameter_tree
-    from delayed_arm_sim.sweep.point import run_point
+    from delayed_arm_sim.sweep.execute import run_point
     tree = parameter_tree()
     del tree["controller"]
     result = run_point(tree, 0.01)
@@ -262,21 +262,13 @@ def test_run_point_turns_any_failure_into_one_line():
     assert result["task_seconds"] >= 0
 
 
-def _has_evaluate() -> bool:
-    from delayed_arm_sim.run import headless
-    return hasattr(headless, "evaluate")
-
-
-@pytest.mark.xfail(not _has_evaluate(), strict=True,
-                   reason="until headless.evaluate lands, a point runs the bag-writing "
-                          "loop, whose QoS profiles import rclpy")
 def test_a_point_runs_without_ros():
     """What a Dask worker imports to run a point: no rclpy."""
     import subprocess
     import sys
     code = ("import sys\n"
             "from delayed_arm_sim.core.params import parameter_tree\n"
-            "from delayed_arm_sim.sweep.point import run_point\n"
+            "from delayed_arm_sim.sweep.execute import run_point\n"
             "result = run_point(parameter_tree(), 0.01)\n"
             "assert result['status'] == 'ok', result\n"
             "assert 'rclpy' not in sys.modules, 'rclpy imported'\n")

@@ -1,23 +1,30 @@
-"""Where the points run: Dask workers, of an embedded cluster or an existing one.
+"""Where and how the points run: one point, and the Dask workers that run them.
+
+``run_point`` is the only function a worker runs (``run_batch``: several in
+one task), so it never raises: a point that diverges is ``status: diverged``
+(``sim_duration`` the time it diverged at), any other failure ``status:
+error``, each with a one-line ``error``.
 
 ``open_client(workers=N)`` starts a ``distributed.LocalCluster`` on the
 loopback interface: N worker processes (default one per core), each with one
 thread, since a point is one single-threaded loop; no dashboard, Dask's own
 logging silenced (a point's failure is in its row; the connection noise of a
-cluster torn down mid-task is not worth a screen of tracebacks).  ``open_client(scheduler="tcp://HOST:8786")`` connects to a
-running scheduler instead; its workers need this package installed (they
-need no ROS).  ``run_points`` submits the points and hands each result back
-as it completes.
+cluster torn down mid-task is not worth a screen of tracebacks).
+``open_client(scheduler="tcp://HOST:8786")`` connects to a running scheduler
+instead; its workers need this package installed (they need no ROS).
+``run_points`` submits the points and hands each result back as it completes.
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 import os
+import shutil
+import tempfile
 import time
-
-from delayed_arm_sim.sweep.point import one_line, run_batch
+from pathlib import Path
 
 #: Seconds to wait for a scheduler to answer, and for its first worker.
 CONNECT_TIMEOUT = 30.0
@@ -27,22 +34,65 @@ class ClusterError(RuntimeError):
     """The Dask cluster cannot be reached or used; one line."""
 
 
-def default_workers() -> int:
+def one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def run_point(tree: dict, duration: float, bag: str | None = None) -> dict:
+    """The metrics of one headless run, plus ``status`` and ``error``; with
+    ``bag`` (a directory path on the worker) the run is also recorded there."""
+    started = time.perf_counter()
     try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:            # pragma: no cover - not on Linux
-        return os.cpu_count() or 1
+        if bag:
+            result = _recorded(tree, duration, Path(bag))
+        else:
+            from delayed_arm_sim.run.headless import evaluate    # no bag, no ROS import
+            result = evaluate(tree, duration)
+    except Exception as exc:          # a worker must hand back a row, whatever failed
+        result = {"status": "error", "error": one_line(exc)}
+    result["task_seconds"] = time.perf_counter() - started
+    return result
 
 
-def _quiet():
-    for name in ("distributed", "tornado", "bokeh"):
-        logging.getLogger(name).setLevel(logging.CRITICAL)
+def run_batch(jobs) -> list:
+    """Several points in one Dask task, ``[(index, tree, duration, bag), ...]``
+    in, ``[(index, result), ...]`` out: fewer round trips for short points."""
+    return [(index, run_point(tree, duration, bag)) for index, tree, duration, bag in jobs]
+
+
+def _recorded(tree: dict, duration: float, bag: Path) -> dict:
+    """The headless loop recorded into the bag directory ``bag`` (replaced if
+    there: a resumed sweep reruns a point whose row was lost), metrics from it."""
+    from delayed_arm_sim.core.params import SHARED
+    from delayed_arm_sim.report.metrics import compute_metrics
+    from delayed_arm_sim.report.recording import load_recording
+    from delayed_arm_sim.run.headless import run_headless
+    from delayed_arm_sim.run.output import PARAMS_FILE, parameter_file_text
+
+    tree = copy.deepcopy(tree)
+    tree["plant"]["duration"] = float(duration)
+    tree["plant"]["lockstep"] = True
+    tree[SHARED]["expected_recorders"] = 1
+    if bag.exists():
+        shutil.rmtree(bag)
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="delayed_arm_point-") as tmp:
+        params = Path(tmp) / PARAMS_FILE
+        params.write_text(parameter_file_text(tree))
+        outcome = run_headless(tree, bag, params, False, False)
+        shutil.copyfile(params, bag / PARAMS_FILE)
+    metrics = compute_metrics(load_recording(bag))
+    metrics["status"] = "diverged" if outcome.error else "ok"
+    metrics["error"] = outcome.error
+    return metrics
 
 
 @contextlib.contextmanager
 def open_client(workers: int | None = None, scheduler: str | None = None):
     """A connected ``distributed.Client``, torn down (with its cluster) on exit."""
-    _quiet()
+    for name in ("distributed", "tornado", "bokeh"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
         import dask
         from distributed import Client, LocalCluster
@@ -68,7 +118,8 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
         # no dashboard; the scheduler's own HTTP routes (health, metrics) on a
         # free loopback port rather than its default 8787, which parallel
         # sweeps would fight over
-        cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
+        cluster = LocalCluster(n_workers=workers or len(os.sched_getaffinity(0)),
+                               threads_per_worker=1,
                                processes=True, host="127.0.0.1", dashboard_address=None,
                                scheduler_kwargs={"dashboard": False,
                                                  "dashboard_address": "127.0.0.1:0"},
@@ -92,10 +143,6 @@ def _check_workers(client, scheduler) -> None:
                            f"({one_line(exc)}); install the package on every worker") from None
 
 
-def worker_threads(client) -> int:
-    return sum(client.nthreads().values())
-
-
 #: Seconds between looks at finished tasks (and at the stop flag).
 POLL_S = 0.01
 
@@ -108,7 +155,7 @@ def run_points(client, jobs, on_result, progress=None, batch: int = 1, stop=None
     """Run ``jobs`` (``(index, tree, duration, bag)``) on the cluster, ``batch``
     points per Dask task; call ``on_result(index, result)`` in this process as
     each task completes, in the order they complete.  A true ``stop`` (a flag
-    like ``experiment.run.StopRequest``) raises ``Interrupted`` between results:
+    like ``run.loop.StopRequest``) raises ``Interrupted`` between results:
     signals set a flag rather than raise inside Dask's own calls.
 
     A point whose task fails (its worker died, say) gets ``status: error``
@@ -160,7 +207,7 @@ def _running(client, left, batch) -> int:
     """Points running now: tasks the scheduler has handed to workers (some may
     wait there for a thread), at most one per worker thread, × points per task."""
     try:
-        threads = worker_threads(client)
+        threads = sum(client.nthreads().values())
         tasks = min(threads, sum(len(keys) for keys in client.processing().values()))
     except Exception:                 # a progress figure is not worth failing the sweep
         return 0

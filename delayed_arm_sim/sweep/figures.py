@@ -15,64 +15,70 @@ points that held, and the number that diverged.  Other shapes get no figure.
 from __future__ import annotations
 
 import math
+from collections import defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from delayed_arm_sim.sweep.results import parse_row, value_text
 
 METRIC = "rms_tracking_error"
+DPI = 120
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
+@dataclass
+class _Cell:
+    """The rows of one combination of grid values."""
+
+    rms: list = field(default_factory=list)           # finite METRIC of the points that held
+    worst: list = field(default_factory=list)         # their max_tracking_error
+    diverged_at: list = field(default_factory=list)   # sim_duration of each diverged point
+    errors: int = 0
+
+    def median(self, values=None) -> float:
+        values = self.rms if values is None else values
+        return float(np.median(values)) if values else math.nan
 
 
-def _cells(spec, points, rows):
-    """{grid values as text: (finite metric values, diverged count, error count)}."""
-    cells: dict = {}
+def _cells(spec, points, rows) -> dict:
+    """{grid values as text: _Cell} over the points that have a row."""
+    cells: dict = defaultdict(_Cell)
     for point in points:
-        row = rows.get(point.index)
-        if row is None:
+        if point.index not in rows:
             continue
-        row = parse_row(row)
-        cell = tuple(value_text(point.values[k]) for k in spec.grid)
-        values, diverged, errors = cells.setdefault(cell, ([], [0], [0]))
+        row = parse_row(rows[point.index])
+        cell = cells[tuple(value_text(point.values[k]) for k in spec.grid)]
         if row["status"] == "diverged":
-            diverged[0] += 1
+            cell.diverged_at.append(row["sim_duration"])
         elif row["status"] == "error":
-            errors[0] += 1
-        elif row[METRIC] is not None and math.isfinite(row[METRIC]):
-            values.append(row[METRIC])
-    return {k: (v, d[0], e[0]) for k, (v, d, e) in cells.items()}
-
-
-def _diverged_at(spec, points, rows, cell):
-    """The simulated time the one point of a cell diverged at (None if not one point)."""
-    found = [parse_row(rows[p.index])["sim_duration"] for p in points
-             if p.index in rows and rows[p.index]["status"] == "diverged"
-             and tuple(value_text(p.values[k]) for k in spec.grid) == cell]
-    return found[0] if len(found) == 1 and not spec.uniform else None
-
-
-def _median(values):
-    return float(np.median(values)) if values else math.nan
+            cell.errors += 1
+        else:
+            if row[METRIC] is not None and math.isfinite(row[METRIC]):
+                cell.rms.append(row[METRIC])
+            if row["max_tracking_error"] is not None:
+                cell.worst.append(row["max_tracking_error"])
+    return cells
 
 
 def write_figures(spec, points, rows, out: Path) -> list[Path]:
     """Write the figure this sweep's shape calls for; the paths written."""
     out = Path(out)
     dims = len(spec.grid)
+    cells = _cells(spec, points, rows)
     if dims == 1:
-        return [_line(spec, points, rows, out / "sweep_line.png")]
-    if dims == 2:
-        return [_heatmap(spec, points, rows, out / "sweep_heatmap.png")]
-    if dims == 0 and spec.uniform:
-        return [_histogram(spec, points, rows, out / "sweep_histogram.png")]
-    return []
+        fig, path = _line(spec, cells), out / "sweep_line.png"
+    elif dims == 2:
+        fig, path = _heatmap(spec, cells), out / "sweep_heatmap.png"
+    elif dims == 0 and spec.uniform:
+        fig, path = _histogram(spec, cells[()]), out / "sweep_histogram.png"
+    else:
+        return []
+    fig.savefig(path, dpi=DPI)
+    return [path]
 
 
 def _title(spec):
@@ -80,32 +86,25 @@ def _title(spec):
     return f"{spec.duration:g} s per point{extra}"
 
 
-def _line(spec, points, rows, path):
-    plt = _plt()
+def _line(spec, cells) -> Figure:
     key = next(iter(spec.grid))
     labels = [value_text(v) for v in spec.grid[key]]
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec.grid[key])
     x = [float(v) for v in spec.grid[key]] if numeric else list(range(len(labels)))
-    cells = _cells(spec, points, rows)
-    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
-    rms = [_median(cells.get((t,), ([], 0, 0))[0]) for t in labels]
+    column = [cells[(t,)] for t in labels]
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    rms = [cell.median() for cell in column]
+    maxes = [cell.median(cell.worst) for cell in column]
     ax.plot(x, rms, "o-", label="rms ‖q − y_r‖ (2nd half)")
-    maxes = []
-    for t in labels:
-        idx = [p.index for p in points if value_text(p.values[key]) == t and p.index in rows]
-        vals = [parse_row(rows[i])["max_tracking_error"] for i in idx
-                if rows[i]["status"] == "ok"]
-        maxes.append(_median([v for v in vals if v is not None]))
     ax.plot(x, maxes, "s--", label="max ‖q − y_r‖ (2nd half)")
     ax.set_yscale("log")
     top = np.nanmax([*rms, *maxes, 1e-6]) * 3
-    bad = [(xi, cells.get((t,), ([], 0, 0))) for xi, t in zip(x, labels)]
-    dx = [xi for xi, (_, d, _) in bad if d]
-    if dx:
-        ax.plot(dx, [top] * len(dx), "rx", markersize=10, label="diverged")
-    ex = [xi for xi, (_, _, e) in bad if e]
-    if ex:
-        ax.plot(ex, [top] * len(ex), "k+", markersize=10, label="error")
+    for marks, style, label in (([xi for xi, c in zip(x, column) if c.diverged_at], "rx",
+                                 "diverged"),
+                                ([xi for xi, c in zip(x, column) if c.errors], "k+", "error")):
+        if marks:
+            ax.plot(marks, [top] * len(marks), style, markersize=10, label=label)
     if not numeric:
         ax.set_xticks(x, labels)
     ax.set_xlabel(key)
@@ -113,24 +112,17 @@ def _line(spec, points, rows, path):
     ax.set_title(_title(spec))
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return fig
 
 
-def _heatmap(spec, points, rows, path):
-    plt = _plt()
-    from matplotlib.colors import LogNorm
+def _heatmap(spec, cells) -> Figure:
     row_key, col_key = spec.grid
     row_labels = [value_text(v) for v in spec.grid[row_key]]
     col_labels = [value_text(v) for v in spec.grid[col_key]]
-    cells = _cells(spec, points, rows)
-    z = np.full((len(row_labels), len(col_labels)), np.nan)
-    fig, ax = plt.subplots(figsize=(1.6 * len(col_labels) + 3, 0.9 * len(row_labels) + 2.5),
-                           constrained_layout=True)
-    for i, r in enumerate(row_labels):
-        for j, c in enumerate(col_labels):
-            z[i, j] = _median(cells.get((r, c), ([], 0, 0))[0])
+    z = np.array([[cells[(r, c)].median() for c in col_labels] for r in row_labels])
+    fig = Figure(figsize=(1.6 * len(col_labels) + 3, 0.9 * len(row_labels) + 2.5),
+                 layout="constrained")
+    ax = fig.subplots()
     finite = z[np.isfinite(z) & (z > 0)]
     norm = LogNorm(finite.min(), finite.max()) if finite.size and finite.min() < finite.max() \
         else None
@@ -138,35 +130,34 @@ def _heatmap(spec, points, rows, path):
     fig.colorbar(image, ax=ax, label=f"{METRIC}, rad")
     for i, r in enumerate(row_labels):
         for j, c in enumerate(col_labels):
-            values, diverged, errors = cells.get((r, c), ([], 0, 0))
-            notes = []
-            if values:
-                notes.append(f"{z[i, j]:.3g}")
-            if diverged:
-                ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="xx",
-                                           edgecolor="red", linewidth=0))
-                at = _diverged_at(spec, points, rows, (r, c))
-                notes.append(f"diverged\nat {at:.3g} s" if at is not None and not values
-                             else "diverged" if not values else f"{diverged} diverged")
-            if errors:
-                notes.append(f"{errors} error")
-            box = None if values else {"facecolor": "white", "edgecolor": "red", "pad": 2}
+            cell = cells[(r, c)]
+            notes = [f"{z[i, j]:.3g}"] if cell.rms else []
+            if cell.diverged_at:
+                ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, hatch="xx",
+                                       edgecolor="red", linewidth=0))
+                if cell.rms:
+                    notes.append(f"{len(cell.diverged_at)} diverged")
+                elif len(cell.diverged_at) == 1 and not spec.uniform:
+                    notes.append(f"diverged\nat {cell.diverged_at[0]:.3g} s")
+                else:
+                    notes.append("diverged")
+            if cell.errors:
+                notes.append(f"{cell.errors} error")
+            box = None if cell.rms else {"facecolor": "white", "edgecolor": "red", "pad": 2}
             ax.text(j, i, "\n".join(notes) or "-", ha="center", va="center", fontsize=8,
-                    color="white" if values else "red", bbox=box)
+                    color="white" if cell.rms else "red", bbox=box)
     ax.set_xticks(range(len(col_labels)), col_labels)
     ax.set_yticks(range(len(row_labels)), row_labels)
     ax.set_xlabel(col_key)
     ax.set_ylabel(row_key)
     ax.set_title(f"{METRIC} ({_title(spec)})")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return fig
 
 
-def _histogram(spec, points, rows, path):
-    plt = _plt()
-    values, diverged, errors = _cells(spec, points, rows).get((), ([], 0, 0))
-    fig, ax = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+def _histogram(spec, cell) -> Figure:
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.subplots()
+    values = cell.rms
     if values:
         positive = [v for v in values if v > 0]
         bins = np.geomspace(min(positive), max(positive) * 1.0001, 30) \
@@ -176,8 +167,6 @@ def _histogram(spec, points, rows, path):
             ax.set_xscale("log")
     ax.set_xlabel(f"{METRIC}, rad")
     ax.set_ylabel("points")
-    ax.set_title(f"{len(values)} held, {diverged} diverged, {errors} error "
+    ax.set_title(f"{len(values)} held, {len(cell.diverged_at)} diverged, {cell.errors} error "
                  f"({spec.duration:g} s per point; {', '.join(spec.uniform)})", fontsize=9)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return fig

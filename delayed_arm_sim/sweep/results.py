@@ -1,7 +1,7 @@
 """``results.csv``: one row per point, appended as points complete, sorted at the end.
 
 Columns: ``point``, one per swept key (its value as JSON text, a string as
-itself), ``status``, ``error``, then the metrics of ``point.METRIC_KEYS``
+itself), ``status``, ``error``, then the metrics of ``METRIC_KEYS``
 (empty when there is none, e.g. for a point that failed before running).
 Rows are appended and flushed one by one, so a sweep that is killed loses
 only the points in flight; a resumed sweep reads what is there (a last line
@@ -18,9 +18,10 @@ import math
 import os
 from pathlib import Path
 
-from delayed_arm_sim.sweep.point import METRIC_KEYS
-
 RESULTS_FILE = "results.csv"
+#: The metric columns, as metrics.json names them.
+METRIC_KEYS = ("rms_tracking_error", "max_tracking_error", "max_abs_effort",
+               "max_abs_effort_after_1s", "steps", "sim_duration", "wall_time")
 STATUSES = ("ok", "diverged", "error")
 
 
@@ -91,34 +92,11 @@ def read_rows(path: Path, keys) -> dict[int, dict]:
     return rows
 
 
-class ResultsWriter:
-    """Appends rows to results.csv as they come, each flushed to the file."""
-
-    def __init__(self, path: Path, keys):
-        self.path = Path(path)
-        self.fields = columns(keys)
-        new = not self.path.exists() or self.path.stat().st_size == 0
-        self._file = open(self.path, "a", newline="", encoding="utf-8")
-        self._csv = csv.DictWriter(self._file, fieldnames=self.fields, lineterminator="\n")
-        if new:
-            self._csv.writeheader()
-            self._flush()
-
-    def write(self, row: dict) -> None:
-        self._csv.writerow(row)
-        self._flush()
-
-    def _flush(self):
-        self._file.flush()          # in the OS's hands: a killed process loses nothing
-
-    def close(self):
-        self._file.close()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
+def append_row(file, keys, row: dict) -> None:
+    """One row onto the open results.csv ``file`` (its header already written by
+    ``write_sorted``), flushed: in the OS's hands, a killed process loses nothing."""
+    csv.DictWriter(file, fieldnames=columns(keys), lineterminator="\n").writerow(row)
+    file.flush()
 
 
 def write_sorted(path: Path, keys, rows: dict[int, dict]) -> None:

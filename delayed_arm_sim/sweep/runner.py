@@ -18,11 +18,11 @@ from pathlib import Path
 
 import yaml
 
-from delayed_arm_sim.run.output import parameter_file_text
+from delayed_arm_sim.run.output import OutputError, own_files, parameter_file_text
 from delayed_arm_sim.sweep.results import (
     RESULTS_FILE,
     ResultsError,
-    ResultsWriter,
+    append_row,
     read_rows,
     row_for,
     write_sorted,
@@ -54,33 +54,22 @@ class SweepError(RuntimeError):
     """A sweep that cannot be carried out; one line."""
 
 
-def default_out(spec_path: Path) -> Path:
-    return Path("runs") / "sweeps" / Path(spec_path).stem
-
-
 def spec_as_run_text(spec) -> str:
     doc = {"base": BASE_FILE, **spec.as_run()}
     return ("# the sweep as run by delayed-arm sweep; base.yaml holds its base parameters\n"
             + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
 
 
-def _same_sweep(spec, previous) -> bool:
-    return spec.as_run() == previous.as_run() and spec.base_tree == previous.base_tree
-
-
 def prepare_dir(out: Path, spec, resume: bool, force: bool) -> dict[int, dict]:
     """Make DIR ready; the rows kept from an earlier run of this sweep (resume)."""
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"{out}: exists and is not a directory")
-    present = list(out.iterdir()) if out.is_dir() else []
-    if present and resume:
+    if resume and out.is_dir() and any(out.iterdir()):
         if not (out / SPEC_FILE).is_file():
             raise SweepError(f"{out}: holds no {SPEC_FILE}, so there is no sweep to resume")
         try:
-            previous = load_spec(out / SPEC_FILE)
+            previous = load_spec(out / SPEC_FILE, check_points=False)
         except SpecError as exc:
             raise SweepError(f"cannot resume: {exc}") from None
-        if not _same_sweep(spec, previous):
+        if spec.as_run() != previous.as_run() or spec.base_tree != previous.base_tree:
             raise SweepError(f"{out}: holds another sweep ({SPEC_FILE} differs from "
                              f"{spec.path}); pass --force to replace it")
         results = out / RESULTS_FILE
@@ -88,17 +77,12 @@ def prepare_dir(out: Path, spec, resume: bool, force: bool) -> dict[int, dict]:
             return read_rows(results, spec.keys) if results.exists() else {}
         except ResultsError as exc:
             raise SweepError(str(exc)) from None
-    if present:
-        ours = {p for pattern in SWEEP_FILES for p in out.glob(pattern)}
-        foreign = [p.name for p in present if p not in ours]
-        if foreign:
-            raise SweepError(f"{out}: holds files that are not a sweep's "
-                             f"({', '.join(sorted(foreign)[:3])}); choose an empty or new --out")
-        if not force:
-            raise SweepError(f"{out}: already holds a sweep; pass --resume to complete it "
-                             f"or --force to replace it")
-        for p in ours:
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
+    ours = own_files(out, SWEEP_FILES, "sweep")
+    if ours and not force:
+        raise SweepError(f"{out}: already holds a sweep; pass --resume to complete it "
+                         f"or --force to replace it")
+    for p in ours:
+        shutil.rmtree(p) if p.is_dir() else p.unlink()
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -139,9 +123,9 @@ def sweep(options: SweepOptions) -> int:
     from delayed_arm_sim.sweep.execute import ClusterError, Interrupted
     try:
         spec = load_spec(options.spec)
-        out = Path(options.out) if options.out else default_out(options.spec)
+        out = Path(options.out or Path("runs", "sweeps", Path(options.spec).stem))
         kept = prepare_dir(out, spec, options.resume, options.force)
-    except (SpecError, SweepError) as exc:
+    except (SpecError, SweepError, OutputError) as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 2
     (out / BASE_FILE).write_text(parameter_file_text(spec.base_tree))
@@ -192,10 +176,10 @@ def _run(spec, out, todo, rows, keys, options, progress, stop) -> None:
              str(bags / f"point-{p.index:05d}") if bags else None) for p in todo]
     bar = None
     try:
-        with ResultsWriter(out / RESULTS_FILE, keys) as writer:
+        with open(out / RESULTS_FILE, "a", newline="", encoding="utf-8") as results:
             def on_result(index, result):
                 row = row_for(by_index[index], keys, result)
-                writer.write(row)
+                append_row(results, keys, row)
                 rows[index] = row
                 bar.point(row["status"])
 

@@ -70,6 +70,7 @@ class SweepSpec:
     random_count: int = 0
     random_seed: int = 0
     uniform: dict = field(default_factory=dict)    # key -> (low, high)
+    _points: list | None = field(default=None, repr=False, compare=False)
 
     @property
     def keys(self) -> list[str]:
@@ -77,17 +78,18 @@ class SweepSpec:
         return [*self.grid, *self.uniform]
 
     def points(self) -> list[Point]:
-        draws = self._draws()
-        combos = itertools.product(*self.grid.values())
-        points = []
-        for combo in combos:
-            for draw in draws:
-                values = {**dict(zip(self.grid, combo)), **draw}
-                tree = copy.deepcopy(self.base_tree)
-                for key, value in values.items():
-                    set_value(tree, key, value)
-                points.append(Point(len(points), values, tree))
-        return points
+        """The points in spec order, built on the first call."""
+        if self._points is None:
+            draws = self._draws()
+            self._points = []
+            for combo in itertools.product(*self.grid.values()):
+                for draw in draws:
+                    values = {**dict(zip(self.grid, combo)), **draw}
+                    tree = copy.deepcopy(self.base_tree)
+                    for key, value in values.items():
+                        set_value(tree, key, value)
+                    self._points.append(Point(len(self._points), values, tree))
+        return self._points
 
     def _draws(self) -> list[dict]:
         if not self.uniform:
@@ -201,19 +203,21 @@ def _numbers_like(name, value, shape_of):
     return _number(name, value)
 
 
-def load_spec(path) -> SweepSpec:
-    """Read and check a spec file (the base included); raises SpecError."""
+def load_spec(path, check_points: bool = True) -> SweepSpec:
+    """Read and check a spec file (the base included; every point's parameters
+    unless not ``check_points``); raises SpecError."""
     path = Path(path)
     doc = _read_yaml(path)
     if not isinstance(doc, dict):
         raise SpecError(f"{path}: a sweep spec is a mapping with {', '.join(SPEC_KEYS)}")
     try:
-        return parse_spec(doc, path.parent, path)
+        return parse_spec(doc, path.parent, path, check_points)
     except SpecError as exc:
         raise SpecError(f"{path}: {exc}") from None
 
 
-def parse_spec(doc: dict, root: Path, path: Path | None = None) -> SweepSpec:
+def parse_spec(doc: dict, root: Path, path: Path | None = None,
+               check_points: bool = True) -> SweepSpec:
     """A spec from its YAML mapping; ``base`` is relative to ``root``."""
     unknown = [k for k in doc if k not in SPEC_KEYS]
     if unknown:
@@ -253,7 +257,8 @@ def parse_spec(doc: dict, root: Path, path: Path | None = None) -> SweepSpec:
         raise SpecError("no points: random.count is 0 and there is no grid")
     if n > MAX_POINTS:
         raise SpecError(f"{n} points: at most {MAX_POINTS}")
-    _check_points(spec, tree)
+    if check_points:
+        _check_points(spec, tree)
     return spec
 
 
@@ -289,11 +294,9 @@ def _parse_random(spec: SweepSpec, random, tree) -> None:
 
 
 def _check_points(spec: SweepSpec, tree) -> None:
-    """Every value alone, then every point, through the parameter checks."""
-    def check(values, what):
-        t = copy.deepcopy(tree)
-        for key, value in values.items():
-            set_value(t, key, value)
+    """Every value alone (in a copy of the base), then every point (its own
+    tree, which takes the sweep's duration), through the parameter checks."""
+    def check(t, what):
         t["plant"]["duration"] = spec.duration
         try:
             plant = experiment_configs(t)[0]
@@ -306,7 +309,9 @@ def _check_points(spec: SweepSpec, tree) -> None:
 
     for key, values in spec.grid.items():
         for value in values:
-            check({key: value}, f"grid.{key} = {value!r}")
+            alone = copy.deepcopy(tree)
+            set_value(alone, key, value)
+            check(alone, f"grid.{key} = {value!r}")
     for point in spec.points():
         shown = ", ".join(f"{k}={v!r}" for k, v in point.values.items())
-        check(point.values, f"point {point.index} ({shown})")
+        check(point.tree, f"point {point.index} ({shown})")
