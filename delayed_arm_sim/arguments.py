@@ -3,25 +3,29 @@
 from __future__ import annotations
 
 import argparse
+import math
+
+
+def _checked(text: str, parse, ok, wanted: str):
+    try:
+        value = parse(text)
+    except ValueError:
+        value = None
+    if value is None or not ok(value):
+        raise argparse.ArgumentTypeError(f"must be {wanted}, got {text!r}")
+    return value
 
 
 def positive_float(text: str) -> float:
     """argparse type: a finite number > 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
-    if not 0 < value < float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}")
-    return value
+    return _checked(text, float, lambda v: 0 < v < math.inf, "a number > 0")
 
 
 def positive_int(text: str) -> int:
     """argparse type: a whole number > 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number > 0, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a whole number > 0, got {text!r}")
-    return value
+    return _checked(text, int, lambda v: v >= 1, "a whole number > 0")
+
+
+def port_number(text: str) -> int:
+    """argparse type: a TCP port 0–65535 (0: any free port, printed)."""
+    return _checked(text, int, lambda v: 0 <= v <= 65535, "a port number 0-65535")

@@ -9,7 +9,6 @@ messages late, does not fail the test.
 
 from __future__ import annotations
 
-import argparse
 import os
 import subprocess
 import sys
@@ -25,6 +24,7 @@ from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.bag import BagWriter
 from delayed_arm_sim.core.params import ParameterError
+from delayed_arm_sim import cli
 from delayed_arm_sim import play as play_cli
 from delayed_arm_sim.nodes.player_node import Player
 from delayed_arm_sim.interface.topics import CLOCK, JOINT_STATES, set_stamp, stamp_to_ns
@@ -132,9 +132,7 @@ def test_bad_parameters_are_one_line(h, bag, kwargs, message):
 
 
 def _parse(argv):
-    parser = argparse.ArgumentParser(prog="delayed-arm play")
-    play_cli.add_arguments(parser)
-    return parser.parse_args(argv)
+    return cli.build_parser().parse_args(["play", *argv])
 
 
 def test_cli_bad_bag_exits_2_with_one_line(tmp_path, capsys):

@@ -1,6 +1,5 @@
 """delayed-arm report: a real bag in, hand-known metrics and four PNGs out; errors in one line."""
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -10,6 +9,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import report_helpers as rh  # noqa: E402
 
+from delayed_arm_sim import cli  # noqa: E402
 from delayed_arm_sim.report import report as report_mod  # noqa: E402
 from delayed_arm_sim.report.figures import FILES  # noqa: E402
 
@@ -17,9 +17,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def run_cli(argv):
-    parser = argparse.ArgumentParser(prog="delayed-arm report")
-    report_mod.add_arguments(parser)
-    return report_mod.main_from_args(parser.parse_args(argv))
+    return cli.main(["report", *argv])
 
 
 def assert_one_line_error(capsys, code, *needles):

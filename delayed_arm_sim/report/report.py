@@ -2,10 +2,9 @@
 
 ``report(bag_dir, out_dir)`` reads the bag, writes ``metrics.json`` and the
 four PNGs of ``figures`` into out_dir (default: the bag directory) and returns
-the metrics.  ``write_report(recording, out_dir)`` does the same for a
-``Recording`` already in memory.  ``add_arguments``/``main_from_args`` are the
-subcommand for ``delayed_arm_sim.cli``: a bag that is missing, truncated, not
-a bag, or lacks a needed topic gives one line on stderr and exit status 1.
+the metrics.  ``main_from_args`` is the subcommand: a bag that is missing,
+truncated, not a bag, or lacks a needed topic gives one line on stderr and
+exit status 1.
 """
 
 from __future__ import annotations
@@ -15,9 +14,9 @@ from pathlib import Path
 
 from delayed_arm_sim.bag.reader import BagError
 from delayed_arm_sim.report.figures import write_figures
-from delayed_arm_sim.run.output import METRICS_FILE
 from delayed_arm_sim.report.metrics import compute_metrics, write_metrics
 from delayed_arm_sim.report.recording import SeriesError, load_recording
+from delayed_arm_sim.run.output import METRICS_FILE
 
 PROG = "delayed-arm report"
 
@@ -32,21 +31,6 @@ def default_out_dir(bag_dir) -> Path:
     return path.parent if path.is_file() else path
 
 
-def write_report(recording, out_dir) -> dict:
-    """metrics.json and the figures of a Recording into out_dir; the metrics."""
-    out = Path(out_dir)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        metrics = compute_metrics(recording)
-        write_metrics(out / METRICS_FILE, metrics)
-        write_figures(recording, out)
-    except OSError as err:
-        where = err.filename or out
-        raise ReportError(f"cannot write report into {where}: "
-                          f"{err.strerror or type(err).__name__}") from None
-    return metrics
-
-
 def report(bag_dir, out_dir=None, *, recover: bool = False) -> dict:
     """Read a bag, write metrics.json and the figures; the metrics.
 
@@ -56,33 +40,24 @@ def report(bag_dir, out_dir=None, *, recover: bool = False) -> dict:
     from the messages its complete chunks hold (metrics: ``truncated`` true).
     """
     recording = load_recording(bag_dir, recover=recover)
-    return write_report(recording, default_out_dir(bag_dir) if out_dir is None else out_dir)
-
-
-# ---------------------------------------------------------------- command line
-
-
-def add_arguments(parser) -> None:
-    """The arguments of ``delayed-arm report``."""
-    parser.add_argument("bag", metavar="BAG",
-                        help="bag directory (metadata.yaml + one .mcap) or .mcap file")
-    parser.add_argument("--out", metavar="DIR", default=None,
-                        help="where metrics.json and the figures go (default: the bag directory)")
-    parser.add_argument("--recover", action="store_true",
-                        help="report a truncated or damaged bag from what its intact chunks hold")
-
-
-def _one_line(err) -> str:
-    text = " ".join(str(err).split("\n")).strip()
-    return text or type(err).__name__
+    out = Path(default_out_dir(bag_dir) if out_dir is None else out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        metrics = compute_metrics(recording)
+        write_metrics(out / METRICS_FILE, metrics)
+        write_figures(recording, out)
+    except OSError as err:
+        raise ReportError(f"cannot write report into {err.filename or out}: "
+                          f"{err.strerror or type(err).__name__}") from None
+    return metrics
 
 
 def main_from_args(args) -> int:
     """Run ``delayed-arm report``; exit status 0 on success, 1 with one line on stderr."""
     try:
-        metrics = report(args.bag, args.out, recover=getattr(args, "recover", False))
+        metrics = report(args.bag, args.out, recover=args.recover)
     except (BagError, SeriesError, ReportError) as err:
-        print(f"{PROG}: {_one_line(err)}", file=sys.stderr)
+        print(f"{PROG}: {' '.join(str(err).split()) or type(err).__name__}", file=sys.stderr)
         return 1
     out = default_out_dir(args.bag) if args.out is None else Path(args.out)
     if metrics.get("truncated") or metrics.get("damaged_chunks"):
@@ -95,6 +70,6 @@ def main_from_args(args) -> int:
         return f"{key}={value:.6g}{unit}" if isinstance(value, float) else f"{key}={value}"
 
     print(" ".join([show("rms_tracking_error", " rad"), show("max_abs_effort_after_1s", " N·m"),
-                     show("steps", ""), show("sim_duration", " s"),
-                     show("real_time_factor", "")]) + f" -> {out / METRICS_FILE}")
+                    show("steps", ""), show("sim_duration", " s"),
+                    show("real_time_factor", "")]) + f" -> {out / METRICS_FILE}")
     return 0

@@ -189,33 +189,3 @@ def _run(spec, out, todo, rows, keys, options, progress, stop) -> None:
     finally:
         if bar is not None:
             bar.close()
-
-
-# ---------------------------------------------------------------- command line
-
-
-def add_arguments(parser) -> None:
-    from delayed_arm_sim.arguments import positive_int
-    parser.add_argument("spec", type=Path, metavar="SPEC", help="sweep spec (YAML)")
-    parser.add_argument("--out", type=Path, metavar="DIR",
-                        help="output directory (default runs/sweeps/<SPEC name>)")
-    where = parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=positive_int, metavar="N",
-                       help="worker processes of the embedded Dask cluster (default: one per core)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="use a running Dask scheduler, e.g. tcp://HOST:8786")
-    again = parser.add_mutually_exclusive_group()
-    again.add_argument("--resume", action="store_true",
-                       help="run only the points missing from DIR/results.csv")
-    again.add_argument("--force", action="store_true", help="replace a sweep already in DIR")
-    parser.add_argument("--batch", type=positive_int, default=1, metavar="N",
-                        help="points per Dask task (default 1); more amortizes Dask's "
-                             "per-task cost over very short points")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def main_from_args(args) -> int:
-    return sweep(SweepOptions(spec=args.spec, out=args.out, workers=args.workers,
-                              scheduler=args.scheduler, resume=args.resume, force=args.force,
-                              progress=False if args.no_progress else None,
-                              batch=args.batch))

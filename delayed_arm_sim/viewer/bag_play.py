@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 
 from delayed_arm_sim.bag import open_bag
+from delayed_arm_sim.viewer import DEFAULT_PORT
 from delayed_arm_sim.viewer.live import LiveView
 from delayed_arm_sim.viewer.scene import VIEWER_TOPICS, ArmGeometry
 
@@ -20,7 +21,7 @@ from delayed_arm_sim.viewer.scene import VIEWER_TOPICS, ArmGeometry
 MAX_SLEEP = 0.05
 
 
-def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = 8765,
+def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = DEFAULT_PORT,
               topics=None, stop=lambda: False, announce=True, on_start=None) -> int:
     """Serve ``path`` until done (or ``stop()``); returns the messages fed.
 
@@ -73,19 +74,3 @@ def feed_paced(view, bag, topics, rate: float, stop) -> int:
         view.tap(message.topic, message.data, message.log_time_ns)
         fed += 1
     return fed
-
-
-def main_from_args(args) -> int:
-    """``play BAG --foxglove``: exit status 0, or 2 with one line on stderr."""
-    import sys
-
-    from delayed_arm_sim.viewer.live import ViewerError
-    try:
-        serve_bag(args.bag, rate=args.rate, loop=args.loop, port=args.foxglove_port,
-                  topics=args.topics)
-    except (ValueError, OSError, ViewerError) as err:      # BagError is a ValueError
-        print(f"delayed-arm play: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    return 0

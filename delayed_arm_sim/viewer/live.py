@@ -24,9 +24,7 @@ from foxglove import Channel, Schema
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 
 from delayed_arm_sim.bag.msgdefs import DefinitionError, full_definition
-from delayed_arm_sim.viewer import ViewerError
-from delayed_arm_sim.viewer import scene
-from delayed_arm_sim.viewer.options import DEFAULT_PORT
+from delayed_arm_sim.viewer import DEFAULT_PORT, ViewerError, scene
 
 HOST = "127.0.0.1"
 #: Viewing topics per wall second (the issue's 50–100 Hz).

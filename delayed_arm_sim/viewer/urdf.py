@@ -11,7 +11,6 @@ arm moves in the base's x-y plane with gravity along −y, as in docs/MODEL.md's
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 RADIUS = 0.015      # m, the links' drawn radius
 LIMIT_EFFORT = 1000.0
@@ -66,15 +65,6 @@ def urdf_text(config) -> str:
   </joint>
 </robot>
 """
-
-
-def add_subcommand(sub) -> None:
-    p = sub.add_parser("urdf", help="write the arm's URDF from the plant parameters")
-    p.add_argument("--config", type=Path, metavar="FILE",
-                   help="ROS 2 parameter YAML (missing keys take the paper's values)")
-    p.add_argument("--out", type=Path, metavar="FILE", default=None,
-                   help="file to write (default: standard output)")
-    p.set_defaults(func=main_from_args)
 
 
 def main_from_args(args) -> int:
