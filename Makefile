@@ -34,7 +34,7 @@ PACKAGING := setup.py setup.cfg pyproject.toml package.xml
 # `ruff format --check` covers these files for now (the rest of the tree is
 # being reworked in parallel; add files here as they are formatted).
 FORMATTED := delayed_arm_sim/core/params.py delayed_arm_sim/ros/parameters.py \
-	delayed_arm_sim/ros/gate.py delayed_arm_sim/ros/main.py delayed_arm_sim/ros/executor.py \
+	delayed_arm_sim/ros/main.py delayed_arm_sim/ros/executor.py \
 	test/test_ros_citizen.py test/test_docs.py test/test_progress.py test/test_params.py \
 	test/test_node_params.py test/test_config_paper.py
 # mypy: the ROS-free cores and the law

@@ -1,12 +1,12 @@
 """The executor every node and the in-process run use, and a spin helper.
 
 rclpy's EventsExecutor (experimental in Jazzy) measured 3–5x faster than the
-SingleThreadedExecutor on this loop (issue 4), so it is the project's choice.
-Two of its habits (seen with rclpy 7.1) shape ``spin_until``: a spin with a
-timeout returns only once no event is pending, so a busy loop never gets
-back to Python; and a signal that shuts the context down does not end a
-spin.  So the stop condition is polled by a timer inside the executor, which
-completes a future when the condition holds or the context is shut down.
+SingleThreadedExecutor on this loop, so it is the project's choice.  Two of
+its habits (seen with rclpy 7.1) shape ``spin_until``: a spin with a timeout
+returns only once no event is pending, so a busy loop never gets back to
+Python; and a signal that shuts the context down does not end a spin.  So
+the stop condition is polled by a timer inside the executor, which completes
+a future when the condition holds or the context is shut down.
 
 Timers that must tick while ``/clock`` waits (the start gate, the plant's
 watchdog and free-running step, the controller's retry, the recorder's stop
@@ -40,9 +40,7 @@ def make_executor(nodes=(), context=None):
     return executor
 
 
-def spin_until(
-    executor, done, timeout_sec: float | None = None, poll_period: float = POLL_PERIOD
-) -> bool:
+def spin_until(executor, done, timeout_sec: float | None = None) -> bool:
     """Spin until ``done()`` is true; False if ``timeout_sec`` passed first.
 
     Raises ExternalShutdownException if the context is shut down (a signal).
@@ -52,25 +50,21 @@ def spin_until(
     finished = Future()
     deadline = None if timeout_sec is None else time.monotonic() + timeout_sec
 
+    def late() -> bool:
+        return deadline is not None and time.monotonic() >= deadline
+
     def poll():
-        if finished.done():
-            return
-        if done() or not context.ok() or (deadline is not None and time.monotonic() >= deadline):
+        if not finished.done() and (done() or not context.ok() or late()):
             finished.set_result(True)
 
-    timer = steady_timer(node, poll_period, poll)
+    timer = steady_timer(node, POLL_PERIOD, poll)
     try:
         while not done():
             if not context.ok():
                 raise ExternalShutdownException()
-            if deadline is not None and time.monotonic() >= deadline:
+            if late():
                 return False
-            executor.spin_until_future_complete(finished, timeout_sec=poll_period)
-            if finished.done() and not done():
-                if not context.ok():
-                    raise ExternalShutdownException()
-                if deadline is not None and time.monotonic() >= deadline:
-                    return False
+            executor.spin_until_future_complete(finished, timeout_sec=POLL_PERIOD)
         return True
     finally:
         if context.ok():

@@ -2,15 +2,14 @@
 
 A run claims a ROS domain id no other run on this machine holds, by taking an
 exclusive ``flock`` on a per-id lock file; the lock lasts as long as the open
-file, so a crashed run frees its id once none of its processes lives.  Discovery stays on this host unless the
-user opens it: a simulated controller must never command a real arm on the lab
-network by accident.  No ROS import: the environment is set before rclpy starts.
+file, so a crashed run frees its id once none of its processes lives.
+Discovery stays on this host unless the user opens it: a simulated controller
+must never command a real arm on the lab network by accident.  No ROS import: the environment is set before rclpy starts.
 """
 
 from __future__ import annotations
 
 import contextlib
-
 import errno
 import fcntl
 import os
@@ -64,14 +63,9 @@ def lock_directory(path: Path = None) -> Path:
         raise RuntimeError(f"{path}: is not a directory (a symlink?); remove it")
     if st.st_uid != os.getuid():
         raise RuntimeError(f"{path}: belongs to uid {st.st_uid}, not to this user; remove it")
-    if st.st_mode & 0o077:                  # ours (an earlier version made it 0755)
+    if st.st_mode & 0o077:                  # ours, made with a looser mode
         os.chmod(path, 0o700, follow_symlinks=False)
     return path
-
-
-def _open_lock(path: Path) -> int:
-    """Open (create) a lock file without following a symlink and without truncating."""
-    return os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
 
 
 def claim_domain_id(start: int | None = None, directory: Path = None) -> DomainClaim:
@@ -81,8 +75,8 @@ def claim_domain_id(start: int | None = None, directory: Path = None) -> DomainC
     first = (os.getpid() if start is None else start) % len(ids)
     for domain_id in ids[first:] + ids[:first]:
         path = directory / f"{domain_id}.lock"
-        try:
-            fd = _open_lock(path)
+        try:                                # never through a symlink, never truncated
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o600)
         except OSError as exc:
             if exc.errno == errno.ELOOP:
                 raise RuntimeError(f"{path}: is a symlink; remove it") from None

@@ -4,8 +4,8 @@ A loop node (plant, reference, controller, relay) checks its parameters from
 the schema when it is made, tells ``run_node`` that it has finished through
 ``done`` and ``exit_code``, counts the messages it refuses by reason (with a
 throttled warning), and holds its first message behind a start gate until
-its publishers have their readers: the loop partner, plus the
-``expected_recorders`` every publisher waits for.
+its publishers have their readers: loop topics are reliable and volatile, so
+a message published before a subscriber is matched never reaches it.
 
 A loop node made with ``record`` (the in-process run's recorder) hands every
 message of its loop publishers to the recorder as it publishes it, in this
@@ -14,12 +14,16 @@ process, instead of the recorder taking it over DDS (``loop_publisher``).
 
 from __future__ import annotations
 
+import time
 from collections import Counter
 
 from rclpy.node import Node
 
-from delayed_arm_sim.ros.gate import SubscriberGate
+from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.parameters import declare_and_check
+
+#: Wall seconds between two "waiting for subscribers" log lines.
+WAIT_LOG_PERIOD = 5.0
 
 
 class LoopNode(Node):
@@ -46,11 +50,25 @@ class LoopNode(Node):
 
     def start_gate(self, publishers, then=None) -> SubscriberGate:
         """The gate over ``publishers``, pairs (publisher, loop readers it needs);
-        each also waits for the ``expected_recorders``.  ``then`` runs once open."""
+        each also waits for the ``expected_recorders``.  ``then`` runs once open,
+        polled on a steady-clock timer (it must tick before any /clock exists)."""
         extra = self.config.expected_recorders
         gate = SubscriberGate([(pub, readers + extra) for pub, readers in publishers])
-        if then is not None:
-            gate.then(self, then)
+        if then is None:
+            return gate
+        logged = time.monotonic()
+
+        def poll():
+            nonlocal logged
+            if not gate.check():
+                if time.monotonic() - logged > WAIT_LOG_PERIOD:
+                    logged = time.monotonic()
+                    self.get_logger().info(f"waiting for subscribers: {gate.missing()}")
+                return
+            self.destroy_timer(timer)
+            then()
+
+        timer = steady_timer(self, 0.005, poll)
         return gate
 
     def drop(self, topic: str, reason: str, count: int = 1) -> None:
@@ -59,6 +77,24 @@ class LoopNode(Node):
         self.dropped[reason] += count
         self.get_logger().warn(f"dropped {topic} ({reason}); {self.dropped[reason]} so far",
                                throttle_duration_sec=1.0)
+
+
+class SubscriberGate:
+    """Open once every publisher has at least its minimum subscriber count."""
+
+    def __init__(self, requirements):
+        self._requirements = [(pub, n) for pub, n in requirements if n > 0]
+        self.is_open = not self._requirements
+
+    def check(self) -> bool:
+        if not self.is_open:
+            self.is_open = all(pub.get_subscription_count() >= n for pub, n in self._requirements)
+        return self.is_open
+
+    def missing(self) -> str:
+        """What is still awaited, for a log line."""
+        return ", ".join(f"{pub.topic_name} ({pub.get_subscription_count()}/{n})"
+                         for pub, n in self._requirements if pub.get_subscription_count() < n)
 
 
 class RecordedPublisher:
