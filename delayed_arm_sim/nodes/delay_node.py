@@ -1,6 +1,6 @@
 """Node ``delay``: relays a JointState topic with a transport delay in simulated time.
 
-Two instances make the loop's delays (issue 11): ``feedback_delay``
+Two instances make the loop's delays: ``feedback_delay``
 (``/joint_states`` -> ``/feedback_delay/joint_states``, read by the controller)
 and ``command_delay`` (``/effort_command`` -> ``/command_delay/effort_command``,
 read by the plant); their parameters are the sections of those names, and the
@@ -21,18 +21,16 @@ from __future__ import annotations
 import math
 from collections import deque
 
-from delayed_arm_sim.ros.loop_node import LoopNode
 from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.core.transport_delay import TransportDelay
-from delayed_arm_sim.ros import wire
 from delayed_arm_sim.interface.cdr import JointStateEncoder, JointStateReader
 from delayed_arm_sim.interface.topics import DELAY_ROUTES, JOINT_NAMES, joint_order
-from delayed_arm_sim.ros.qos import loop_qos
+from delayed_arm_sim.ros import wire
+from delayed_arm_sim.ros.loop_node import LoopNode
 from delayed_arm_sim.ros.main import run_node
-
-_FIELDS = ("position", "velocity", "effort")
+from delayed_arm_sim.ros.qos import loop_qos
 
 
 class DelayNode(LoopNode):
@@ -63,20 +61,17 @@ class DelayNode(LoopNode):
                                  f"(--ros-args -r __node:=feedback_delay)")
         return name
 
-    def _drop(self, reason: str):
-        self.drop(self.input, reason)
-
     def _on_message(self, data: bytes):
         try:
             stamp, names, *arrays = wire.joint_state(self._reader, data)
         except wire.Refused as exc:
-            return self._drop(str(exc))
+            return self.drop(self.input, str(exc))
         present = tuple(len(a) == 2 for a in arrays)
         if any(len(a) not in (0, 2) for a in arrays):
-            return self._drop("arrays of other than 0 or 2 values")
+            return self.drop(self.input, "arrays of other than 0 or 2 values")
         order = joint_order(names)
         if order is None:
-            return self._drop(f"joint names {list(names)}")
+            return self.drop(self.input, f"joint names {list(names)}")
         if self._present is None:
             self._present = present
             run_id = self.config.run_id
@@ -84,15 +79,15 @@ class DelayNode(LoopNode):
             # its fast path, from now on
             self._reader = JointStateReader(JOINT_NAMES, *present, frame_id=run_id)
         elif present != self._present:
-            return self._drop(f"fields {present}, expected {self._present}")
+            return self.drop(self.input, f"fields {present}, expected {self._present}")
         if self.last_stamp is not None and stamp <= self.last_stamp:
-            return self._drop(f"stamp {stamp} ns not after {self.last_stamp} ns")
+            return self.drop(self.input, f"stamp {stamp} ns not after {self.last_stamp} ns")
         i, j = order
         values = []
         for a in arrays:
             values += (a[i], a[j]) if a else (0.0, 0.0)
         if not all(math.isfinite(v) for v in values):
-            return self._drop("non-finite value")
+            return self.drop(self.input, "non-finite value")
         self.last_stamp = stamp
         held = self.relay.sample(stamp, values).tolist()
         out = self._encoder.encode(

@@ -14,24 +14,19 @@ from __future__ import annotations
 import math
 import time
 
-from delayed_arm_sim.ros.loop_node import LoopNode
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
 from delayed_arm_sim.core.timebase import ns_to_seconds
-from delayed_arm_sim.ros import wire
 from delayed_arm_sim.interface.cdr import ClockEncoder, JointStateEncoder, JointStateReader
-from delayed_arm_sim.interface.topics import (
-    CLOCK,
-    EFFORT_COMMAND,
-    JOINT_NAMES,
-    JOINT_STATES,
-    joint_order,
-)
-from delayed_arm_sim.ros.qos import loop_qos
+from delayed_arm_sim.interface.topics import CLOCK, EFFORT_COMMAND, JOINT_NAMES, JOINT_STATES
+from delayed_arm_sim.interface.topics import joint_order
+from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.executor import steady_timer
+from delayed_arm_sim.ros.loop_node import LoopNode
 from delayed_arm_sim.ros.main import run_node
+from delayed_arm_sim.ros.qos import loop_qos
 
 
 class PlantNode(LoopNode):
@@ -71,14 +66,14 @@ class PlantNode(LoopNode):
 
     def _start(self):
         self.started_at = time.monotonic()
-        if self.config.lockstep:
-            self._watchdog = steady_timer(
-                self, min(0.5, self.config.command_timeout / 2), self._check_timeout)
-            self._publish_sample()
+        c = self.config
+        if c.lockstep:
+            self._watchdog = steady_timer(self, min(0.5, c.command_timeout / 2),
+                                          self._check_timeout)
         else:
-            self._publish_sample()
-            self._step_timer = steady_timer(self, ns_to_seconds(self.config.control_period_ns),
+            self._step_timer = steady_timer(self, ns_to_seconds(c.control_period_ns),
                                             self._free_step)
+        self._publish_sample()
 
     def _finish(self, code: int, error: str | None = None):
         if error:
@@ -119,28 +114,25 @@ class PlantNode(LoopNode):
 
     # -- commands ---------------------------------------------------------------
 
-    def _drop(self, reason: str):
-        self.drop(EFFORT_COMMAND, reason)
-
     def _on_command(self, data: bytes):
         try:
             stamp, names, _, _, effort = wire.joint_state(self._command_cdr, data)
         except wire.Refused as exc:
-            return self._drop(str(exc))
+            return self.drop(EFFORT_COMMAND, str(exc))
         if len(effort) != 2:
-            return self._drop(f"{len(effort)} efforts, expected 2")
+            return self.drop(EFFORT_COMMAND, f"{len(effort)} efforts, expected 2")
         order = joint_order(names)
         if order is None:
-            return self._drop(f"unknown joint names {list(names)}")
+            return self.drop(EFFORT_COMMAND, f"unknown joint names {list(names)}")
         u1, u2 = effort[order[0]], effort[order[1]]
         finite = math.isfinite(u1) and math.isfinite(u2)
         if not self.config.lockstep:
             if not finite:
-                return self._drop("non-finite effort")
+                return self.drop(EFFORT_COMMAND, "non-finite effort")
             self._u = (u1, u2)
             return
         if not self._awaiting or stamp != self.sim.t_ns:
-            return self._drop(f"stamp {stamp} ns, awaiting {self.sim.t_ns} ns")
+            return self.drop(EFFORT_COMMAND, f"stamp {stamp} ns, awaiting {self.sim.t_ns} ns")
         # the command the loop waits for: a non-finite one means the law has
         # diverged, which the simulator reports as divergence (not bad input)
         self._awaiting = False
