@@ -2,7 +2,7 @@
 
 The player node runs in this process, on the caller's ROS environment
 (``ROS_DOMAIN_ID`` etc.), so the user's own tools see the replay; with
-``--foxglove`` the bag is served to Foxglove instead (``viewer.bag_play``).
+``--foxglove`` the bag is served to Foxglove instead (``viewer.bags``).
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def main_from_args(args) -> int:
     from delayed_arm_sim.viewer import ViewerError
     try:
         if args.foxglove:
-            from delayed_arm_sim.viewer.bag_play import serve_bag
+            from delayed_arm_sim.viewer.bags import serve_bag
             serve_bag(args.bag, rate=args.rate, loop=args.loop, port=args.foxglove_port,
                       topics=args.topics)
         else:

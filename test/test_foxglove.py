@@ -351,7 +351,7 @@ def test_other_modes_served_and_recorded_whole(tmp_path, mode):
 def test_play_loop_starts_over_in_a_new_session(tmp_path):
     """--loop: at the end the clients are told to clear (a new serverInfo, new
     sessionId) and the stamps start again from the bag's first."""
-    from delayed_arm_sim.viewer.bag_play import serve_bag
+    from delayed_arm_sim.viewer.bags import serve_bag
     bag = tmp_path / "short"
     done = run_cli("run", "--headless", "--duration", "0.2", "--out", bag, "--no-progress",
                    "--no-report")

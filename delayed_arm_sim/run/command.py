@@ -63,9 +63,10 @@ def experiment_tree(options: RunOptions) -> dict:
     What the run sets itself: the duration (``--duration``, else the config's
     ``plant.duration``, else 20 s), lockstep (a config that turns it off is
     refused), ``expected_recorders`` (its recorder; a config's other value
-    is not used, and a note says so) and ``run_id`` (a fresh one, ``new_run_id``;
-    a config's, such as an earlier run's, is replaced silently), so a run's
-    own ``params.yaml`` runs again.
+    is not used, and a note says so) and ``run_id`` (a fresh one: 64 random
+    bits after a letter prefix, so that no parameter file parser takes it for
+    a number; a config's, such as an earlier run's, is replaced silently), so
+    a run's own ``params.yaml`` runs again.
     """
     tree = load_parameter_file(options.config) if options.config else parameter_tree()
     duration = options.duration
@@ -77,6 +78,7 @@ def experiment_tree(options: RunOptions) -> dict:
     if tree["plant"]["lockstep"] is not True:
         raise ParameterError(f"{options.config}: plant.lockstep: delayed-arm run is always "
                              f"lockstep; remove it or set it true")
+    run_id = f"run-{secrets.token_hex(8)}"
     for section, params in tree.items():
         given = params.get("expected_recorders")
         if given not in (None, 0, 1):
@@ -84,12 +86,9 @@ def experiment_tree(options: RunOptions) -> dict:
                   f"the run sets it (1, its recorder); {given} is not used", file=sys.stderr)
         if given is not None:
             params["expected_recorders"] = 1
-    run_id = new_run_id()
-    for section, params in tree.items():
         if section == SHARED or "run_id" in params:
             params["run_id"] = run_id
     tree["plant"]["duration"] = float(duration)
-    tree["plant"]["lockstep"] = True
     plant = experiment_configs(tree)[0]          # every value checked before anything starts
     transport_delay_configs(tree)                # and the relays'
     period_ns = plant.control_period_ns
@@ -103,12 +102,6 @@ def experiment_tree(options: RunOptions) -> dict:
                              f"control periods ({period_ns / 1e9:g} s); use "
                              f"{below / 1e9:g} or {(below + period_ns) / 1e9:g}")
     return tree
-
-
-def new_run_id() -> str:
-    """A fresh run id: 64 random bits, after a letter prefix so that no parameter
-    file parser takes it for a number."""
-    return f"run-{secrets.token_hex(8)}"
 
 
 def run(options: RunOptions) -> int:
@@ -143,11 +136,21 @@ def _open_view(options: RunOptions, tree):
     if options.foxglove_port is None:
         return None
     try:
-        from delayed_arm_sim.viewer import run_hooks
+        from delayed_arm_sim.viewer.live import open_run_view
     except ImportError as exc:                   # a ROS workspace without the pip package
         raise ViewerError(f"--foxglove: needs foxglove-sdk ({exc}): "
                           f"pip install foxglove-sdk") from None
-    return run_hooks.open_view(options.foxglove_port, tree, options.processes)
+    return open_run_view(options.foxglove_port, tree, options.processes)
+
+
+def _add_viewer_topics(bag_dir: Path) -> None:
+    """``--viewer-topics``: viewer.mcap beside the bag; a failure is one line on
+    stderr (the bag itself is untouched)."""
+    from delayed_arm_sim.viewer.bags import add_viewer_topics
+    try:
+        add_viewer_topics(bag_dir)
+    except (OSError, ValueError) as exc:          # BagError is a ValueError
+        print(f"delayed-arm run: --viewer-topics: {exc}", file=sys.stderr)
 
 
 def _run(options: RunOptions, tree, plan, view, stop) -> int:
@@ -160,9 +163,8 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
         params_path.write_text(parameter_file_text(tree))
         try:
             outcome = _drive(options, tree, params_path, progress, bag_dir, stop, view)
-            if options.viewer_topics:
-                from delayed_arm_sim.viewer.run_hooks import add_viewer_topics
-                add_viewer_topics(bag_dir)
+            if options.viewer_topics and (bag_dir / "metadata.yaml").exists():
+                _add_viewer_topics(bag_dir)
         except (RunError, OutputError) as exc:
             plan.abort()
             return _fail(str(exc), 1)
@@ -223,7 +225,7 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
         outcome = run_headless(tree, bag_dir, params_path, progress, stop,
                                bag=not options.no_bag, report=options.report)
         if view is not None and not options.no_bag:     # --foxglove: the bag at real time
-            from delayed_arm_sim.viewer.run_hooks import serve_recorded
+            from delayed_arm_sim.viewer.bags import serve_recorded
             serve_recorded(view, bag_dir, stop)
         return outcome
     try:

@@ -17,6 +17,7 @@ never changes what the loop computes.
 from __future__ import annotations
 
 import collections
+import sys
 import threading
 
 import foxglove
@@ -24,16 +25,15 @@ from foxglove import Channel, Schema
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 
 from delayed_arm_sim.bag.msgdefs import DefinitionError, full_definition
+from delayed_arm_sim.interface.topics import LOOP_TOPICS
 from delayed_arm_sim.viewer import DEFAULT_PORT, ViewerError, scene
 
 HOST = "127.0.0.1"
-#: Viewing topics per wall second (the issue's 50–100 Hz).
+#: Viewing topics per wall second (a viewer wants 50–100 Hz).
 RATE_HZ = 60.0
 #: Loop messages queued for subscribed clients before the oldest is dropped
 #: (~0.4 s of the 5 kHz /joint_states).
 QUEUE_DEPTH = 2048
-
-
 
 
 class _Subscriptions:
@@ -61,10 +61,8 @@ def ros_schema(type_name: str) -> Schema:
 class LiveView:
     """A Foxglove server fed by ``tap``; ``close()`` stops it."""
 
-    def __init__(self, ros_topics: dict, geometry: scene.ArmGeometry | None = None,
-                 port: int = DEFAULT_PORT, rate_hz: float = RATE_HZ,
-                 name: str = "delayed_arm_sim"):
-        self.geometry = geometry or scene.ArmGeometry.paper()
+    def __init__(self, ros_topics: dict, geometry: scene.ArmGeometry, port: int = DEFAULT_PORT):
+        self.geometry = geometry
         self._context = foxglove.Context()
         self._subscriptions = _Subscriptions()
         try:
@@ -81,7 +79,7 @@ class LiveView:
         }
         try:
             self.server = foxglove.start_server(
-                name=name, host=HOST, port=int(port), context=self._context,
+                name="delayed_arm_sim", host=HOST, port=int(port), context=self._context,
                 server_listener=self._subscriptions)
         except (RuntimeError, OverflowError, ValueError) as exc:
             reason = str(exc).split(": ", 1)[-1]
@@ -90,7 +88,7 @@ class LiveView:
         self.port = self.server.port
         self.state = scene.ViewState(self.geometry)
         self._queue = collections.deque(maxlen=QUEUE_DEPTH)
-        self._period = 1.0 / rate_hz
+        self._period = 1.0 / RATE_HZ
         self._stop = threading.Event()
         self._shown = None
         self._thread = threading.Thread(target=self._feed, name="foxglove-view", daemon=True)
@@ -106,18 +104,10 @@ class LiveView:
 
     # --- the viewer's side ----------------------------------------------------------
 
-    @property
-    def url(self) -> str:
-        return f"ws://{HOST}:{self.port}"
-
-    def announce(self, out=None) -> None:
-        """Print where to connect (one line, on stderr unless ``out``)."""
-        import sys
-        print(f"foxglove: serving on {self.url} (Foxglove: Open connection > "
-              f"Foxglove WebSocket)", file=out or sys.stderr, flush=True)
-
-    def clients_subscribed(self) -> frozenset:
-        return self._subscriptions.topics
+    def announce(self) -> None:
+        """Print where to connect (one line, on stderr)."""
+        print(f"foxglove: serving on ws://{HOST}:{self.port} (Foxglove: Open connection > "
+              f"Foxglove WebSocket)", file=sys.stderr, flush=True)
 
     def flush(self) -> None:
         """Send what is queued and the viewing topics of the latest sample."""
@@ -125,7 +115,7 @@ class LiveView:
         while queue:
             try:
                 topic, data, t_ns = queue.popleft()
-            except IndexError:
+            except IndexError:             # emptied by clear() meanwhile
                 break
             channels[topic].log(data, log_time=t_ns)
         sample = self.state.sample()
@@ -146,7 +136,6 @@ class LiveView:
             try:
                 self.flush()
             except Exception as exc:     # the viewer must never take the run down
-                import sys
                 print(f"foxglove: viewer stopped: {exc}", file=sys.stderr)
                 return
 
@@ -166,3 +155,23 @@ class LiveView:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def open_run_view(port: int, tree, processes: bool = False) -> LiveView:
+    """``run --foxglove``: the loop topics' server, started before the run (a
+    port in use ends the command before anything is written), its URL printed.
+
+    In-process runs feed it from the recorder's callback, ``--processes`` runs
+    from the parent's node (``processes._Watch``), which is one more
+    subscriber of every loop topic: ``expected_recorders`` is raised by one
+    in ``tree``, so that no publisher takes it for the recorder and starts
+    without it.  ``--headless`` runs serve their bag afterwards
+    (``bags.serve_recorded``).
+    """
+    from delayed_arm_sim.core.params import SHARED, experiment_configs
+    if processes:
+        tree[SHARED]["expected_recorders"] += 1
+    view = LiveView(LOOP_TOPICS, scene.ArmGeometry.from_config(experiment_configs(tree)[0]),
+                    port=port)
+    view.announce()
+    return view

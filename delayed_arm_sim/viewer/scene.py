@@ -19,6 +19,7 @@ messages of the three viewing topics (``viewing_messages``: all three):
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from foxglove.messages import (
@@ -127,30 +128,24 @@ class ViewState:
 
     def __init__(self, geometry: ArmGeometry):
         self.geometry = geometry
-        self.joint_state = None          # (data, t_ns)
-        self.effort = None
-        self.diagnostics = None
-        self.references: list = []       # [(data, t_ns)], oldest first
-        self._decoded_refs: dict = {}    # t_ns -> (first_ns, [(offset_ns, y)])
-        self._w_index = None
+        self.latest: dict = {}           # topic -> its latest message (CDR bytes)
+        self.references = deque(maxlen=self.REFERENCE_KEEP)   # (data, t_ns), oldest first
+        self._decoded_refs: dict = {}    # chunk stamp -> {t_ns: y_r}
 
     def update(self, topic: str, data: bytes, t_ns: int) -> None:
         """Keep ``data`` as the latest of ``topic`` (cheap: no decoding)."""
-        if topic == JOINT_STATES:
-            self.joint_state = (data, t_ns)
-        elif topic == EFFORT_COMMAND:
-            self.effort = (data, t_ns)
-        elif topic == DIAGNOSTICS:
-            self.diagnostics = (data, t_ns)
-        elif topic == REFERENCE:
-            refs = self.references
-            refs.append((data, t_ns))
-            if len(refs) > self.REFERENCE_KEEP:
-                del refs[0]
+        if topic == REFERENCE:
+            self.references.append((data, t_ns))
+        else:
+            self.latest[topic] = data
+
+    def _joint_state(self, topic: str):
+        data = self.latest.get(topic)
+        return None if data is None else read_joint_state(data)
 
     def _y_r(self, t_ns: int):
         """y_r(t) from the /reference preview that holds t, if one is kept."""
-        for data, stamp in reversed(self.references[:]):
+        for data, stamp in reversed(tuple(self.references)):   # a copy: the loop appends
             if stamp > t_ns:
                 continue
             decoded = self._decoded_refs.get(stamp)
@@ -168,24 +163,18 @@ class ViewState:
 
     def sample(self) -> Sample | None:
         """The sample at the latest /joint_states stamp, or None before the first."""
-        if self.joint_state is None:
+        state = self._joint_state(JOINT_STATES)
+        if state is None or len(state[2]) < 2:
             return None
-        parsed = read_joint_state(self.joint_state[0])
-        if parsed is None or len(parsed[2]) < 2:
-            return None
-        t_ns, _, position, _, _ = parsed
-        u = None
-        if self.effort is not None:
-            e = read_joint_state(self.effort[0])
-            if e is not None and len(e[4]) >= 2:
-                u = tuple(e[4][:2])
-        w = None
-        if self.diagnostics is not None:
-            d = read_joint_state(self.diagnostics[0])
-            if d is not None:
-                names = d[1]
-                if "W1_norm" in names and "W2_norm" in names:
-                    w = (d[2][names.index("W1_norm")], d[2][names.index("W2_norm")])
+        t_ns, position = state[0], state[2]
+        u = w = None
+        effort = self._joint_state(EFFORT_COMMAND)
+        if effort is not None and len(effort[4]) >= 2:
+            u = tuple(effort[4][:2])
+        diagnostics = self._joint_state(DIAGNOSTICS)
+        if diagnostics is not None and {"W1_norm", "W2_norm"} <= set(diagnostics[1]):
+            names = list(diagnostics[1])
+            w = tuple(diagnostics[2][names.index(label)] for label in ("W1_norm", "W2_norm"))
         return Sample(t_ns, tuple(position[:2]), self._y_r(t_ns), u, w,
                       self.geometry.exogenous(ns_to_seconds(t_ns)))
 
