@@ -9,7 +9,7 @@
 - ``fig4_tracking_error.png``: ‖q − y_r‖ on a log scale, the second-half
   window (the one metrics.json measures) shaded.
 
-Matplotlib's object API with the Agg canvas: no display, no pyplot state.
+Matplotlib's object API: no display, no pyplot state.
 Lines of more than ``MAX_POINTS`` samples are drawn through a min/max
 envelope per bucket, so a spike one sample wide is still drawn.
 """
@@ -20,7 +20,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from delayed_arm_sim.core.timebase import seconds_to_ns
@@ -67,15 +66,8 @@ def envelope(t, y, max_points: int = MAX_POINTS):
     return t[idx], y[idx]
 
 
-def _figure(width=10.0, height=6.5):
-    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig, path: Path) -> Path:
-    fig.savefig(path, dpi=DPI)
-    return path
+def _figure(width=10.0, height=6.5) -> Figure:
+    return Figure(figsize=(width, height), dpi=DPI, layout="constrained")
 
 
 def _plot(ax, t, y, *args, **kwargs):
@@ -104,7 +96,7 @@ def _time_axis(ax, rec):
     ax.grid(True, alpha=0.3)
 
 
-def fig1_tracking(rec, path) -> Path:
+def fig1_tracking(rec) -> Figure:
     """Figure 1: x1 = [q1, q2] and the reference y_r."""
     fig = _figure()
     axes = fig.subplots(2, 1, sharex=True)
@@ -118,10 +110,10 @@ def fig1_tracking(rec, path) -> Path:
         _time_axis(ax, rec)
     axes[0].set_xlabel("")
     fig.suptitle(r"Figure 1: trajectories of $x_1$ and reference $y_r$")
-    return _save(fig, Path(path))
+    return fig
 
 
-def fig2_states(rec, path) -> Path:
+def fig2_states(rec) -> Figure:
     """Figure 2: x11, x12 (joint angles) and x21, x22 (joint velocities)."""
     fig = _figure(11.0, 7.0)
     axes = fig.subplots(2, 2, sharex=True)
@@ -139,7 +131,7 @@ def fig2_states(rec, path) -> Path:
     for ax in axes[0]:
         ax.set_xlabel("")
     fig.suptitle(r"Figure 2: trajectories of $x_{11}$, $x_{12}$, $x_{21}$ and $x_{22}$")
-    return _save(fig, Path(path))
+    return fig
 
 
 def _limits(y, margin=0.08):
@@ -151,7 +143,7 @@ def _limits(y, margin=0.08):
     return low - margin * span, high + margin * span
 
 
-def fig3_control(rec, path) -> Path:
+def fig3_control(rec) -> Figure:
     """Figure 3: u1, u2; whole run fitted to t >= 1 s, and the first 0.1 s in full."""
     fig = _figure(12.0, 7.0)
     axes = fig.subplots(2, 2, width_ratios=[3, 1])
@@ -190,10 +182,10 @@ def fig3_control(rec, path) -> Path:
     axes[0, 0].set_xlabel("")
     axes[0, 1].set_xlabel("")
     fig.suptitle(r"Figure 3: trajectories of the control input $u$")
-    return _save(fig, Path(path))
+    return fig
 
 
-def fig4_tracking_error(rec, path) -> Path:
+def fig4_tracking_error(rec) -> Figure:
     """‖q − y_r‖ on a log scale (not a figure of the paper)."""
     fig = _figure(10.0, 4.5)
     ax = fig.subplots()
@@ -214,12 +206,14 @@ def fig4_tracking_error(rec, path) -> Path:
     _time_axis(ax, rec)
     ax.legend(loc="upper right", fontsize=9)
     ax.set_title("Tracking error (supplementary, not a figure of the paper)", loc="left")
-    return _save(fig, Path(path))
+    return fig
 
 
 def write_figures(rec, out_dir) -> dict:
     """All four figures into out_dir; {'fig1': path, ...}."""
-    out_dir = Path(out_dir)
     makers = {"fig1": fig1_tracking, "fig2": fig2_states, "fig3": fig3_control,
               "fig4": fig4_tracking_error}
-    return {key: makers[key](rec, out_dir / FILES[key]) for key in makers}
+    paths = {key: Path(out_dir) / FILES[key] for key in makers}
+    for key, make in makers.items():
+        make(rec).savefig(paths[key], dpi=DPI)
+    return paths

@@ -137,39 +137,23 @@ def compute_metrics(recording) -> dict:
     m["diagnostics_labels"] = sorted(rec.diagnostics)
 
     m["topic_counts"] = {topic: int(n) for topic, n in sorted(rec.topic_counts.items())}
-    foreign = getattr(rec, "foreign_messages", None)
-    if foreign:                  # skipped as not the loop's: other joints, a stamp taken
-        #                          twice, another run's header.frame_id
-        m["foreign_messages"] = {topic: int(n) for topic, n in sorted(foreign.items())}
-    refused = getattr(rec, "refused_messages", None)
-    if refused:                  # refused by the recorder as not the run's (never recorded)
-        m["refused_messages"] = {topic: int(n) for topic, n in sorted(refused.items())}
-    m["truncated"] = bool(getattr(rec, "truncated", False))
-    damaged = int(getattr(rec, "damaged_chunks", 0) or 0)
-    if damaged:                  # report --recover read every other chunk
-        m["damaged_chunks"] = damaged
-    if m["truncated"] or damaged:
-        m["bag_note"] = getattr(rec, "note", None)
+    # skipped as not the loop's (other joints, a stamp taken twice, another run's
+    # header.frame_id), and refused by the recorder as not the run's (never recorded)
+    for key, counts in (("foreign_messages", rec.foreign_messages),
+                        ("refused_messages", rec.refused_messages)):
+        if counts:
+            m[key] = {topic: int(n) for topic, n in sorted(counts.items())}
+    m["truncated"] = bool(rec.truncated)
+    if rec.damaged_chunks:       # report --recover read every other chunk
+        m["damaged_chunks"] = int(rec.damaged_chunks)
+    if rec.truncated or rec.damaged_chunks:
+        m["bag_note"] = rec.note
     return m
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return _number(value)
-    return value
 
 
 def write_metrics(path, metrics: dict) -> Path:
     """Write metrics as JSON (sorted keys, indent 2, non-finite numbers as null)."""
     path = Path(path)
-    text = json.dumps(_jsonable(metrics), sort_keys=True, indent=2, allow_nan=False)
+    text = json.dumps(metrics, sort_keys=True, indent=2, allow_nan=False)
     path.write_text(text + "\n", encoding="utf-8")
     return path
