@@ -1,4 +1,4 @@
-"""The relay node ``delay`` over real DDS (issue 11).
+"""The relay node ``delay`` over real DDS.
 
 A probe plays the upstream node, publishing samples stamped t_k = k T_s, and
 reads the relay's output: every output is stamped t_k and carries the sample

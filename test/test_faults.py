@@ -1,4 +1,4 @@
-"""Faults and bad inputs that must lose nothing and hang nothing (issue 13).
+"""Faults and bad inputs that must lose nothing and hang nothing.
 
 Each test is one row of the README's fault table.  The processes are the
 installed ones (``make install``); runs are kept to fractions of a second of

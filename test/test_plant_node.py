@@ -1,4 +1,4 @@
-"""The ``plant`` node in-process on real rclpy/DDS (issue 2, "The node").
+"""The ``plant`` node in-process on real rclpy/DDS.
 
 A probe node plays the controller: it publishes ``/effort_command`` and
 subscribes to ``/joint_states`` and ``/clock``.  The physics is checked
@@ -133,7 +133,7 @@ def test_bad_commands_are_dropped_counted_by_reason_and_the_plant_runs_on(h):
 
 @pytest.mark.parametrize("effort", [(math.nan, 1.0), (1.0, math.inf), (-math.inf, 0.0)])
 def test_a_non_finite_awaited_command_is_divergence_not_bad_input(h, effort):
-    """The command the loop waits for, not finite: the law diverged (issue 13, item 5)."""
+    """The command the loop waits for, not finite: the law diverged."""
     loop = Loop(h)
     loop.step((1.0, 2.0))
     loop.send(T_S_NS, effort)
@@ -307,7 +307,7 @@ def test_effort_limit_clamps_the_held_torque_per_joint(h):
 
 def test_a_flood_of_foreign_commands_does_not_push_out_the_awaited_one(h):
     """10,000 commands at other stamps right after the real one, all queued
-    before the plant runs: the real one is still taken (issue 13, item 5)."""
+    before the plant runs: the real one is still taken."""
     loop = Loop(h)
     flood = h.publisher(JointState, EFFORT_COMMAND)
     h.wait_matched(flood)

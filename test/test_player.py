@@ -1,4 +1,4 @@
-"""The ``player`` node and ``delayed-arm play`` (issue 6).
+"""The ``player`` node and ``delayed-arm play``.
 
 A bag written here (stamps 20 ms apart) is replayed at rate 2 to a probe: the
 probe must get every message, in order, and the player must publish none

@@ -1,4 +1,4 @@
-"""The progress bar and log lines do not write over each other (issue 12, item 8).
+"""The progress bar and log lines do not write over each other.
 
 A child process shows the bar (forced on; its stderr is a pipe here), logs
 through rclpy (rcutils' C code writes to file descriptor 2) and through

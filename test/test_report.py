@@ -135,7 +135,7 @@ def test_unwritable_out_dir(tmp_path, capsys):
 
 
 def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
-    """issue 9: report decodes with the project's own CDR readers, no rclpy.  The
+    """report decodes with the project's own CDR readers, no rclpy.  The
     installed ``delayed-arm`` runs with an ``rclpy`` package first on the path whose
     import fails; the metrics are the hand-derived ones."""
     import os
@@ -159,7 +159,7 @@ def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
 
 
 def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
-    """issue 13 item 12: report refuses a damaged chunk in one line, and with
+    """report refuses a damaged chunk in one line, and with
     --recover reports every other chunk (metrics: damaged_chunks)."""
     import io
 

@@ -1,4 +1,4 @@
-"""``delayed-arm run`` as a user runs it: the installed command, as a subprocess (issue 6).
+"""``delayed-arm run`` as a user runs it: the installed command, as a subprocess.
 
 Bad input gives one line on stderr and a non-zero exit, and creates nothing;
 a run that diverges keeps its bag; Ctrl-C / SIGTERM end every child process

@@ -189,7 +189,7 @@ def test_example_specs_load():
         counts[path.name] = len(load_spec(path).points())
     assert counts == {"delay_vs_period.yaml": 24, "disturbance_monte_carlo.yaml": 100,
                       "k3_vs_nn.yaml": 20,
-                      "network_delay.yaml": 3 * 4 * 14}     # laws × T_s × delays (issue 11)
+                      "network_delay.yaml": 3 * 4 * 14}     # laws × T_s × delays
 
 
 # ---------------------------------------------------------------- results.csv

@@ -58,16 +58,13 @@ class OutputPlan:
             raise OutputError(f"{self.out}: cannot put the new run in place "
                               f"({exc.strerror}); it is in {self.write_dir}") from None
         self.write_dir = target
-        self._remove_staging()            # now holds the old run
+        self.abort()                      # the staging directory now holds the old run
 
     def abort(self) -> None:
-        """Nothing was recorded: drop the staging directory, keep the old run."""
+        """Drop the staging directory: nothing new was recorded, the old run stays."""
         if self._staging is not None:
-            self._remove_staging()
-
-    def _remove_staging(self) -> None:
-        shutil.rmtree(self._staging, ignore_errors=True)
-        self._staging = None
+            shutil.rmtree(self._staging, ignore_errors=True)
+            self._staging = None
 
 
 _RENAME_EXCHANGE = 2

@@ -1,4 +1,4 @@
-"""The delay margin map (issue 11) from a ``network_delay`` sweep's ``results.csv``.
+"""The delay margins of the relays, from a ``network_delay`` sweep's ``results.csv``.
 
 For each law and control period: the largest constant feedback delay whose
 run stayed bounded, and the rms tracking error against the delay.  Bounded

@@ -94,26 +94,22 @@ class _Bar:
     """Points done (the bar), running and failed (its postfix); silent when off."""
 
     def __init__(self, enabled: bool, total: int, done: int):
+        from tqdm import tqdm
         self.failed = self.diverged = 0
-        self._bar = None
-        if enabled:
-            from tqdm import tqdm
-            self._bar = tqdm(total=total, initial=done, unit="point", file=sys.stderr)
+        self._bar = tqdm(total=total, initial=done, unit="point", file=sys.stderr,
+                         disable=not enabled)
 
     def point(self, status: str):
         self.failed += status != "ok"
         self.diverged += status == "diverged"
-        if self._bar is not None:
-            self._bar.update(1)
+        self._bar.update(1)
 
     def __call__(self, running: int):
-        if self._bar is not None:
-            self._bar.set_postfix_str(f"running {running}, failed {self.failed} "
-                                      f"({self.diverged} diverged)")
+        self._bar.set_postfix_str(f"running {running}, failed {self.failed} "
+                                  f"({self.diverged} diverged)")
 
     def close(self):
-        if self._bar is not None:
-            self._bar.close()
+        self._bar.close()
 
 
 def sweep(options: SweepOptions) -> int:
