@@ -62,7 +62,6 @@ class Point:
 @dataclass
 class SweepSpec:
     path: Path | None
-    base_path: Path | None            # None: the paper's values
     base_tree: dict
     duration: float
     bags: bool
@@ -127,8 +126,8 @@ def _split(key) -> tuple[str, list[str]]:
     return section, path
 
 
-def check_key(tree: dict, key) -> None:
-    """Refuse a key that does not name one parameter of the tree."""
+def check_key(tree: dict, key):
+    """The value of the one parameter of the tree ``key`` names; SpecError if none."""
     section, path = _split(key)
     if section not in tree:
         names = ", ".join(tree)
@@ -145,13 +144,6 @@ def check_key(tree: dict, key) -> None:
     if isinstance(node, dict):
         raise SpecError(f"{key}: a group of parameters; sweep one of "
                         f"{', '.join(f'{key}.{k}' for k in node)}")
-
-
-def get_value(tree: dict, key: str):
-    section, path = _split(key)
-    node = tree[section]
-    for part in path:
-        node = node[part]
     return node
 
 
@@ -224,13 +216,12 @@ def parse_spec(doc: dict, root: Path, path: Path | None = None,
         raise SpecError(f"{unknown[0]}: unknown key (expected {', '.join(SPEC_KEYS)})")
     base = doc.get("base")
     if base is None:
-        base_path, tree = None, parameter_tree()
+        tree = parameter_tree()
     else:
         if not isinstance(base, str) or not base:
             raise SpecError(f"base: must be the path of a parameter file, got {base!r}")
-        base_path = (root / base).resolve()
         try:
-            tree = load_parameter_file(base_path)
+            tree = load_parameter_file((root / base).resolve())
         except ParameterError as exc:
             raise SpecError(f"base: {exc}") from None
     duration = _number("duration", doc.get("duration", DEFAULT_DURATION), positive=True)
@@ -248,7 +239,7 @@ def parse_spec(doc: dict, root: Path, path: Path | None = None,
         if not values:
             raise SpecError(f"grid.{key}: has no values, so the sweep has no points")
 
-    spec = SweepSpec(path, base_path, tree, duration, bags, dict(grid))
+    spec = SweepSpec(path, tree, duration, bags, dict(grid))
     _parse_random(spec, doc.get("random"), tree)
     if not spec.keys:
         raise SpecError("no points: give a grid, or random with a count and uniform keys")
@@ -276,13 +267,12 @@ def _parse_random(spec: SweepSpec, random, tree) -> None:
     if not isinstance(uniform, dict):
         raise SpecError("random.uniform: must map keys to [low, high]")
     for key, bounds in uniform.items():
-        check_key(tree, key)
+        shape_of = check_key(tree, key)
         if key in spec.grid:
             raise SpecError(f"{key}: both in grid and in random.uniform")
         name = f"random.uniform.{key}"
         if not isinstance(bounds, list) or len(bounds) != 2:
             raise SpecError(f"{name}: must be [low, high], got {bounds!r}")
-        shape_of = get_value(tree, key)
         if isinstance(shape_of, bool) or not isinstance(shape_of, (int, float, list)):
             raise SpecError(f"{name}: {key} is not numeric; sweep it in the grid")
         low, high = (_numbers_like(name, b, shape_of) for b in bounds)

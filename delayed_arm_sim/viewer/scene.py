@@ -92,17 +92,12 @@ class ArmGeometry:
         """The arm of the run a bag recorded (its parameter YAML,
         ``delayed_arm_sim/config``), else the paper's."""
         from delayed_arm_sim.bag import CONFIG_METADATA
-        from delayed_arm_sim.core.params import experiment_configs, parameter_text_tree
+        from delayed_arm_sim.core.params import (
+            experiment_configs, parameter_text_tree, parameter_tree)
         text = bag.metadata.get(CONFIG_METADATA, {}).get("text")
-        if not text:
-            return cls.paper()
-        tree = parameter_text_tree(text, f"{bag.path}: its parameters")
+        tree = parameter_text_tree(text, f"{bag.path}: its parameters") if text \
+            else parameter_tree()
         return cls.from_config(experiment_configs(tree)[0])
-
-    @classmethod
-    def paper(cls) -> "ArmGeometry":
-        from delayed_arm_sim.core.params import experiment_configs, parameter_tree
-        return cls.from_config(experiment_configs(parameter_tree())[0])
 
     def exogenous(self, t: float):
         """(ϑ1, ϑ2, p1, p2) at t: docs/MODEL.md's delays (reading 1) and disturbance."""
