@@ -21,6 +21,8 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from delayed_arm_sim.sweep.results import parse_row
+
 LAW, PERIOD, DELAY = "controller.law", "/**.control_period", "feedback_delay.delay"
 LAWS = ("adaptive_nn", "pd_gravity", "computed_torque")
 #: rms error (rad) above which a run that did not trip the guard still counts as lost.
@@ -28,14 +30,12 @@ BOUNDED_RMS = 0.05
 
 
 def read_map(path: Path) -> dict:
-    """{(law, period): [(delay, status, rms, max error), ...] sorted by delay}."""
+    """{(law, period): [(delay, status, rms), ...] sorted by delay}."""
     cells = defaultdict(list)
     with open(path, newline="") as stream:
-        for row in csv.DictReader(stream):
-            rms = float(row["rms_tracking_error"]) if row["rms_tracking_error"] else None
-            worst = float(row["max_tracking_error"]) if row["max_tracking_error"] else None
+        for row in map(parse_row, csv.DictReader(stream)):
             cells[(row[LAW], json.loads(row[PERIOD]))].append(
-                (json.loads(row[DELAY]), row["status"], rms, worst))
+                (json.loads(row[DELAY]), row["status"], row["rms_tracking_error"]))
     return {key: sorted(rows) for key, rows in cells.items()}
 
 
@@ -47,7 +47,7 @@ def margin(rows):
     """The largest delay below which every delay of the grid stayed bounded
     (None: not even the undelayed run)."""
     best = None
-    for delay, status, rms, _ in rows:
+    for delay, status, rms in rows:
         if not bounded(status, rms):
             break
         best = delay
@@ -82,17 +82,16 @@ def table(cells: dict) -> str:
 
 
 def figure(cells: dict, path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     periods = sorted({period for _, period in cells})
-    fig, axes = plt.subplots(1, len(LAWS), figsize=(4.2 * len(LAWS), 3.8), sharey=True)
+    fig = Figure(figsize=(4.2 * len(LAWS), 3.8), layout="tight")
+    axes = fig.subplots(1, len(LAWS), sharey=True)
     for ax, law in zip(axes, LAWS):
         for i, period in enumerate(periods):
             rows = cells.get((law, period), [])
-            ok = [(d * 1e3, rms) for d, status, rms, _ in rows if bounded(status, rms)]
-            lost = [d * 1e3 for d, status, rms, _ in rows if not bounded(status, rms)]
+            ok = [(d * 1e3, rms) for d, status, rms in rows if bounded(status, rms)]
+            lost = [d * 1e3 for d, status, rms in rows if not bounded(status, rms)]
             line, = ax.plot([d for d, _ in ok], [r for _, r in ok], "o-", ms=3,
                             label=f"T_s = {period * 1e3:g} ms")
             if lost:
@@ -105,9 +104,7 @@ def figure(cells: dict, path: Path) -> None:
         ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("rms ‖q − y_r‖ over 2.5–5 s (rad)\n× (one row per T_s): not bounded")
     axes[-1].legend(fontsize=8)
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def main(argv=None) -> int:
