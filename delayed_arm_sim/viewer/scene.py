@@ -187,19 +187,13 @@ def frame_transforms(sample: Sample, geometry: ArmGeometry) -> FrameTransforms:
     """world → base → link1 → link2 → end_point at the sample's q."""
     ts = _stamp(sample.t_ns)
     q1, q2 = sample.q
-    none = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-    zero = Vector3(x=0.0, y=0.0, z=0.0)
+    chain = ((WORLD, BASE, 0.0, _UPRIGHT), (BASE, LINK1, 0.0, _about_z(q1)),
+             (LINK1, LINK2, geometry.L_a, _about_z(q2)),
+             (LINK2, END_POINT, geometry.L_b, _about_z(0.0)))
     return FrameTransforms(transforms=[
-        FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=BASE,
-                       translation=zero, rotation=_UPRIGHT),
-        FrameTransform(timestamp=ts, parent_frame_id=BASE, child_frame_id=LINK1,
-                       translation=zero, rotation=_about_z(q1)),
-        FrameTransform(timestamp=ts, parent_frame_id=LINK1, child_frame_id=LINK2,
-                       translation=Vector3(x=geometry.L_a, y=0.0, z=0.0),
-                       rotation=_about_z(q2)),
-        FrameTransform(timestamp=ts, parent_frame_id=LINK2, child_frame_id=END_POINT,
-                       translation=Vector3(x=geometry.L_b, y=0.0, z=0.0), rotation=none),
-    ])
+        FrameTransform(timestamp=ts, parent_frame_id=parent, child_frame_id=child,
+                       translation=Vector3(x=x, y=0.0, z=0.0), rotation=rotation)
+        for parent, child, x, rotation in chain])
 
 
 def _arm_entity(entity_id, ts, q, geometry, color, joint_color, end_size):
