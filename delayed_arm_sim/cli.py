@@ -63,8 +63,8 @@ def _add_run(sub):
                    help="only the bag and params.yaml (`delayed-arm report DIR` makes the rest)")
     _add_foxglove(p)
     p.add_argument("--viewer-topics", action="store_true",
-                   help="also write the viewing topics (/viewer/...) into the bag, "
-                        "so Foxglove shows the 3D arm from the bag")
+                   help="also write the viewing topics (/viewer/...) to "
+                        "DIR/viewer/viewer.mcap, for Foxglove to open")
     p.set_defaults(func=_run)
 
 

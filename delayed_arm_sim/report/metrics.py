@@ -36,6 +36,7 @@ import numpy as np
 from delayed_arm_sim.core.timebase import NS_PER_S, ns_to_seconds
 from delayed_arm_sim.interface.topics import JOINT_NAMES
 
+METRICS_FILE = "metrics.json"
 #: Commands stamped at or after this count for ``max_abs_effort_after_1s``.
 AFTER_NS = 1 * NS_PER_S
 

@@ -14,9 +14,8 @@ from pathlib import Path
 
 from delayed_arm_sim.bag.reader import BagError
 from delayed_arm_sim.report.figures import write_figures
-from delayed_arm_sim.report.metrics import compute_metrics, write_metrics
+from delayed_arm_sim.report.metrics import METRICS_FILE, compute_metrics, write_metrics
 from delayed_arm_sim.report.recording import SeriesError, load_recording
-from delayed_arm_sim.run.output import METRICS_FILE
 
 PROG = "delayed-arm report"
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import yaml
 
 from delayed_arm_sim.core.params import SHARED
+from delayed_arm_sim.report.metrics import METRICS_FILE
 
 PARAMS_FILE = "params.yaml"
-METRICS_FILE = "metrics.json"
 #: What a run writes; only these are removed when a run replaces another.
 RUN_FILES = ("metadata.yaml", "*.mcap", PARAMS_FILE, METRICS_FILE, "fig*.png")
 
