@@ -1,6 +1,5 @@
 """delayed-arm report: a real bag in, hand-known metrics and four PNGs out; errors in one line."""
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -10,6 +9,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 import report_helpers as rh  # noqa: E402
 
+from delayed_arm_sim import cli  # noqa: E402
 from delayed_arm_sim.report import report as report_mod  # noqa: E402
 from delayed_arm_sim.report.figures import FILES  # noqa: E402
 
@@ -17,9 +17,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def run_cli(argv):
-    parser = argparse.ArgumentParser(prog="delayed-arm report")
-    report_mod.add_arguments(parser)
-    return report_mod.main_from_args(parser.parse_args(argv))
+    return cli.main(["report", *argv])
 
 
 def assert_one_line_error(capsys, code, *needles):
@@ -137,7 +135,7 @@ def test_unwritable_out_dir(tmp_path, capsys):
 
 
 def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
-    """issue 9: report decodes with the project's own CDR readers, no rclpy.  The
+    """report decodes with the project's own CDR readers, no rclpy.  The
     installed ``delayed-arm`` runs with an ``rclpy`` package first on the path whose
     import fails; the metrics are the hand-derived ones."""
     import os
@@ -161,7 +159,7 @@ def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
 
 
 def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
-    """issue 13 item 12: report refuses a damaged chunk in one line, and with
+    """report refuses a damaged chunk in one line, and with
     --recover reports every other chunk (metrics: damaged_chunks)."""
     import io
 

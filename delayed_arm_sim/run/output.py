@@ -17,10 +17,10 @@ from pathlib import Path
 
 import yaml
 
-from delayed_arm_sim.core.params import SHARED, ParameterError
+from delayed_arm_sim.core.params import SHARED
+from delayed_arm_sim.report.metrics import METRICS_FILE
 
 PARAMS_FILE = "params.yaml"
-METRICS_FILE = "metrics.json"
 #: What a run writes; only these are removed when a run replaces another.
 RUN_FILES = ("metadata.yaml", "*.mcap", PARAMS_FILE, METRICS_FILE, "fig*.png")
 
@@ -45,10 +45,6 @@ class OutputPlan:
         self.write_dir = write_dir
         self._staging = staging           # the directory holding write_dir, if replacing
 
-    @property
-    def replacing(self) -> bool:
-        return self._staging is not None
-
     def commit(self) -> None:
         """Put the new run in place of the old one (a no-op when written in place)."""
         if self._staging is None:
@@ -62,16 +58,13 @@ class OutputPlan:
             raise OutputError(f"{self.out}: cannot put the new run in place "
                               f"({exc.strerror}); it is in {self.write_dir}") from None
         self.write_dir = target
-        self._remove_staging()            # now holds the old run
+        self.abort()                      # the staging directory now holds the old run
 
     def abort(self) -> None:
-        """Nothing was recorded: drop the staging directory, keep the old run."""
+        """Drop the staging directory: nothing new was recorded, the old run stays."""
         if self._staging is not None:
-            self._remove_staging()
-
-    def _remove_staging(self) -> None:
-        shutil.rmtree(self._staging, ignore_errors=True)
-        self._staging = None
+            shutil.rmtree(self._staging, ignore_errors=True)
+            self._staging = None
 
 
 _RENAME_EXCHANGE = 2
@@ -95,28 +88,38 @@ def _exchange(a: Path, b: Path) -> None:
     os.rename(aside, a)
 
 
+def has_bag(directory) -> bool:
+    """Whether ``directory`` holds a bag's ``*.mcap`` (the recorder has started)."""
+    return any(Path(directory).glob("*.mcap"))
+
+
+def own_files(out: Path, patterns, what: str) -> list[Path]:
+    """The files of ``out`` that ``patterns`` name (what a run or a sweep
+    writes); anything else there is refused, and is never touched."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a directory")
+    present = list(out.iterdir()) if out.is_dir() else []
+    ours = {p for pattern in patterns for p in out.glob(pattern)}
+    foreign = sorted(p.name for p in present if p not in ours)
+    if foreign:
+        raise OutputError(f"{out}: holds files that are not a {what}'s "
+                          f"({', '.join(foreign[:3])}); choose an empty or new --out")
+    return sorted(ours)
+
+
 def prepare_output(out: Path, replace: bool) -> OutputPlan:
     """Make sure ``out`` can take a new run's files; returns where to write them.
 
     An existing run there is kept unless ``replace``; anything else in the
-    directory is never touched, and makes the run refuse to start.  Nothing is
-    removed here: a replaced run goes only on ``OutputPlan.commit()``.
+    directory makes the run refuse to start.  Nothing is removed here: a
+    replaced run goes only on ``OutputPlan.commit()``.
     """
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a directory")
-    if out.is_dir():
-        present = list(out.iterdir())
-        ours = {p for pattern in RUN_FILES for p in out.glob(pattern)}
-        foreign = [p.name for p in present if p not in ours]
-        if foreign:
-            names = ", ".join(foreign[:3])
-            raise OutputError(f"{out}: holds files that are not a run's ({names}); "
-                              f"choose an empty or new --out")
-        if ours and not replace:
+    if own_files(out, RUN_FILES, "run"):
+        if not replace:
             raise OutputError(f"{out}: already holds a run; pass --force to replace it")
-        if ours:
-            return _staged(out)
+        return _staged(out)
+    if out.is_dir():
         _probe(out, out)                  # empty: written in place, mode kept
         return OutputPlan(out, out)
     parent = out.resolve().parent
@@ -165,12 +168,6 @@ def install_file(src: Path, dst: Path) -> None:
         shutil.copyfile(src, part)
         os.replace(part, dst)
     except OSError as exc:
-        try:
-            part.unlink()
-        except OSError:
-            pass
+        part.unlink(missing_ok=True)
         raise OutputError(f"{dst}: cannot write ({exc.strerror})") from None
 
-
-__all__ = ["OutputError", "OutputPlan", "ParameterError", "prepare_output", "parameter_file_text",
-           "install_file", "PARAMS_FILE", "METRICS_FILE"]

@@ -74,7 +74,6 @@ class Point:
 @dataclass
 class SweepSpec:
     path: Path | None
-    base_path: Path | None            # None: the paper's values
     base_tree: dict
     duration: float
     bags: bool
@@ -82,6 +81,7 @@ class SweepSpec:
     random_count: int = 0
     random_seed: int = 0
     uniform: dict = field(default_factory=dict)    # key -> (low, high)
+    _points: list | None = field(default=None, repr=False, compare=False)
 
     @property
     def keys(self) -> list[str]:
@@ -89,17 +89,18 @@ class SweepSpec:
         return [*self.grid, *self.uniform]
 
     def points(self) -> list[Point]:
-        draws = self._draws()
-        combos = itertools.product(*self.grid.values())
-        points = []
-        for combo in combos:
-            for draw in draws:
-                values = {**dict(zip(self.grid, combo)), **draw}
-                tree = copy.deepcopy(self.base_tree)
-                for key, value in values.items():
-                    set_value(tree, key, value)
-                points.append(Point(len(points), values, tree))
-        return points
+        """The points in spec order, built on the first call."""
+        if self._points is None:
+            draws = self._draws()
+            self._points = []
+            for combo in itertools.product(*self.grid.values()):
+                for draw in draws:
+                    values = {**dict(zip(self.grid, combo)), **draw}
+                    tree = copy.deepcopy(self.base_tree)
+                    for key, value in values.items():
+                        set_value(tree, key, value)
+                    self._points.append(Point(len(self._points), values, tree))
+        return self._points
 
     def _draws(self) -> list[dict]:
         if not self.uniform:
@@ -137,8 +138,8 @@ def _split(key) -> tuple[str, list[str]]:
     return section, path
 
 
-def check_key(tree: dict, key) -> None:
-    """Refuse a key that does not name one parameter of the tree."""
+def check_key(tree: dict, key):
+    """The value of the one parameter of the tree ``key`` names; SpecError if none."""
     section, path = _split(key)
     if section not in tree:
         names = ", ".join(tree)
@@ -155,13 +156,6 @@ def check_key(tree: dict, key) -> None:
     if isinstance(node, dict):
         raise SpecError(f"{key}: a group of parameters; sweep one of "
                         f"{', '.join(f'{key}.{k}' for k in node)}")
-
-
-def get_value(tree: dict, key: str):
-    section, path = _split(key)
-    node = tree[section]
-    for part in path:
-        node = node[part]
     return node
 
 
@@ -195,32 +189,33 @@ def _checked(key: str, value, name: str | None = None):
         raise SpecError(str(exc)) from None
 
 
-def load_spec(path) -> SweepSpec:
-    """Read and check a spec file (the base included); raises SpecError."""
+def load_spec(path, check_points: bool = True) -> SweepSpec:
+    """Read and check a spec file (the base included; every point's parameters
+    unless not ``check_points``); raises SpecError."""
     path = Path(path)
     doc = _read_yaml(path)
     if not isinstance(doc, dict):
         raise SpecError(f"{path}: a sweep spec is a mapping with {', '.join(SPEC_KEYS)}")
     try:
-        return parse_spec(doc, path.parent, path)
+        return parse_spec(doc, path.parent, path, check_points)
     except SpecError as exc:
         raise SpecError(f"{path}: {exc}") from None
 
 
-def parse_spec(doc: dict, root: Path, path: Path | None = None) -> SweepSpec:
+def parse_spec(doc: dict, root: Path, path: Path | None = None,
+               check_points: bool = True) -> SweepSpec:
     """A spec from its YAML mapping; ``base`` is relative to ``root``."""
     unknown = [k for k in doc if k not in SPEC_KEYS]
     if unknown:
         raise SpecError(f"{unknown[0]}: unknown key (expected {', '.join(SPEC_KEYS)})")
     base = doc.get("base")
     if base is None:
-        base_path, tree = None, parameter_tree()
+        tree = parameter_tree()
     else:
         if not isinstance(base, str) or not base:
             raise SpecError(f"base: must be the path of a parameter file, got {base!r}")
-        base_path = (root / base).resolve()
         try:
-            tree = load_parameter_file(base_path)
+            tree = load_parameter_file((root / base).resolve())
         except ParameterError as exc:
             raise SpecError(f"base: {exc}") from None
     duration = _checked("duration", doc.get("duration", DEFAULT_DURATION))
@@ -236,7 +231,7 @@ def parse_spec(doc: dict, root: Path, path: Path | None = None) -> SweepSpec:
         if not values:
             raise SpecError(f"grid.{key}: has no values, so the sweep has no points")
 
-    spec = SweepSpec(path, base_path, tree, duration, bags, dict(grid))
+    spec = SweepSpec(path, tree, duration, bags, dict(grid))
     _parse_random(spec, doc.get("random"), tree)
     if not spec.keys:
         raise SpecError("no points: give a grid, or random with a count and uniform keys")
@@ -245,7 +240,8 @@ def parse_spec(doc: dict, root: Path, path: Path | None = None) -> SweepSpec:
         raise SpecError("no points: random.count is 0 and there is no grid")
     if n > MAX_POINTS:
         raise SpecError(f"{n} points: at most {MAX_POINTS}")
-    _check_points(spec, tree)
+    if check_points:
+        _check_points(spec, tree)
     return spec
 
 
@@ -263,13 +259,12 @@ def _parse_random(spec: SweepSpec, random, tree) -> None:
     if not isinstance(uniform, dict):
         raise SpecError("random.uniform: must map keys to [low, high]")
     for key, bounds in uniform.items():
-        check_key(tree, key)
+        shape_of = check_key(tree, key)
         if key in spec.grid:
             raise SpecError(f"{key}: both in grid and in random.uniform")
         name = f"random.uniform.{key}"
         if not isinstance(bounds, list) or len(bounds) != 2:
             raise SpecError(f"{name}: must be [low, high], got {bounds!r}")
-        shape_of = get_value(tree, key)
         if isinstance(shape_of, bool) or not isinstance(shape_of, (int, float, list)):
             raise SpecError(f"{name}: {key} is not numeric; sweep it in the grid")
         kind = "pair" if isinstance(shape_of, list) else "number"
@@ -282,11 +277,9 @@ def _parse_random(spec: SweepSpec, random, tree) -> None:
 
 
 def _check_points(spec: SweepSpec, tree) -> None:
-    """Every value alone, then every point, through the parameter checks."""
-    def check(values, what):
-        t = copy.deepcopy(tree)
-        for key, value in values.items():
-            set_value(t, key, value)
+    """Every value alone (in a copy of the base), then every point (its own
+    tree, which takes the sweep's duration), through the parameter checks."""
+    def check(t, what):
         t["plant"]["duration"] = spec.duration
         try:
             plant = experiment_configs(t)[0]
@@ -299,7 +292,9 @@ def _check_points(spec: SweepSpec, tree) -> None:
 
     for key, values in spec.grid.items():
         for value in values:
-            check({key: value}, f"grid.{key} = {value!r}")
+            alone = copy.deepcopy(tree)
+            set_value(alone, key, value)
+            check(alone, f"grid.{key} = {value!r}")
     for point in spec.points():
         shown = ", ".join(f"{k}={v!r}" for k, v in point.values.items())
-        check(point.values, f"point {point.index} ({shown})")
+        check(point.tree, f"point {point.index} ({shown})")

@@ -19,6 +19,7 @@ messages of the three viewing topics (``viewing_messages``: all three):
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from foxglove.messages import (
@@ -91,17 +92,12 @@ class ArmGeometry:
         """The arm of the run a bag recorded (its parameter YAML,
         ``delayed_arm_sim/config``), else the paper's."""
         from delayed_arm_sim.bag import CONFIG_METADATA
-        from delayed_arm_sim.core.params import experiment_configs, parameter_text_tree
+        from delayed_arm_sim.core.params import (
+            experiment_configs, parameter_text_tree, parameter_tree)
         text = bag.metadata.get(CONFIG_METADATA, {}).get("text")
-        if not text:
-            return cls.paper()
-        tree = parameter_text_tree(text, f"{bag.path}: its parameters")
+        tree = parameter_text_tree(text, f"{bag.path}: its parameters") if text \
+            else parameter_tree()
         return cls.from_config(experiment_configs(tree)[0])
-
-    @classmethod
-    def paper(cls) -> "ArmGeometry":
-        from delayed_arm_sim.core.params import experiment_configs, parameter_tree
-        return cls.from_config(experiment_configs(parameter_tree())[0])
 
     def exogenous(self, t: float):
         """(ϑ1, ϑ2, p1, p2) at t: docs/MODEL.md's delays (reading 1) and disturbance."""
@@ -127,30 +123,24 @@ class ViewState:
 
     def __init__(self, geometry: ArmGeometry):
         self.geometry = geometry
-        self.joint_state = None          # (data, t_ns)
-        self.effort = None
-        self.diagnostics = None
-        self.references: list = []       # [(data, t_ns)], oldest first
-        self._decoded_refs: dict = {}    # t_ns -> (first_ns, [(offset_ns, y)])
-        self._w_index = None
+        self.latest: dict = {}           # topic -> its latest message (CDR bytes)
+        self.references = deque(maxlen=self.REFERENCE_KEEP)   # (data, t_ns), oldest first
+        self._decoded_refs: dict = {}    # chunk stamp -> {t_ns: y_r}
 
     def update(self, topic: str, data: bytes, t_ns: int) -> None:
         """Keep ``data`` as the latest of ``topic`` (cheap: no decoding)."""
-        if topic == JOINT_STATES:
-            self.joint_state = (data, t_ns)
-        elif topic == EFFORT_COMMAND:
-            self.effort = (data, t_ns)
-        elif topic == DIAGNOSTICS:
-            self.diagnostics = (data, t_ns)
-        elif topic == REFERENCE:
-            refs = self.references
-            refs.append((data, t_ns))
-            if len(refs) > self.REFERENCE_KEEP:
-                del refs[0]
+        if topic == REFERENCE:
+            self.references.append((data, t_ns))
+        else:
+            self.latest[topic] = data
+
+    def _joint_state(self, topic: str):
+        data = self.latest.get(topic)
+        return None if data is None else read_joint_state(data)
 
     def _y_r(self, t_ns: int):
         """y_r(t) from the /reference preview that holds t, if one is kept."""
-        for data, stamp in reversed(self.references[:]):
+        for data, stamp in reversed(tuple(self.references)):   # a copy: the loop appends
             if stamp > t_ns:
                 continue
             decoded = self._decoded_refs.get(stamp)
@@ -168,24 +158,18 @@ class ViewState:
 
     def sample(self) -> Sample | None:
         """The sample at the latest /joint_states stamp, or None before the first."""
-        if self.joint_state is None:
+        state = self._joint_state(JOINT_STATES)
+        if state is None or len(state[2]) < 2:
             return None
-        parsed = read_joint_state(self.joint_state[0])
-        if parsed is None or len(parsed[2]) < 2:
-            return None
-        t_ns, _, position, _, _ = parsed
-        u = None
-        if self.effort is not None:
-            e = read_joint_state(self.effort[0])
-            if e is not None and len(e[4]) >= 2:
-                u = tuple(e[4][:2])
-        w = None
-        if self.diagnostics is not None:
-            d = read_joint_state(self.diagnostics[0])
-            if d is not None:
-                names = d[1]
-                if "W1_norm" in names and "W2_norm" in names:
-                    w = (d[2][names.index("W1_norm")], d[2][names.index("W2_norm")])
+        t_ns, position = state[0], state[2]
+        u = w = None
+        effort = self._joint_state(EFFORT_COMMAND)
+        if effort is not None and len(effort[4]) >= 2:
+            u = tuple(effort[4][:2])
+        diagnostics = self._joint_state(DIAGNOSTICS)
+        if diagnostics is not None and {"W1_norm", "W2_norm"} <= set(diagnostics[1]):
+            names = list(diagnostics[1])
+            w = tuple(diagnostics[2][names.index(label)] for label in ("W1_norm", "W2_norm"))
         return Sample(t_ns, tuple(position[:2]), self._y_r(t_ns), u, w,
                       self.geometry.exogenous(ns_to_seconds(t_ns)))
 
@@ -203,19 +187,13 @@ def frame_transforms(sample: Sample, geometry: ArmGeometry) -> FrameTransforms:
     """world → base → link1 → link2 → end_point at the sample's q."""
     ts = _stamp(sample.t_ns)
     q1, q2 = sample.q
-    none = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-    zero = Vector3(x=0.0, y=0.0, z=0.0)
+    chain = ((WORLD, BASE, 0.0, _UPRIGHT), (BASE, LINK1, 0.0, _about_z(q1)),
+             (LINK1, LINK2, geometry.L_a, _about_z(q2)),
+             (LINK2, END_POINT, geometry.L_b, _about_z(0.0)))
     return FrameTransforms(transforms=[
-        FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=BASE,
-                       translation=zero, rotation=_UPRIGHT),
-        FrameTransform(timestamp=ts, parent_frame_id=BASE, child_frame_id=LINK1,
-                       translation=zero, rotation=_about_z(q1)),
-        FrameTransform(timestamp=ts, parent_frame_id=LINK1, child_frame_id=LINK2,
-                       translation=Vector3(x=geometry.L_a, y=0.0, z=0.0),
-                       rotation=_about_z(q2)),
-        FrameTransform(timestamp=ts, parent_frame_id=LINK2, child_frame_id=END_POINT,
-                       translation=Vector3(x=geometry.L_b, y=0.0, z=0.0), rotation=none),
-    ])
+        FrameTransform(timestamp=ts, parent_frame_id=parent, child_frame_id=child,
+                       translation=Vector3(x=x, y=0.0, z=0.0), rotation=rotation)
+        for parent, child, x, rotation in chain])
 
 
 def _arm_entity(entity_id, ts, q, geometry, color, joint_color, end_size):
