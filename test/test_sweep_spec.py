@@ -262,14 +262,6 @@ def test_run_point_turns_any_failure_into_one_line():
     assert result["task_seconds"] >= 0
 
 
-def _has_evaluate() -> bool:
-    from delayed_arm_sim.run import headless
-    return hasattr(headless, "evaluate")
-
-
-@pytest.mark.xfail(not _has_evaluate(), strict=True,
-                   reason="until headless.evaluate lands, a point runs the bag-writing "
-                          "loop, whose QoS profiles import rclpy")
 def test_a_point_runs_without_ros():
     """What a Dask worker imports to run a point: no rclpy."""
     import subprocess
