@@ -156,6 +156,38 @@ def descendants(pid: int) -> list[ProcessId]:
     return found
 
 
+def wait_for(condition, what: str, proc: subprocess.Popen | None = None,
+             timeout: float = 60.0) -> None:
+    """Poll ``condition()`` until it holds; fail naming ``what`` once ``timeout``
+    wall s have passed, or as soon as ``proc`` has ended."""
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"the command ended before {what}: {proc.communicate()}")
+        if time.monotonic() > deadline:
+            raise AssertionError(f"no {what} after {timeout} s")
+        time.sleep(0.005)
+
+
+def has_loaded(pid: int, library: str) -> bool:
+    """Whether process ``pid`` has mapped a shared library whose path holds ``library``."""
+    try:
+        return library in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
+def open_files(pid: int) -> list[Path]:
+    """The files process ``pid`` has open (/proc/PID/fd)."""
+    found = []
+    for fd in Path(f"/proc/{pid}/fd").glob("*"):
+        try:
+            found.append(Path(os.readlink(fd)))
+        except OSError:
+            continue
+    return found
+
+
 def wait_for_recording(out: Path, proc: subprocess.Popen, timeout: float = 40.0) -> Path:
     """Wait until the run in ``out`` has an .mcap that has grown since first seen."""
     deadline = time.monotonic() + timeout

@@ -465,12 +465,25 @@ def test_unknown_ros_arguments_to_a_node_are_one_line():
     assert "--foo" in lines[0]
 
 
-@pytest.mark.parametrize("after", [0.05, 0.3, 0.6])
-def test_ctrl_c_at_the_start_is_one_line(tmp_path, after):
+# Points of the start, each one reached before the signal is sent: the command
+# importing its modules (numpy's core loaded), the run holding its domain id
+# (its own handler in place), the in-process nodes starting (rclpy loaded).
+STARTING = {
+    "importing": lambda pid: eh.has_loaded(pid, "_multiarray_umath"),
+    "domain-claimed": lambda pid: any(f.parent == isolation.LOCK_DIR for f in eh.open_files(pid)),
+    "starting-nodes": lambda pid: eh.has_loaded(pid, "_rclpy_pybind11"),
+}
+
+
+@pytest.mark.parametrize("phase", STARTING)
+def test_ctrl_c_at_the_start_is_one_line(tmp_path, phase):
     proc = eh.start_cli("run", "--duration", "5", "--out", tmp_path / "o", "--no-progress")
-    time.sleep(after)
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=60)
+    try:
+        eh.wait_for(lambda: STARTING[phase](proc.pid), phase, proc)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        eh.kill_all(proc)
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr, stderr
     assert node_lines(stderr)[-1].startswith("delayed-arm"), stderr
