@@ -352,11 +352,11 @@ def test_two_processes_runs_at_once_record_everything_and_match_a_lone_run(tmp_p
 
 
 def test_a_diverging_law_is_reported_as_divergence_at_once(tmp_path):
+    """The first non-finite command ends the run as divergence: a plant that waited
+    for a finite one would end it after command_timeout_limit, in a line saying so."""
     cfg = write(tmp_path / "c.yaml", "controller:\n  ros__parameters:\n    beta: 1.0e300\n")
-    started = time.monotonic()
     result = eh.run_cli("run", "--config", cfg, "--duration", "1", "--out", tmp_path / "o",
                         "--no-progress")
-    assert time.monotonic() - started < 25              # not the 30 s command timeout
     assert result.returncode == 1
     (line,) = node_lines(result.stderr)
     assert "diverged" in line and "/effort_command" not in line.split("diverged")[0], line
