@@ -85,7 +85,8 @@ def test_a_clock_far_in_the_future_costs_the_reference_a_bounded_number_of_messa
         msg = Clock()
         msg.clock.sec = 2**31 - 1
         clock.publish(msg)
-        spin_until(lambda: False, timeout=1.5)
+        assert spin_until(lambda: len(received) > before)          # it answers: count
+        spin_until(lambda: False, timeout=1.5)                     # 1.5 s of answers
         extra = len(received) - before
         # at most lookahead + CATCH_UP = 10 ms + 100 ms = 55 messages of 2 ms (+1 rounding);
         # before the fix: one message per 2 ms of the 68 years up to 2**31 s
