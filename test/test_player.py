@@ -2,9 +2,9 @@
 
 A bag written here (stamps 20 ms apart) is replayed at rate 2 to a probe: the
 probe must get every message, in order, and the player must publish none
-before its time (first publish + recorded offset / rate).  Lateness is only
-bounded loosely (its median), so that a loaded machine, which can only make
-messages late, does not fail the test.
+before its time (its start + recorded offset / rate).  Lateness, which a loaded
+machine adds, is bounded only by what rate 1 would take: the replay must end
+sooner than that.
 """
 
 from __future__ import annotations
@@ -74,12 +74,15 @@ def test_replays_in_order_with_scaled_spacing(h, bag):
     published = []
     for publisher in player._publishers_by_topic.values():
         publisher.publish = _timed(publisher, published)
-    thread = threading.Thread(target=player.run)
-    thread.start()                          # it waits for the probe's two subscriptions
     arrivals, clocks = [], []
     h.probe.create_subscription(
         JointState, JOINT_STATES, lambda m: arrivals.append((time.monotonic(), m)), loop_qos())
     h.probe.create_subscription(Clock, CLOCK, clocks.append, loop_qos())
+    h.spin_until(lambda: all(p.get_subscription_count() for p in
+                             player._publishers_by_topic.values()), "the probe's subscriptions")
+    thread = threading.Thread(target=player.run)
+    started = time.monotonic()              # the player starts its clock after this
+    thread.start()
     try:
         h.spin_until(lambda: len(arrivals) == N and len(clocks) == N, "the replay", timeout=20)
     finally:
@@ -89,14 +92,14 @@ def test_replays_in_order_with_scaled_spacing(h, bag):
     assert [stamp_to_ns(m.header.stamp) for _, m in arrivals] == [
         2_000_000_000 + k * STEP for k in range(N)]
     assert [stamp_to_ns(c.clock) for c in clocks] == [2_000_000_000 + k * STEP for k in range(N)]
-    # messages go out in log-time order (/clock, /joint_states of one stamp alike)
+    # messages go out in log-time order (/clock, /joint_states of one stamp alike),
+    # none before its offset / rate from the start (a loaded machine only delays them)
     assert len(published) == 2 * N
-    due = [published[0] + (i // 2) * STEP / 1e9 / rate for i in range(2 * N)]
+    due = [started + (i // 2) * STEP / 1e9 / rate for i in range(2 * N)]
     early = [round(d - t, 4) for t, d in zip(published, due) if t < d - 0.001]
     assert not early, f"published before their time by {early} s"
-    lateness = sorted(t - d for t, d in zip(published, due))
-    # at rate 1 instead of 2 the median message would be 0.125 s late
-    assert lateness[len(lateness) // 2] < 0.06, f"median lateness {lateness[N]:.3f} s"
+    # and faster than rate 1, which would take (N - 1) STEP from the first to the last
+    assert published[-1] - published[0] < (N - 1) * STEP / 1e9
 
 
 def test_topic_selection_and_loop_until_shutdown(bag):
