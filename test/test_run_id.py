@@ -17,7 +17,6 @@ import json
 import math
 import re
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -364,20 +363,24 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
     from delayed_arm_sim.interface.topics import JOINT_NAMES
     from delayed_arm_sim.ros.qos import loop_qos
 
-    duration = 5                          # the intruder is ready a few wall seconds in
-    lone = eh.run_cli("run", "--headless", "--duration", duration, "--out", tmp_path / "lone",
-                      "--no-progress")
+    duration = 2
+    # the plant's first sample waits for one /clock reader more: the intruder's,
+    # subscribed once its commands reach the plant and the recorder
+    config = tmp_path / "c.yaml"
+    config.write_text("plant:\n  ros__parameters:\n    clock_readers: 2\n")
+    lone = eh.run_cli("run", "--headless", "--duration", duration, "--config", config,
+                      "--out", tmp_path / "lone", "--no-progress")
     assert lone.returncode == 0, lone.stderr
     out = tmp_path / "o"
-    proc = eh.start_cli("run", "--processes", "--duration", duration, "--out", out,
-                        "--no-progress")
+    proc = eh.start_cli("run", "--processes", "--duration", duration, "--config", config,
+                        "--out", out, "--no-progress")
     children, context, executor, node = [], None, None, None
     sent = []
     try:
-        deadline = time.monotonic() + 60
-        while not children and time.monotonic() < deadline:
-            children = [c for c in eh.descendants(proc.pid) if eh.node_executable(c)]
-            time.sleep(0.01)
+        def nodes_started():
+            children[:] = [c for c in eh.descendants(proc.pid) if eh.node_executable(c)]
+            return children
+        eh.wait_for(nodes_started, "node processes of the run", proc)
         domain = int(eh.environ_of(children[0].pid)["ROS_DOMAIN_ID"])
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain)
@@ -387,14 +390,16 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
         answer = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
         pub = node.create_publisher(JointState, "/effort_command", loop_qos())
 
-        def on_state(data):               # 300 answers, each at the awaited stamp,
-            if len(sent) >= 300 or pub.get_subscription_count() < 2:
-                return                    # once both the plant and the recorder get them
+        def on_state(data):               # 300 answers, each at the awaited stamp
+            if len(sent) >= 300:
+                return
             stamp = reader.read(data)[0]
             pub.publish(answer.encode(stamp, effort=(0.0, 0.0)))
             sent.append(stamp)
 
         node.create_subscription(JointState, "/joint_states", on_state, loop_qos(), raw=True)
+        assert spin_until(executor, lambda: pub.get_subscription_count() >= 2, timeout_sec=60)
+        node.create_subscription(Clock, "/clock", lambda msg: None, loop_qos())
         assert spin_until(executor, lambda: proc.poll() is not None, timeout_sec=120)
         _, stderr = proc.communicate(timeout=10)
     finally:
@@ -407,7 +412,7 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
             context.try_shutdown()
     assert len(sent) == 300, f"the intruder answered only {len(sent)} samples"
     assert proc.returncode == 0, stderr
-    steps = eh.steps_of(duration)                             # 25 000
+    steps = eh.steps_of(duration)                             # 10 000
     metrics = json.loads((out / "metrics.json").read_text())
     expected = json.loads((tmp_path / "lone" / "metrics.json").read_text())
     assert metrics.pop("refused_messages") == {"/effort_command": 300}
