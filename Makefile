@@ -7,6 +7,7 @@
 #   make install   create/refresh .venv (quick when nothing changed)
 #   make run       the paper's experiment into runs/paper
 #   make test      the test suite
+#   make test-fast the tests that start no process and no rclpy context (pytest.ini)
 #   make lint      ruff (lint; format check on FORMATTED) and mypy on the cores and the law
 #   make bench     the speed benchmark
 #   make clean     remove .venv and build leftovers (keeps runs/)
@@ -29,7 +30,7 @@ SOURCES := $(shell find $(PACKAGES) \( -name __pycache__ -prune \) -o \( -name '
 	urdf/two_link_arm.urdf docs/foxglove/layout.json
 PACKAGING := setup.py setup.cfg pyproject.toml package.xml
 
-.PHONY: install run test lint bench clean
+.PHONY: install run test test-fast lint bench clean
 
 # `ruff format --check` covers these files for now (the rest of the tree is
 # being reworked in parallel; add files here as they are formatted).
@@ -68,6 +69,11 @@ run: install
 
 test: install
 	$(PY) -m pytest -q -p no:cacheprovider test
+
+# the cores, the parameters, the codecs and the report, from the source tree:
+# no re-install, as nothing runs the installed copy
+test-fast: $(VENV)/.deps
+	$(PY) -m pytest -q -p no:cacheprovider -m "not (ros or processes or packaging)" test
 
 lint: $(VENV)/.deps
 	$(VENV)/bin/ruff check .

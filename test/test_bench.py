@@ -22,6 +22,7 @@ def positive(x):
     return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
 
 
+@pytest.mark.processes
 def test_bench_quick_prints_every_figure():
     out = subprocess.run([sys.executable, "-m", "benchmarks.bench", "--quick",
                           "--duration", "0.2", "--memory", "0.4", "2"],

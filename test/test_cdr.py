@@ -228,6 +228,7 @@ def test_float64_multi_array_reader():
     assert cdr.read_float64_multi_array(serialize_message(d)) == (("a", "bc"), (0.5, -1.25))
 
 
+@pytest.mark.processes
 def test_cdr_module_imports_no_ros(tmp_path):
     """interface/cdr.py, the interfaces, the bag code and the report's decoding import no rclpy."""
     import subprocess

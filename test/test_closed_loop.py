@@ -138,6 +138,7 @@ def test_four_tenths_of_a_millisecond_holds():
     assert np.abs(u[after]).max() < 15.0
 
 
+@pytest.mark.processes
 def test_plain_python_gives_the_same_samples(tmp_path):
     """NUMBA_DISABLE_JIT=1 runs the same functions as plain Python: 0.1 s of the loop
     both ways (two fresh processes) agree to 1e-12 in every series."""

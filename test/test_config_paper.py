@@ -94,6 +94,7 @@ def test_values_against_model_md(tree):
     assert tree["/**"]["control_period"] == 0.0002
 
 
+@pytest.mark.ros
 def test_ros_reads_the_file_as_the_nodes_declare_it():
     """rcl's own parameter-file parser (what --params-file uses) gives every
     node the values and types of its defaults: shared keys included."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from rclpy.serialization import serialize_message
 from builtin_interfaces.msg import Duration
 from sensor_msgs.msg import JointState
@@ -29,6 +30,8 @@ from delayed_arm_sim.interface.topics import (
 )
 
 from ros_node_helpers import core_config
+
+pytestmark = pytest.mark.ros
 
 T_S_NS = 200_000
 

@@ -24,6 +24,8 @@ from delayed_arm_sim.interface.topics import (
 )
 from ros_node_helpers import core_config, overrides
 
+pytestmark = pytest.mark.ros
+
 T_S = 200_000
 N = 40
 

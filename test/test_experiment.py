@@ -37,6 +37,8 @@ sys.path.insert(0, str(Path(__file__).parent))
 import experiment_helpers as eh  # noqa: E402
 from ros_node_helpers import Harness  # noqa: E402
 
+pytestmark = [pytest.mark.ros, pytest.mark.processes]
+
 DURATION = 2.0
 STEPS = eh.steps_of(DURATION)                # 10 000
 REPLAY_DURATION = 0.4                        # 2 000 steps, replayed at half speed

@@ -46,6 +46,8 @@ def node_lines(stderr: str) -> list[str]:
 # ------------------------------------------------------- 1: one message, bounded work
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_a_clock_far_in_the_future_costs_the_reference_a_bounded_number_of_messages(tmp_path):
     """/clock with sec = 2**31 - 1 from another node: the reference publishes at
     most lookahead + 0.1 s of samples more, and still stops on SIGINT at once."""
@@ -107,6 +109,7 @@ def test_a_clock_far_in_the_future_costs_the_reference_a_bounded_number_of_messa
 # --------------------------------------------------------------- 3: orphans
 
 
+@pytest.mark.processes
 def test_children_die_with_a_killed_parent_and_hold_the_domain_id_until_then(tmp_path):
     with eh.recording_run(tmp_path / "o", "--processes") as (proc, descendants):
         children = [c for c in descendants if eh.node_executable(c)]
@@ -194,6 +197,7 @@ def _run_files(out: Path) -> dict:
     return {p.name: p.read_bytes() for p in out.iterdir()}
 
 
+@pytest.mark.processes
 def test_force_through_a_symlink_replaces_the_run_it_points_to(tmp_path):
     real = tmp_path / "earlier"
     first = eh.run_cli("run", "--headless", "--duration", "0.1", "--out", real, "--no-progress")
@@ -208,6 +212,7 @@ def test_force_through_a_symlink_replaces_the_run_it_points_to(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["earlier", "latest"]   # no leftovers
 
 
+@pytest.mark.processes
 def test_force_keeps_the_old_run_when_nothing_can_be_written_beside_it(tmp_path, monkeypatch):
     out = tmp_path / "out"
     first = eh.run_cli("run", "--headless", "--duration", "0.1", "--out", out, "--no-progress")
@@ -222,6 +227,7 @@ def test_force_keeps_the_old_run_when_nothing_can_be_written_beside_it(tmp_path,
     assert _run_files(out) == before
 
 
+@pytest.mark.processes
 def test_force_leaves_the_old_run_whole_until_the_new_one_is_in_place(tmp_path):
     out = tmp_path / "out"
     first = eh.run_cli("run", "--headless", "--duration", "0.1", "--out", out, "--no-progress")
@@ -235,6 +241,7 @@ def test_force_leaves_the_old_run_whole_until_the_new_one_is_in_place(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
+@pytest.mark.processes
 def test_an_existing_empty_out_keeps_its_mode(tmp_path):
     out = tmp_path / "private"
     out.mkdir()
@@ -317,6 +324,7 @@ def test_an_unfinished_run_is_checked_up_to_its_last_sample(tmp_path):
                                                    finished=False)
 
 
+@pytest.mark.processes
 def test_two_processes_runs_at_once_record_everything_and_match_a_lone_run(tmp_path):
     """The load test: two `--processes` runs at once, two rounds.  Every run exits
     0 (it has checked its own recording against the loop's counts), every
@@ -352,6 +360,7 @@ def test_two_processes_runs_at_once_record_everything_and_match_a_lone_run(tmp_p
 # ---------------------------------------------------------- 5: no 30 s stalls
 
 
+@pytest.mark.processes
 def test_a_diverging_law_is_reported_as_divergence_at_once(tmp_path):
     """The first non-finite command ends the run as divergence: a plant that waited
     for a finite one would end it after command_timeout_limit, in a line saying so."""
@@ -372,6 +381,7 @@ def run_with_config(tmp_path, text, *args, **kwargs):
                            "--no-progress", **kwargs)
 
 
+@pytest.mark.processes
 def test_a_lookahead_beyond_ten_seconds_runs(tmp_path):
     _, result = run_with_config(tmp_path, "reference:\n  ros__parameters:\n    lookahead: 12.0\n",
                                 "--duration", "0.05", timeout=60)
@@ -380,6 +390,7 @@ def test_a_lookahead_beyond_ten_seconds_runs(tmp_path):
         eh.steps_of(0.05)
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("text, needle", [
     ("reference:\n  ros__parameters:\n    lookahead: 41.0\n", "lookahead: must be at most"),
     ("reference:\n  ros__parameters:\n    preview_points: 200001\n",
@@ -395,6 +406,7 @@ def test_reference_bounds_are_refused_in_one_line(tmp_path, text, needle):
 # ---------------------------------------------------- 8, 13: bad input, one line
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("args, needle", [
     (["--duration", "1e300"], "--duration: must be positive and at most"),
     (["--duration", "0.00025"], "not a whole number of control periods"),
@@ -407,12 +419,14 @@ def test_bad_durations_are_one_line(tmp_path, args, needle):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.processes
 def test_a_duration_that_is_not_a_multiple_of_t_s_names_the_nearest_ones(tmp_path):
     result = eh.run_cli("run", "--headless", "--duration", "0.00025", "--out", tmp_path / "o",
                         "--no-progress")
     assert "use 0.0002 or 0.0004" in eh.one_line(result.stderr)
 
 
+@pytest.mark.processes
 def test_a_config_that_turns_lockstep_off_is_refused(tmp_path):
     cfg, result = run_with_config(tmp_path, "plant:\n  ros__parameters:\n    lockstep: false\n",
                                   "--headless", "--duration", "0.1")
@@ -422,6 +436,7 @@ def test_a_config_that_turns_lockstep_off_is_refused(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.processes
 def test_the_configs_duration_is_the_runs_unless_duration_is_given(tmp_path):
     cfg = write(tmp_path / "c.yaml", "plant:\n  ros__parameters:\n    duration: 0.01\n")
     for extra, steps in (([], 50), (["--duration", "0.02"], 100)):
@@ -432,6 +447,7 @@ def test_the_configs_duration_is_the_runs_unless_duration_is_given(tmp_path):
         assert json.loads((out / "metrics.json").read_text())["steps"] == steps
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("text, where", [
     ("/**:\n  ros__parameters:\n    expected_recorders: 3\n", "/**.expected_recorders"),
     ("controller:\n  ros__parameters:\n    expected_recorders: 2\n",
@@ -444,6 +460,7 @@ def test_expected_recorders_in_the_config_is_the_runs_and_a_note_says_so(tmp_pat
     assert len(notes) == 1 and where in notes[0] and "not used" in notes[0]
 
 
+@pytest.mark.processes
 def test_a_runs_own_params_yaml_runs_again(tmp_path):
     first = eh.run_cli("run", "--headless", "--no-bag", "--duration", "0.01",
                        "--out", tmp_path / "a", "--no-progress")
@@ -456,6 +473,7 @@ def test_a_runs_own_params_yaml_runs_again(tmp_path):
     assert a["rms_tracking_error"] == b["rms_tracking_error"]
 
 
+@pytest.mark.processes
 def test_unknown_ros_arguments_to_a_node_are_one_line():
     result = subprocess.run([str(eh.EXECUTABLES_DIR / "plant"), "--ros-args", "--foo"],
                             env=eh.cli_env(), capture_output=True, text=True, timeout=30)
@@ -476,6 +494,7 @@ STARTING = {
 }
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize("phase", STARTING)
 def test_ctrl_c_at_the_start_is_one_line(tmp_path, phase):
     proc = eh.start_cli("run", "--duration", "5", "--out", tmp_path / "o", "--no-progress")
@@ -493,6 +512,7 @@ def test_ctrl_c_at_the_start_is_one_line(tmp_path, phase):
 # ----------------------------------------------------------- 11: messages that mislead
 
 
+@pytest.mark.processes
 def test_a_plant_killed_by_a_signal_is_named_so(tmp_path):
     with eh.recording_run(tmp_path / "o", "--processes") as (proc, children):
         (plant,) = [c for c in children if eh.node_executable(c) == "plant"]
@@ -503,6 +523,7 @@ def test_a_plant_killed_by_a_signal_is_named_so(tmp_path):
     assert (tmp_path / "o" / "metadata.yaml").exists()            # the bag is finished
 
 
+@pytest.mark.processes
 def test_sigterm_before_any_bag_does_not_claim_one(tmp_path):
     proc = eh.start_cli("run", "--processes", "--duration", "5", "--out", tmp_path / "o",
                         "--no-progress")

@@ -90,6 +90,7 @@ def test_envelope_leaves_short_lines_and_gaps():
     assert (yy[~gap] == 1.0).all()
 
 
+@pytest.mark.processes
 def test_no_display_and_no_pyplot(tmp_path):
     code = ("import sys; sys.path.insert(0, 'test'); import report_helpers as rh; "
             "from delayed_arm_sim.report.figures import write_figures; "

@@ -25,6 +25,8 @@ from experiment_helpers import (EXPECTED_TYPES, REPO, kill_all, one_line, read_w
                                 run_cli, start_cli)
 from foxglove_client import FoxgloveClient, protobuf_class
 
+pytestmark = pytest.mark.processes
+
 L_A, L_B = 0.36, 0.32                      # the paper's link lengths (config/paper.yaml)
 VIEWER = ("/viewer/tf", "/viewer/scene", "/viewer/series")
 URL = re.compile(r"foxglove: serving on ws://127\.0\.0\.1:(\d+)")

@@ -42,6 +42,7 @@ def test_evaluate_gives_the_paper_figures(two_seconds):
     assert m["topic_counts"]["/controller/diagnostics"] == 2_000
 
 
+@pytest.mark.processes
 @installed
 def test_evaluate_agrees_with_the_report_of_a_headless_bag(two_seconds, tmp_path):
     """Every metrics.json key but the wall time agrees with ``run --headless`` + report."""
@@ -90,6 +91,7 @@ NO_RCLPY = ("import sys\n"
             "sys.modules['rclpy'] = None      # import rclpy now raises ImportError\n")
 
 
+@pytest.mark.processes
 def test_evaluate_and_no_bag_run_without_rclpy(tmp_path):
     script = NO_RCLPY + (
         "import json\n"
@@ -114,6 +116,7 @@ def test_evaluate_and_no_bag_run_without_rclpy(tmp_path):
 # ---------------------------------------------------------------- --no-bag
 
 
+@pytest.mark.processes
 @installed
 def test_no_bag_writes_metrics_and_figures_only(tmp_path):
     out = tmp_path / "quick"
@@ -133,6 +136,7 @@ def test_no_bag_writes_metrics_and_figures_only(tmp_path):
     assert not any(p.suffix == ".png" for p in out.iterdir())
 
 
+@pytest.mark.processes
 @installed
 def test_no_bag_needs_headless(tmp_path):
     result = eh.run_cli("run", "--no-bag", "--duration", "0.1", "--out", tmp_path / "x")
@@ -157,6 +161,7 @@ def read_only(install: Path, argv: list) -> list:
             str(install), *argv]
 
 
+@pytest.mark.processes
 def test_cache_falls_back_to_the_user_cache_where_the_install_is_read_only(tmp_path):
     """A copy of the packages that cannot be written to: the compiled code goes to
     $XDG_CACHE_HOME/delayed_arm_sim, and a second process loads it from there."""

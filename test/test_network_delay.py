@@ -61,6 +61,8 @@ def mixed_runs(tmp_path_factory):
             for mode in ("headless", "in_process", "processes")}
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_every_mode_gives_the_same_metrics_with_delays_set(mixed_runs):
     codes = {mode: r[0] for mode, r in mixed_runs.items()}
     assert codes == {"headless": 0, "in_process": 0, "processes": 0}
@@ -69,6 +71,8 @@ def test_every_mode_gives_the_same_metrics_with_delays_set(mixed_runs):
     assert metrics[0] == metrics[1] == metrics[2]
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_every_mode_records_the_same_messages_delayed_copies_included(mixed_runs):
     topics = ["/joint_states", "/effort_command", "/feedback_delay/joint_states",
               "/command_delay/effort_command"]
@@ -79,6 +83,8 @@ def test_every_mode_records_the_same_messages_delayed_copies_included(mixed_runs
             bags["processes"][topic], topic
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_the_delayed_copies_follow_the_definition(mixed_runs):
     """Stamp t_k, payload of the original of the largest j available at t_k: with
     jitter in [0.1, 0.2) ms that is t_{k-1} unless lost, then older."""
@@ -103,7 +109,7 @@ def test_the_delayed_copies_follow_the_definition(mixed_runs):
     assert 0 < late < STEPS // 10                # the sinusoid exceeds zero now and then
 
 
-@pytest.mark.parametrize("mode", ["headless", "in_process"])
+@pytest.mark.parametrize("mode", ["headless", pytest.param("in_process", marks=pytest.mark.ros)])
 def test_zero_delay_is_bit_identical_to_no_relay(tmp_path_factory, mode):
     flag = {"headless": True} if mode == "headless" else {}
     code0, out0, plain = _run(tmp_path_factory, f"plain_{mode}", None, **flag)
@@ -152,6 +158,7 @@ def test_baselines_track_the_paper_reference_with_bounded_torque(tmp_path_factor
     assert m["max_abs_effort_after_1s"] < 20.0
 
 
+@pytest.mark.ros
 def test_the_controller_node_runs_a_baseline_as_headless_does(tmp_path_factory):
     sections = {"controller": {"ros__parameters": {"law": "computed_torque"}},
                 **_feedback(0.0002)}
@@ -161,6 +168,8 @@ def test_the_controller_node_runs_a_baseline_as_headless_does(tmp_path_factory):
     assert runs[0][2] == runs[1][2]
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_evaluate_for_sweeps_sees_the_relays(mixed_runs):
     """``headless.evaluate`` (the sweep's entry, no bag) runs the same delayed loop."""
     from delayed_arm_sim.core.params import parameter_tree

@@ -70,6 +70,7 @@ def h(module_h):
     return module_h
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize(
     "node_class, name, value", BAD, ids=[f"{n.NODE_NAME}-{p}={v!r}" for n, p, v in BAD]
 )
@@ -81,12 +82,14 @@ def test_constructor_refuses_a_bad_override_naming_it(h, node_class, name, value
     assert text.startswith(f"{name}: "), text
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("node_class", [PlantNode, ReferenceNode, ControllerNode])
 def test_the_defaults_are_accepted(h, node_class):
     node = h.make(node_class)
     assert node.get_name() == node_class.NODE_NAME
 
 
+@pytest.mark.ros
 def test_good_overrides_reach_the_config(h):
     plant = h.make(
         PlantNode, {"link_mass": [2.0, 1.0], "gravity": 9, "delay.max": 0.5, "lockstep": False}
@@ -117,6 +120,7 @@ EXECUTABLES = [
 ]
 
 
+@pytest.mark.processes
 def test_executables_exit_2_with_one_line_naming_the_parameter():
     env = dict(os.environ)  # ROS_DOMAIN_ID and LOCALHOST from conftest
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))
@@ -151,6 +155,7 @@ def test_executables_exit_2_with_one_line_naming_the_parameter():
         assert out == ""
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize(
     "content",
     [

@@ -27,6 +27,8 @@ from delayed_arm_sim.interface.topics import (
 
 from ros_node_helpers import core_config
 
+pytestmark = pytest.mark.ros
+
 T_S_NS = 200_000                       # the default control_period, 0.2 ms
 
 

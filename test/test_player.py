@@ -68,6 +68,7 @@ def _timed(publisher, times):
     return timed_publish
 
 
+@pytest.mark.ros
 def test_replays_in_order_with_scaled_spacing(h, bag):
     rate = 2.0
     player = h.add(Player(bag=str(bag), rate=rate, wait_for_subscribers=1, context=h.context))
@@ -102,6 +103,7 @@ def test_replays_in_order_with_scaled_spacing(h, bag):
     assert published[-1] - published[0] < (N - 1) * STEP / 1e9
 
 
+@pytest.mark.ros
 def test_topic_selection_and_loop_until_shutdown(bag):
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -122,6 +124,7 @@ def test_topic_selection_and_loop_until_shutdown(bag):
         context.try_shutdown()
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("kwargs, message", [
     ({"rate": 0.0}, "parameter 'rate' must be a number > 0"),
     ({"rate": -2.0}, "parameter 'rate' must be a number > 0"),
@@ -140,6 +143,7 @@ def _parse(argv):
     return parser.parse_args(argv)
 
 
+@pytest.mark.ros
 def test_cli_bad_bag_exits_2_with_one_line(tmp_path, capsys):
     (tmp_path / "x.mcap").write_bytes(b"not an mcap file at all")
     assert play_cli.main_from_args(_parse([str(tmp_path / "x.mcap")])) == 2
@@ -158,10 +162,12 @@ def test_cli_arguments(bag):
         _parse([str(bag), "--rate", "0"])
 
 
+@pytest.mark.ros
 def test_cli_plays_a_bag(bag):
     assert play_cli.main_from_args(_parse([str(bag), "--rate", "100"])) == 0
 
 
+@pytest.mark.processes
 def test_node_executable_refuses_missing_bag():
     env = dict(os.environ, PYTHONPATH=str(REPO))
     result = subprocess.run(
@@ -173,6 +179,7 @@ def test_node_executable_refuses_missing_bag():
         "player: error: parameter 'bag': bag /no/such/bag does not exist"]
 
 
+@pytest.mark.ros
 def test_empty_bag_ends_at_once_even_looping(h, tmp_path):
     writer = BagWriter(tmp_path / "empty")
     writer.add_topic(CLOCK, "rosgraph_msgs/msg/Clock")

@@ -14,6 +14,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
@@ -33,6 +35,7 @@ print("after-close", file=sys.stderr, flush=True)
 """
 
 
+@pytest.mark.processes
 def test_log_lines_are_printed_above_the_bar_not_into_it():
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))

@@ -65,6 +65,7 @@ def test_stamp_of_other_encapsulations_is_not_guessed():
     assert cdr_stamp_ns(b"\x00\x03\x00\x00" + b"\xff" * 8, "sensor_msgs/msg/JointState") == 0
 
 
+@pytest.mark.ros
 def test_records_each_message_at_its_stamp(h, tmp_path):
     out = tmp_path / "rec"
     config = "plant:\n  ros__parameters:\n    gravity: 9.81\n"
@@ -104,6 +105,7 @@ def test_records_each_message_at_its_stamp(h, tmp_path):
     assert 0.0 < float(run["wall_time"]) < 60.0
 
 
+@pytest.mark.ros
 def test_closing_twice_and_counts_after_close(h, tmp_path):
     recorder = h.add(Recorder(output=str(tmp_path / "r"), topics=[DIAGNOSTICS],
                               context=h.context))
@@ -113,6 +115,7 @@ def test_closing_twice_and_counts_after_close(h, tmp_path):
     assert open_bag(tmp_path / "r").topics == {DIAGNOSTICS: ("sensor_msgs/msg/JointState", 0)}
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("kwargs, message", [
     ({}, "parameter 'output' (bag directory) is required"),
     ({"topics": ["/nope"]}, "parameter 'topics': /nope is not a loop topic"),
@@ -126,6 +129,7 @@ def test_bad_parameters_are_one_line(h, tmp_path, kwargs, message):
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
+@pytest.mark.ros
 def test_output_in_the_way_is_a_parameter_error(h, tmp_path):
     (tmp_path / "full").mkdir()
     (tmp_path / "full" / "x").write_text("x")
@@ -166,6 +170,8 @@ def _wait_idle(pid: int, timeout: float = 20.0, quiet: float = 0.3):
     raise AssertionError(f"process {pid} did not go idle within {timeout} s")
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_sigterm_finishes_the_bag(h, tmp_path):
     out = tmp_path / "proc"
     config = tmp_path / "params.yaml"
@@ -197,6 +203,7 @@ def test_sigterm_finishes_the_bag(h, tmp_path):
     assert json.loads(bag.metadata[RUN_METADATA]["counts"])[JOINT_STATES] == n
 
 
+@pytest.mark.processes
 def test_missing_output_exits_2_with_one_line(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     result = subprocess.run(

@@ -20,6 +20,8 @@ from reference_gen.reference_node import ReferenceNode
 
 from ros_node_helpers import core_config
 
+pytestmark = pytest.mark.ros
+
 T_S_NS = 200_000
 P = 10                                  # preview_points in these tests
 LOOKAHEAD_NS = 1_000_000                # 1 ms = 5 control periods

@@ -136,6 +136,7 @@ def test_unwritable_out_dir(tmp_path, capsys):
                           "cannot write report", str(blocker))
 
 
+@pytest.mark.processes
 def test_report_runs_where_rclpy_cannot_be_imported(tmp_path):
     """issue 9: report decodes with the project's own CDR readers, no rclpy.  The
     installed ``delayed-arm`` runs with an ``rclpy`` package first on the path whose

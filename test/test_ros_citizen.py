@@ -81,6 +81,7 @@ def _until_exit(h, proc, seconds=60):
 # ------------------------------------------------------------------ 1: sim time
 
 
+@pytest.mark.processes
 @pytest.mark.parametrize(
     "sim_time",
     [("plant", "reference", "controller"), ("reference", "controller")],
@@ -113,6 +114,7 @@ def test_the_three_executables_finish_a_run_on_sim_time(sim_time):
     assert procs["reference"].returncode == 0, out["reference"]
 
 
+@pytest.mark.ros
 def test_delayed_arm_run_accepts_use_sim_time(tmp_path):
     config = tmp_path / "sim.yaml"
     config.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n")
@@ -154,6 +156,7 @@ def _set(h, node, **values):
     return _call(h, SetParameters, f"/{node}/set_parameters", request).results
 
 
+@pytest.mark.ros
 def test_describe_parameters_gives_each_its_own_name_description_range(h):
     h.make(PlantNode)
     names = ["command_timeout_limit", "substeps", "link_mass", "control_period", "delay.max"]
@@ -171,6 +174,7 @@ def test_describe_parameters_gives_each_its_own_name_description_range(h):
     assert (period.from_value, period.to_value) == (0.0, 1.0)
 
 
+@pytest.mark.ros
 def test_set_parameters_refuses_read_only_and_bad_values_with_a_reason(h):
     plant = h.make(PlantNode)
     results = _set(h, "plant", substeps=-5)
@@ -188,6 +192,7 @@ def test_set_parameters_refuses_read_only_and_bad_values_with_a_reason(h):
     assert ctrl.config.k3 == (37.0, 37.0) and ctrl.law.config.k3 == (37.0, 37.0)
 
 
+@pytest.mark.ros
 def test_a_live_gain_takes_effect_in_the_law(h):
     """u_1 = −(k3 + 1/(2η_1) + 1/(4ϱ)) z̃2_1 on the first sample (Ŵ = 0, r = 0,
     s2 = 0): with q̇ = (1, 0) and z1 = 0, z̃2 = (1, 0) and u_1 = −99.5 for the
@@ -212,6 +217,8 @@ def test_a_live_gain_takes_effect_in_the_law(h):
 # ------------------------------------------------------------------ 3: -p wins
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_a_p_after_the_params_file_wins(h):
     h.subscribe(JointState, JOINT_STATES)  # the reader the plant's start gate waits for
     proc = _start(
@@ -244,6 +251,8 @@ def test_command_line_overrides_take_the_last_and_this_nodes():
 # ------------------------------------------------------------------ 4: mixed lists
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_a_mixed_list_reads_as_floats_in_every_mode(tmp_path, h):
     config = tmp_path / "mixed.yaml"
     config.write_text("plant:\n  ros__parameters:\n    link_mass: [1, 0.7]\n")

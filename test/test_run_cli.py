@@ -22,6 +22,8 @@ from delayed_arm_sim.bag import open_bag, read_bag
 sys.path.insert(0, str(Path(__file__).parent))
 import experiment_helpers as eh  # noqa: E402
 
+pytestmark = pytest.mark.processes
+
 #: Wall seconds a run may take to end after the signal.
 STOP_WITHIN = 15.0
 

@@ -130,6 +130,7 @@ class PlantProbe:
         return self.states[-1]
 
 
+@pytest.mark.ros
 def test_the_plant_refuses_a_command_of_no_or_another_run_and_steps_on_the_runs(h):
     loop = PlantProbe(h, {"run_id": RUN})
     assert loop.states[0].header.frame_id == RUN
@@ -149,6 +150,7 @@ def test_the_plant_refuses_a_command_of_no_or_another_run_and_steps_on_the_runs(
     assert loop.plant.dropped == {REASON: 3}
 
 
+@pytest.mark.ros
 def test_a_plant_with_an_empty_run_id_takes_any_frame_id_and_sends_none(h):
     loop = PlantProbe(h, {"run_id": ""})
     assert loop.states[0].header.frame_id == ""
@@ -159,6 +161,7 @@ def test_a_plant_with_an_empty_run_id_takes_any_frame_id_and_sends_none(h):
     assert not loop.plant.dropped
 
 
+@pytest.mark.ros
 def test_the_controller_refuses_samples_and_references_of_another_run(h):
     params = {"run_id": RUN, "diagnostics_every": 1}
     efforts = h.subscribe(JointState, "/effort_command")
@@ -190,6 +193,7 @@ def test_the_controller_refuses_samples_and_references_of_another_run(h):
     assert ctrl.dropped == {REASON: 3}
 
 
+@pytest.mark.ros
 def test_a_relay_takes_only_the_runs_input_and_its_output_carries_the_run_id(h):
     relay = h.add(DelayNode("feedback_delay", context=h.context, parameter_overrides=overrides(
         {"run_id": RUN, "model": "constant", "delay": 0.0})))
@@ -209,6 +213,7 @@ def test_a_relay_takes_only_the_runs_input_and_its_output_carries_the_run_id(h):
 # ------------------------------------------------------------------ the recorder
 
 
+@pytest.mark.ros
 def test_the_recorder_refuses_another_runs_messages_and_clocks_off_the_runs_ticks(h, tmp_path):
     """clock_rate 1000 Hz at T_s = 0.2 ms: the run's /clock is 0, 1, 2, 3 ms."""
     out = tmp_path / "rec"
@@ -235,6 +240,7 @@ def test_the_recorder_refuses_another_runs_messages_and_clocks_off_the_runs_tick
     assert json.loads(run["counts"]) == {"/joint_states": 2, "/clock": 4}
 
 
+@pytest.mark.ros
 def test_a_recorder_with_an_empty_run_id_records_everything_as_before(h, tmp_path):
     out = tmp_path / "rec"
     recorder = h.add(Recorder(output=str(out), topics=["/joint_states", "/clock"],
@@ -253,6 +259,7 @@ def test_a_recorder_with_an_empty_run_id_records_everything_as_before(h, tmp_pat
     assert "refused" not in open_bag(out).metadata[RUN_METADATA]
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("config, message", [
     (None, "parameter 'run_id': needs the run's config_file or config_text"),
     (run_config(OTHER), "parameter 'run_id': 'run-a' is not the run of config_text "
@@ -328,6 +335,7 @@ def test_report_shows_what_the_recorder_refused(tmp_path):
 # ------------------------------------------------------------------ delayed-arm run
 
 
+@pytest.mark.processes
 def test_every_run_has_a_fresh_id_in_its_params_and_every_message(tmp_path):
     """An earlier run's own params.yaml (holding its id) runs again, silently, with
     a new id; the bag's messages carry the id its params.yaml names."""
@@ -349,6 +357,8 @@ def test_every_run_has_a_fresh_id_in_its_params_and_every_message(tmp_path):
         assert "foreign_messages" not in json.loads((tmp_path / d / "metrics.json").read_text())
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_path):
     """Another node on the run's domain answers 300 /joint_states samples with a
     valid command at the awaited stamp, without the run id (issue 13, item 6:

@@ -27,6 +27,8 @@ from delayed_arm_sim.sweep.results import row_for
 from delayed_arm_sim.sweep.spec import load_spec
 from experiment_helpers import REPO, cli_env, descendants, kill_all, run_cli, start_cli
 
+pytestmark = pytest.mark.processes
+
 DASK = REPO / ".venv" / "bin" / "dask"
 DURATION = 0.1
 PERIODS = [0.0001, 0.0002, 0.0004, 0.0005]          # the last diverges (docs/MODEL.md)

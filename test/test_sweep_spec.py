@@ -262,6 +262,7 @@ def test_run_point_turns_any_failure_into_one_line():
     assert result["task_seconds"] >= 0
 
 
+@pytest.mark.processes
 def test_a_point_runs_without_ros():
     """What a Dask worker imports to run a point: no rclpy."""
     import subprocess
