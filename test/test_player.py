@@ -2,9 +2,9 @@
 
 A bag written here (stamps 20 ms apart) is replayed at rate 2 to a probe: the
 probe must get every message, in order, and the player must publish none
-before its time (first publish + recorded offset / rate).  Lateness is only
-bounded loosely (its median), so that a loaded machine, which can only make
-messages late, does not fail the test.
+before its time (its start + recorded offset / rate).  Lateness, which a loaded
+machine adds, is bounded only by what rate 1 would take: the replay must end
+sooner than that.
 """
 
 from __future__ import annotations
@@ -68,18 +68,22 @@ def _timed(publisher, times):
     return timed_publish
 
 
+@pytest.mark.ros
 def test_replays_in_order_with_scaled_spacing(h, bag):
     rate = 2.0
     player = h.add(Player(bag=str(bag), rate=rate, wait_for_subscribers=1, context=h.context))
     published = []
     for publisher in player._publishers_by_topic.values():
         publisher.publish = _timed(publisher, published)
-    thread = threading.Thread(target=player.run)
-    thread.start()                          # it waits for the probe's two subscriptions
     arrivals, clocks = [], []
     h.probe.create_subscription(
         JointState, JOINT_STATES, lambda m: arrivals.append((time.monotonic(), m)), loop_qos())
     h.probe.create_subscription(Clock, CLOCK, clocks.append, loop_qos())
+    h.spin_until(lambda: all(p.get_subscription_count() for p in
+                             player._publishers_by_topic.values()), "the probe's subscriptions")
+    thread = threading.Thread(target=player.run)
+    started = time.monotonic()              # the player starts its clock after this
+    thread.start()
     try:
         h.spin_until(lambda: len(arrivals) == N and len(clocks) == N, "the replay", timeout=20)
     finally:
@@ -89,16 +93,17 @@ def test_replays_in_order_with_scaled_spacing(h, bag):
     assert [stamp_to_ns(m.header.stamp) for _, m in arrivals] == [
         2_000_000_000 + k * STEP for k in range(N)]
     assert [stamp_to_ns(c.clock) for c in clocks] == [2_000_000_000 + k * STEP for k in range(N)]
-    # messages go out in log-time order (/clock, /joint_states of one stamp alike)
+    # messages go out in log-time order (/clock, /joint_states of one stamp alike),
+    # none before its offset / rate from the start (a loaded machine only delays them)
     assert len(published) == 2 * N
-    due = [published[0] + (i // 2) * STEP / 1e9 / rate for i in range(2 * N)]
+    due = [started + (i // 2) * STEP / 1e9 / rate for i in range(2 * N)]
     early = [round(d - t, 4) for t, d in zip(published, due) if t < d - 0.001]
     assert not early, f"published before their time by {early} s"
-    lateness = sorted(t - d for t, d in zip(published, due))
-    # at rate 1 instead of 2 the median message would be 0.125 s late
-    assert lateness[len(lateness) // 2] < 0.06, f"median lateness {lateness[N]:.3f} s"
+    # and faster than rate 1, which would take (N - 1) STEP from the first to the last
+    assert published[-1] - published[0] < (N - 1) * STEP / 1e9
 
 
+@pytest.mark.ros
 def test_topic_selection_and_loop_until_shutdown(bag):
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -119,6 +124,7 @@ def test_topic_selection_and_loop_until_shutdown(bag):
         context.try_shutdown()
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("kwargs, message", [
     ({"rate": 0.0}, "rate: must be > 0"),
     ({"rate": -2.0}, "rate: must be > 0"),
@@ -135,6 +141,7 @@ def _parse(argv):
     return cli.build_parser().parse_args(["play", *argv])
 
 
+@pytest.mark.ros
 def test_cli_bad_bag_exits_2_with_one_line(tmp_path, capsys):
     (tmp_path / "x.mcap").write_bytes(b"not an mcap file at all")
     assert play_cli.main_from_args(_parse([str(tmp_path / "x.mcap")])) == 2
@@ -153,10 +160,12 @@ def test_cli_arguments(bag):
         _parse([str(bag), "--rate", "0"])
 
 
+@pytest.mark.ros
 def test_cli_plays_a_bag(bag):
     assert play_cli.main_from_args(_parse([str(bag), "--rate", "100"])) == 0
 
 
+@pytest.mark.processes
 def test_node_executable_refuses_missing_bag():
     env = dict(os.environ, PYTHONPATH=str(REPO))
     result = subprocess.run(
@@ -168,6 +177,7 @@ def test_node_executable_refuses_missing_bag():
         "player: error: parameter 'bag': bag /no/such/bag does not exist"]
 
 
+@pytest.mark.ros
 def test_empty_bag_ends_at_once_even_looping(h, tmp_path):
     writer = BagWriter(tmp_path / "empty")
     writer.add_topic(CLOCK, "rosgraph_msgs/msg/Clock")

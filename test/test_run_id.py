@@ -17,7 +17,6 @@ import json
 import math
 import re
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -131,6 +130,7 @@ class PlantProbe:
         return self.states[-1]
 
 
+@pytest.mark.ros
 def test_the_plant_refuses_a_command_of_no_or_another_run_and_steps_on_the_runs(h):
     loop = PlantProbe(h, {"run_id": RUN})
     assert loop.states[0].header.frame_id == RUN
@@ -150,6 +150,7 @@ def test_the_plant_refuses_a_command_of_no_or_another_run_and_steps_on_the_runs(
     assert loop.plant.dropped == {REASON: 3}
 
 
+@pytest.mark.ros
 def test_a_plant_with_an_empty_run_id_takes_any_frame_id_and_sends_none(h):
     loop = PlantProbe(h, {"run_id": ""})
     assert loop.states[0].header.frame_id == ""
@@ -160,6 +161,7 @@ def test_a_plant_with_an_empty_run_id_takes_any_frame_id_and_sends_none(h):
     assert not loop.plant.dropped
 
 
+@pytest.mark.ros
 def test_the_controller_refuses_samples_and_references_of_another_run(h):
     params = {"run_id": RUN, "diagnostics_every": 1}
     efforts = h.subscribe(JointState, "/effort_command")
@@ -191,6 +193,7 @@ def test_the_controller_refuses_samples_and_references_of_another_run(h):
     assert ctrl.dropped == {REASON: 3}
 
 
+@pytest.mark.ros
 def test_a_relay_takes_only_the_runs_input_and_its_output_carries_the_run_id(h):
     relay = h.add(DelayNode("feedback_delay", context=h.context, parameter_overrides=overrides(
         {"run_id": RUN, "model": "constant", "delay": 0.0})))
@@ -210,6 +213,7 @@ def test_a_relay_takes_only_the_runs_input_and_its_output_carries_the_run_id(h):
 # ------------------------------------------------------------------ the recorder
 
 
+@pytest.mark.ros
 def test_the_recorder_refuses_another_runs_messages_and_clocks_off_the_runs_ticks(h, tmp_path):
     """clock_rate 1000 Hz at T_s = 0.2 ms: the run's /clock is 0, 1, 2, 3 ms."""
     out = tmp_path / "rec"
@@ -236,6 +240,7 @@ def test_the_recorder_refuses_another_runs_messages_and_clocks_off_the_runs_tick
     assert json.loads(run["counts"]) == {"/joint_states": 2, "/clock": 4}
 
 
+@pytest.mark.ros
 def test_a_recorder_with_an_empty_run_id_records_everything_as_before(h, tmp_path):
     out = tmp_path / "rec"
     recorder = h.add(Recorder(output=str(out), topics=["/joint_states", "/clock"],
@@ -254,6 +259,7 @@ def test_a_recorder_with_an_empty_run_id_records_everything_as_before(h, tmp_pat
     assert "refused" not in open_bag(out).metadata[RUN_METADATA]
 
 
+@pytest.mark.ros
 @pytest.mark.parametrize("config, message", [
     (None, "parameter 'run_id': needs the run's config_file or config_text"),
     (run_config(OTHER), "parameter 'run_id': 'run-a' is not the run of config_text "
@@ -329,6 +335,7 @@ def test_report_shows_what_the_recorder_refused(tmp_path):
 # ------------------------------------------------------------------ delayed-arm run
 
 
+@pytest.mark.processes
 def test_every_run_has_a_fresh_id_in_its_params_and_every_message(tmp_path):
     """An earlier run's own params.yaml (holding its id) runs again, silently, with
     a new id; the bag's messages carry the id its params.yaml names."""
@@ -350,6 +357,8 @@ def test_every_run_has_a_fresh_id_in_its_params_and_every_message(tmp_path):
         assert "foreign_messages" not in json.loads((tmp_path / d / "metrics.json").read_text())
 
 
+@pytest.mark.ros
+@pytest.mark.processes
 def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_path):
     """Another node on the run's domain answers 300 /joint_states samples with a
     valid command at the awaited stamp, without the run id (issue 13, item 6:
@@ -364,20 +373,24 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
     from delayed_arm_sim.interface.topics import JOINT_NAMES
     from delayed_arm_sim.ros.qos import loop_qos
 
-    duration = 5                          # the intruder is ready a few wall seconds in
-    lone = eh.run_cli("run", "--headless", "--duration", duration, "--out", tmp_path / "lone",
-                      "--no-progress")
+    duration = 2
+    # the plant's first sample waits for one /clock reader more: the intruder's,
+    # subscribed once its commands reach the plant and the recorder
+    config = tmp_path / "c.yaml"
+    config.write_text("plant:\n  ros__parameters:\n    clock_readers: 2\n")
+    lone = eh.run_cli("run", "--headless", "--duration", duration, "--config", config,
+                      "--out", tmp_path / "lone", "--no-progress")
     assert lone.returncode == 0, lone.stderr
     out = tmp_path / "o"
-    proc = eh.start_cli("run", "--processes", "--duration", duration, "--out", out,
-                        "--no-progress")
+    proc = eh.start_cli("run", "--processes", "--duration", duration, "--config", config,
+                        "--out", out, "--no-progress")
     children, context, executor, node = [], None, None, None
     sent = []
     try:
-        deadline = time.monotonic() + 60
-        while not children and time.monotonic() < deadline:
-            children = [c for c in eh.descendants(proc.pid) if eh.node_executable(c)]
-            time.sleep(0.01)
+        def nodes_started():
+            children[:] = [c for c in eh.descendants(proc.pid) if eh.node_executable(c)]
+            return children
+        eh.wait_for(nodes_started, "node processes of the run", proc)
         domain = int(eh.environ_of(children[0].pid)["ROS_DOMAIN_ID"])
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain)
@@ -387,14 +400,16 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
         answer = JointStateEncoder(JOINT_NAMES, position=False, velocity=False)
         pub = node.create_publisher(JointState, "/effort_command", loop_qos())
 
-        def on_state(data):               # 300 answers, each at the awaited stamp,
-            if len(sent) >= 300 or pub.get_subscription_count() < 2:
-                return                    # once both the plant and the recorder get them
+        def on_state(data):               # 300 answers, each at the awaited stamp
+            if len(sent) >= 300:
+                return
             stamp = reader.read(data)[0]
             pub.publish(answer.encode(stamp, effort=(0.0, 0.0)))
             sent.append(stamp)
 
         node.create_subscription(JointState, "/joint_states", on_state, loop_qos(), raw=True)
+        assert spin_until(executor, lambda: pub.get_subscription_count() >= 2, timeout_sec=60)
+        node.create_subscription(Clock, "/clock", lambda msg: None, loop_qos())
         assert spin_until(executor, lambda: proc.poll() is not None, timeout_sec=120)
         _, stderr = proc.communicate(timeout=10)
     finally:
@@ -407,7 +422,7 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
             context.try_shutdown()
     assert len(sent) == 300, f"the intruder answered only {len(sent)} samples"
     assert proc.returncode == 0, stderr
-    steps = eh.steps_of(duration)                             # 25 000
+    steps = eh.steps_of(duration)                             # 10 000
     metrics = json.loads((out / "metrics.json").read_text())
     expected = json.loads((tmp_path / "lone" / "metrics.json").read_text())
     assert metrics.pop("refused_messages") == {"/effort_command": 300}
