@@ -195,6 +195,7 @@ def test_an_executable_refuses_a_bad_file_in_one_line(tmp_path, content):
 # ------------------------------------------------ the overrides, through rclpy's public API
 
 
+@pytest.mark.ros
 def test_a_node_reads_its_file_and_its_overrides_and_skips_anothers_key(tmp_path):
     """The values rcl resolved from --params-file, with the constructor's
     overrides over them; a /** key of another loop node is skipped (and not
@@ -224,6 +225,7 @@ def test_a_node_reads_its_file_and_its_overrides_and_skips_anothers_key(tmp_path
         rclpy.shutdown(context=context)
 
 
+@pytest.mark.ros
 def test_a_relay_is_configured_from_the_section_of_its_name(h):
     from delayed_arm_sim.nodes.delay_node import DelayNode
 

@@ -216,6 +216,7 @@ def test_missing_output_exits_2_with_one_line(tmp_path):
         "recorder: bad parameter: parameter 'output' (bag directory) is required"]
 
 
+@pytest.mark.ros
 def test_the_recorder_reads_2e_4_in_its_config_file_as_rcl_does(h, tmp_path):
     """stop_after_steps waits for every recorded topic of the run in config_file:
     at T_s = 1e-3 and /clock at 1 kHz, 2 steps send 2 /clock messages (the
