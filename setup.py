@@ -70,7 +70,7 @@ setup(
                       'dask>=2024.1', 'distributed>=2024.1', 'foxglove-sdk>=0.30,<0.31'],
     extras_require={
         'test': ['pytest', 'hypothesis', 'rosbags', 'colcon-common-extensions',
-                 'ruff', 'mypy', 'types-PyYAML', 'websockets', 'protobuf'],
+                 'ruff', 'mypy', 'types-PyYAML', 'websockets', 'protobuf', 'yourdfpy'],
     },
     zip_safe=False,
     maintainer='delayed_arm_sim maintainers',

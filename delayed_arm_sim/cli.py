@@ -158,11 +158,20 @@ def _urdf(args) -> int:
     return main_from_args(args)
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("delayed_arm_sim")
+    except PackageNotFoundError:             # the source tree, not installed
+        return "(not installed)"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="delayed-arm",
         description="Adaptive NN tracking control of a two-link arm with time-varying "
                     "delays, as a ROS 2 node graph.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_add_run, _add_report, _add_play, _add_sweep, _add_urdf):
         add(sub)

@@ -299,7 +299,7 @@ def test_urdf_from_the_parameters(tmp_path):
     assert done.returncode == 0, done.stderr
     robot = ET.parse(out).getroot()
     joints = {j.get("name"): j for j in robot.iter("joint")}
-    assert joints["joint1"].get("type") == joints["joint2"].get("type") == "revolute"
+    assert joints["joint1"].get("type") == joints["joint2"].get("type") == "continuous"
     assert joints["joint2"].find("origin").get("xyz") == "0.5 0 0"
     assert joints["end_point_joint"].find("origin").get("xyz") == "0.25 0 0"
     assert {l.get("name") for l in robot.iter("link")} == {"base", "link1", "link2",

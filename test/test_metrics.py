@@ -28,8 +28,14 @@ def test_hand_computed_run():
         assert m[key] == pytest.approx(value, rel=1e-12, abs=1e-12), key
     assert isinstance(m["steps"], int)
     json.dumps(m, allow_nan=False)            # plain Python numbers only, no numpy scalars
-    # window starts at t_end / 2 = 1.25 s; nothing is missing or unanswered
-    assert m["tracking_window_start"] == pytest.approx(1.25)
+    # the window's first sample is the first at or after t_end / 2 = 1.25 s: 1.5 s exactly
+    assert m["tracking_window_start"] == 1.5
+    # a unit for every key that has one, and no key without a value
+    assert m["units"]["tracking_window_start"] == m["units"]["sim_duration"] == "s"
+    assert m["units"]["rms_tracking_error_joint2"] == m["units"]["max_abs_position"] == "rad"
+    assert m["units"]["max_abs_effort_after_1s"] == "N·m"
+    assert m["units"]["max_abs_velocity"] == "rad/s"
+    assert "steps" not in m["units"] and set(m["units"]) <= set(m)
     assert m["reference_missing"] == 0
     assert m["unmatched_joint_states"] == 0 and m["unmatched_commands"] == 0
     # the last sample's error: (0.6, -0.8) -> 1.0

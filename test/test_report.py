@@ -111,7 +111,7 @@ def truncated_bag(tmp_path):
 def test_truncated_bag_is_refused_with_the_count(tmp_path, capsys):
     bag = truncated_bag(tmp_path)
     line = assert_one_line_error(capsys, run_cli([str(bag)]), "truncated", "recovered")
-    assert " messages" in line
+    assert " messages" in line and line.endswith("; --recover reports them")
     assert not (bag / "metrics.json").exists()
 
 

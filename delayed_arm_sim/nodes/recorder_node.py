@@ -106,9 +106,11 @@ class Recorder(Node):
 
     def __init__(self, output: str | None = None, topics=None, config_text: str | None = None,
                  config_file: str | None = None, tap=None, intra_process: bool = False,
-                 **kwargs):
-        # tap(topic, data, t_ns): also given every recorded message (the live viewer)
+                 shown_as: str | None = None, **kwargs):
+        # tap(topic, data, t_ns): also given every recorded message (the live viewer);
+        # shown_as: the path the log lines name (a run's --out, not its staging directory)
         self._tap = tap
+        self._shown_as = shown_as
         self._intra_process = intra_process
         overrides = list(kwargs.pop("parameter_overrides", []))
         given = {"output": output, "topics": topics, "config_text": config_text,
@@ -166,7 +168,7 @@ class Recorder(Node):
             self._writer = BagWriter(output, background=True)   # compression off the callback
         except BagWriteError as err:
             raise ParameterError(f"parameter 'output': {err}") from None
-        self.output = self._writer.path
+        self.output = self._shown_as or self._writer.path
         self._first_wall: float | None = None
         self._last_wall: float | None = None
         self._failure: str | None = None

@@ -21,6 +21,9 @@ Definitions (docs/INTERFACES.md names the keys):
 - ``wall_time`` (s, from the bag's 'delayed_arm_sim/run' metadata) and
   ``real_time_factor`` = sim_duration / wall_time; both None when the bag has
   no wall time.
+- ``tracking_window_start``: the stamp of the first sample of the second half (s).
+- ``units``: key → unit of every key that has one (``UNITS``); counts and
+  ratios have none.
 
 A number that is not finite (a diverged run) is written as null.
 """
@@ -39,6 +42,15 @@ from delayed_arm_sim.interface.topics import JOINT_NAMES
 METRICS_FILE = "metrics.json"
 #: Commands stamped at or after this count for ``max_abs_effort_after_1s``.
 AFTER_NS = 1 * NS_PER_S
+#: The unit of each key by its name: (unit, exact keys, prefixes).
+UNITS = (
+    ("s", ("control_period", "sim_duration", "t_start", "t_end", "wall_time",
+           "tracking_window_start"), ()),
+    ("rad", ("max_abs_position",), ("rms_tracking_error", "max_tracking_error",
+                                    "final_tracking_error")),
+    ("rad/s", ("max_abs_velocity",), ()),
+    ("N·m", (), ("max_abs_effort",)),
+)
 
 
 def tracking_error(recording) -> np.ndarray:
@@ -105,7 +117,8 @@ def compute_metrics(recording) -> dict:
     has_ref = np.all(np.isfinite(rec.y_r), axis=1)
     used = window & has_ref
     e = tracking_error(rec)[used]
-    m["tracking_window_start"] = float(rec.t_ns[-1]) / 2 / NS_PER_S if len(rec.t_ns) else None
+    m["tracking_window_start"] = ns_to_seconds(int(rec.t_ns[window][0])) if window.any() \
+        else None
     m["tracking_samples"] = int(np.count_nonzero(used))
     m["reference_missing"] = int(np.count_nonzero(~has_ref))
     m["rms_tracking_error"] = _rms(e)
@@ -149,6 +162,8 @@ def compute_metrics(recording) -> dict:
         m["damaged_chunks"] = int(rec.damaged_chunks)
     if rec.truncated or rec.damaged_chunks:
         m["bag_note"] = rec.note
+    m["units"] = {key: unit for key in m for unit, exact, prefixes in UNITS
+                  if key in exact or key.startswith(prefixes)}
     return m
 
 

@@ -56,7 +56,9 @@ def main_from_args(args) -> int:
     try:
         metrics = report(args.bag, args.out, recover=args.recover)
     except (BagError, SeriesError, ReportError) as err:
-        print(f"{PROG}: {' '.join(str(err).split()) or type(err).__name__}", file=sys.stderr)
+        hint = "; --recover reports them" if getattr(err, "recovered", None) else ""
+        print(f"{PROG}: {' '.join(str(err).split()) or type(err).__name__}{hint}",
+              file=sys.stderr)
         return 1
     out = default_out_dir(args.bag) if args.out is None else Path(args.out)
     if metrics.get("truncated") or metrics.get("damaged_chunks"):

@@ -239,7 +239,8 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
             return run_processes(tree, bag_dir, params_path, env, progress, stop,
                                  view=view, keep_fds=(claim.fileno(),))
         from delayed_arm_sim.run.in_process import run_in_process
-        return run_in_process(tree, bag_dir, params_path, env, progress, stop, view=view)
+        return run_in_process(tree, bag_dir, params_path, env, progress, stop, view=view,
+                              shown_as=str(options.out))
 
 
 #: The summary a run prints: (label, metrics.json key, unit).

@@ -35,7 +35,8 @@ from delayed_arm_sim.ros.executor import make_executor, spin_until
 from reference_gen.reference_node import ReferenceNode
 
 
-def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> LoopOutcome:
+def run_in_process(tree, out, params_path, env, progress, stop, view=None,
+                   shown_as=None) -> LoopOutcome:
     context = Context()
     # signals are StopRequest's: rclpy's handler would raise KeyboardInterrupt
     # anywhere (into the MCAP writer) or, for a private context, kill the process
@@ -50,7 +51,8 @@ def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> Lo
         try:
             recorder = Recorder(output=str(out), config_text=params_path.read_text(),
                                 topics=recorded_topics(relays), context=context,
-                                tap=view.tap if view else None, intra_process=True)
+                                tap=view.tap if view else None, intra_process=True,
+                                shown_as=shown_as)
         except ValueError as exc:
             raise RunError(str(exc)) from None
         nodes.append(recorder)
