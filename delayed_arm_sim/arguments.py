@@ -21,6 +21,11 @@ def positive_float(text: str) -> float:
     return _checked(text, float, lambda v: 0 < v < math.inf, "a number > 0")
 
 
+def rate(text: str) -> float:
+    """argparse type: a pace, a finite number >= 0 (1: real time, 0: as fast as possible)."""
+    return _checked(text, float, lambda v: 0 <= v < math.inf, "a number >= 0")
+
+
 def positive_int(text: str) -> int:
     """argparse type: a whole number > 0."""
     return _checked(text, int, lambda v: v >= 1, "a whole number > 0")

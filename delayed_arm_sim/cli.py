@@ -1,9 +1,12 @@
 """``delayed-arm``: run, report, play and sweep the delayed-arm experiment.
 
     delayed-arm run [--config FILE] [--duration S] [--out DIR] [--processes | --headless [--no-bag]]
+                    [--foxglove [--rate R] [--wait-for-subscribers N]]
     delayed-arm report BAG [--out DIR] [--recover]
     delayed-arm play BAG [--rate R] [--topics T ...] [--loop] [--foxglove]
-    delayed-arm sweep SPEC [--out DIR] [--workers N | --scheduler ADDRESS] [--resume | --force]
+    delayed-arm sweep SPEC [--out DIR] [--set KEY=VALUE ...] [--duration S]
+                      [--workers N | --scheduler ADDRESS] [--resume | --force]
+    delayed-arm delay-map RESULTS_CSV [--out DIR]
     delayed-arm urdf [--config FILE] [--out FILE]
 
 Every subcommand's arguments are here; its module is imported only when it
@@ -29,7 +32,7 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
 import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from delayed_arm_sim.arguments import port_number, positive_float, positive_int  # noqa: E402
+from delayed_arm_sim.arguments import port_number, positive_float, positive_int, rate  # noqa: E402
 from delayed_arm_sim.viewer import DEFAULT_PORT  # noqa: E402
 
 
@@ -62,6 +65,11 @@ def _add_run(sub):
     p.add_argument("--no-report", action="store_true",
                    help="only the bag and params.yaml (`delayed-arm report DIR` makes the rest)")
     _add_foxglove(p)
+    p.add_argument("--rate", type=rate, default=None, metavar="R",
+                   help="with --foxglove: the run's pace (default 1: real time; 0: as fast "
+                        "as possible; not with --processes)")
+    p.add_argument("--wait-for-subscribers", type=positive_int, default=0, metavar="N",
+                   help="with --foxglove: start once N clients have subscribed")
     p.add_argument("--viewer-topics", action="store_true",
                    help="also write the viewing topics (/viewer/...) to "
                         "DIR/viewer/viewer.mcap, for Foxglove to open")
@@ -77,6 +85,7 @@ def _run(args) -> int:
                           progress=False if args.no_progress else None,
                           report=not args.no_report,
                           foxglove_port=args.foxglove_port if args.foxglove else None,
+                          rate=args.rate, wait_for_subscribers=args.wait_for_subscribers,
                           viewer_topics=args.viewer_topics))
 
 
@@ -105,7 +114,8 @@ def _add_play(sub):
                    help="topics to play (default: all in the bag)")
     p.add_argument("--loop", action="store_true", help="start over when done")
     p.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
-                   help="before the first message, wait for N subscribers on every topic")
+                   help="before the first message, wait for N subscribers on every topic "
+                        "(with --foxglove: N clients)")
     _add_foxglove(p)                      # --foxglove: served to Foxglove instead of DDS
     p.set_defaults(func=_play)
 

@@ -45,7 +45,7 @@ def main_from_args(args) -> int:
         if args.foxglove:
             from delayed_arm_sim.viewer.bags import serve_bag
             serve_bag(args.bag, rate=args.rate, loop=args.loop, port=args.foxglove_port,
-                      topics=args.topics)
+                      topics=args.topics, wait_for=args.wait_for_subscribers)
         else:
             play(args.bag, rate=args.rate, topics=args.topics, loop=args.loop,
                  wait_for_subscribers=args.wait_for_subscribers)

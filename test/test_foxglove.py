@@ -13,6 +13,7 @@ import asyncio
 import json
 import math
 import re
+import signal
 import socket
 import threading
 import time
@@ -30,6 +31,7 @@ pytestmark = pytest.mark.processes
 L_A, L_B = 0.36, 0.32                      # the paper's link lengths (config/paper.yaml)
 VIEWER = ("/viewer/tf", "/viewer/scene", "/viewer/series")
 URL = re.compile(r"foxglove: serving on ws://127\.0\.0\.1:(\d+)")
+DONE = "foxglove: done; still serving on ws://127.0.0.1:"
 
 
 class Lines:
@@ -55,6 +57,19 @@ class Lines:
                 break
             time.sleep(0.02)
         raise AssertionError(f"no URL line: {''.join(self.lines)}")
+
+    def saw(self, text: str) -> bool:
+        return any(text in line for line in self.lines)
+
+    def end_run(self, timeout=120.0) -> int:
+        """After the run the server stays open: wait for its line, then Ctrl-C;
+        the exit status."""
+        deadline = time.monotonic() + timeout
+        while not self.saw(DONE) and self.proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert self.saw(DONE) and self.proc.poll() is None, "".join(self.lines)
+        self.proc.send_signal(signal.SIGINT)
+        return self.proc.wait(timeout=30)
 
 
 def quat_rotate(q, v):
@@ -152,10 +167,9 @@ def test_run_served_live_matches_the_bag_and_the_metrics(tmp_path):
                        lambda c: len(c.received("/viewer/tf")) >= 5
                        and len(c.received("/viewer/series")) >= 5
                        and len(c.received("/joint_states")) >= 50)
-        proc.wait(timeout=120)
+        assert lines.end_run() == 0, "".join(lines.lines)
     finally:
         kill_all(proc)
-    assert proc.returncode == 0, "".join(lines.lines)
     # the comparisons below run over what the client received: some of each
     assert len(client.received("/joint_states")) >= 50
     assert len(client.received("/viewer/tf")) >= 5
@@ -200,6 +214,36 @@ def test_run_served_live_matches_the_bag_and_the_metrics(tmp_path):
     watched, unwatched = (json.loads((d / "metrics.json").read_text()) for d in (out, plain))
     for key in ("steps", "rms_tracking_error", "max_tracking_error", "max_abs_effort"):
         assert watched[key] == unwatched[key], key
+
+
+def test_run_waits_for_a_client_is_paced_and_stays_open(tmp_path):
+    """--wait-for-subscribers 1: the client gets every /joint_states from t = 0;
+    --rate 0.5: the run takes at least twice its simulated time; after the end
+    the server still serves a new client until Ctrl-C, and the exit status is
+    the run's."""
+    out = tmp_path / "paced"
+    proc = start_cli("run", "--duration", "0.4", "--out", out, "--no-progress", "--foxglove",
+                     "--foxglove-port", "0", "--wait-for-subscribers", "1", "--rate", "0.5")
+    try:
+        lines = Lines(proc)
+        port = lines.port()
+        client = watch(port, ["/joint_states"], lambda c: lines.saw(DONE), timeout=120)
+        late = watch(port, [], lambda c: "/joint_states" in c.channels)
+        assert lines.end_run() == 0, "".join(lines.lines)
+    finally:
+        kill_all(proc)
+    assert lines.saw("foxglove: waiting for 1 client to subscribe")
+    assert [t for t, _ in client.received("/joint_states")] == [k * 200_000 for k in range(2000)]
+    assert late.server_info is not None
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert 0.05 < metrics["real_time_factor"] <= 0.5 * 1.001
+
+
+@pytest.mark.parametrize("flag", [["--rate", "1"], ["--wait-for-subscribers", "1"]])
+def test_pace_and_wait_only_with_foxglove(tmp_path, flag):
+    done = run_cli("run", "--duration", "0.01", "--out", tmp_path / "never", *flag)
+    assert done.returncode == 2
+    assert one_line(done.stderr).endswith(f"{flag[0]}: only with --foxglove")
 
 
 def make_bag(tmp_path, *extra):
@@ -335,11 +379,12 @@ def test_other_modes_served_and_recorded_whole(tmp_path, mode):
                      "--no-report", "--foxglove", "--foxglove-port", "0")
     try:
         lines = Lines(proc)
-        client = watch(lines.port(), ["/viewer/tf"], lambda c: False)   # until the end
-        proc.wait(timeout=120)
+        client = watch(lines.port(), ["/viewer/tf"], lambda c: lines.saw(DONE))
+        assert lines.end_run() == 0, "".join(lines.lines)
     finally:
         kill_all(proc)
-    assert proc.returncode == 0, "".join(lines.lines)
+    # --processes is not paced, and says so in one line
+    assert lines.saw("--processes runs are not paced") == (mode == "--processes")
     recorded = by_stamp(read_with_rosbags(out)["/joint_states"][1])
     assert len(recorded) == 5000
     tf_class = protobuf_class(client.channels["/viewer/tf"])

@@ -47,6 +47,8 @@ class RunOptions:
     progress: bool | None = None       # None: when stderr is a terminal
     report: bool = True
     foxglove_port: int | None = None   # --foxglove: serve live on this port
+    rate: float | None = None          # --foxglove's pace (None: 1, real time)
+    wait_for_subscribers: int = 0      # --foxglove: start once this many clients subscribed
     viewer_topics: bool = False        # --viewer-topics: viewer.mcap beside the bag
 
 
@@ -111,11 +113,17 @@ def run(options: RunOptions) -> int:
             tree = experiment_tree(options)
             if options.no_bag and not options.headless:
                 raise ParameterError("--no-bag: only with --headless")
+            for flag, given in (("--rate", options.rate is not None),
+                                ("--wait-for-subscribers", options.wait_for_subscribers)):
+                if given and options.foxglove_port is None:
+                    raise ParameterError(f"{flag}: only with --foxglove")
             # a port in use ends the command before anything is written
             view = _open_view(options, tree)
         except (ParameterError, ViewerError) as exc:
             return _fail(str(exc), 2)
         with view or contextlib.nullcontext():
+            if view and not view.wait_for_clients(options.wait_for_subscribers, lambda: stop):
+                return _fail(INTERRUPTED_NO_BAG, 130)
             try:
                 plan = prepare_output(options.out, options.force)
             except OutputError as exc:
@@ -123,7 +131,10 @@ def run(options: RunOptions) -> int:
             if stop:
                 plan.abort()
                 return _fail(INTERRUPTED_NO_BAG, 130)
-            return _run(options, tree, plan, view, stop)
+            code = _run(options, tree, plan, view, stop)
+            if view and not stop:
+                view.serve_until(lambda: stop)       # Ctrl-C: the run's own status
+            return code
 
 
 def _fail(error: str, code: int) -> int:
@@ -140,7 +151,12 @@ def _open_view(options: RunOptions, tree):
     except ImportError as exc:                   # a ROS workspace without the pip package
         raise ViewerError(f"--foxglove: needs foxglove-sdk ({exc}): "
                           f"pip install foxglove-sdk") from None
-    return open_run_view(options.foxglove_port, tree, options.processes)
+    rate = 1.0 if options.rate is None else options.rate
+    if options.processes and rate:
+        print("delayed-arm run: note: --processes runs are not paced (each node runs as fast "
+              "as it can); --rate 0 says so, the other modes take a pace", file=sys.stderr)
+    return open_run_view(options.foxglove_port, tree, options.processes,
+                         rate=0.0 if options.processes or options.headless else rate)
 
 
 def _add_viewer_topics(bag_dir: Path) -> None:
@@ -226,7 +242,7 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
                                bag=not options.no_bag, report=options.report)
         if view is not None and not options.no_bag:     # --foxglove: the bag at real time
             from delayed_arm_sim.viewer.bags import serve_recorded
-            serve_recorded(view, bag_dir, stop)
+            serve_recorded(view, bag_dir, stop, 1.0 if options.rate is None else options.rate)
         return outcome
     try:
         claim = claim_domain_id()

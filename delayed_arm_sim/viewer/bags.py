@@ -1,9 +1,10 @@
 """A recorded bag for the viewer: served live, or its viewing topics beside it.
 
 ``serve_bag`` (``play BAG --foxglove``; ``serve_recorded`` for ``run
---headless --foxglove``) needs no ROS: the bag's messages, in stamp (log
-time) order, are fed to a ``LiveView`` each at ``first wall time + (stamp −
-first stamp) / rate``, the player node's timing; the loop topics go to
+--headless --foxglove``) needs no ROS: once ``wait_for`` clients have
+subscribed, the bag's messages, in stamp (log time) order, are fed to a
+``LiveView`` each at ``first wall time + (stamp − first stamp) / rate``
+(rate 0: at once), the player node's timing; the loop topics go to
 clients subscribed to them, the viewing topics are built at the viewer's
 rate.  With ``loop`` the clients are told to clear their buffers
 (``clearSession``: time starts over) and the bag is served again.
@@ -50,7 +51,8 @@ MAX_SLEEP = 0.05
 
 
 def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = DEFAULT_PORT,
-              topics=None, stop=lambda: False, announce=True, on_start=None) -> int:
+              topics=None, stop=lambda: False, announce=True, on_start=None,
+              wait_for: int = 0) -> int:
     """Serve ``path`` until done (or ``stop()``); returns the messages fed.
 
     Raises ``BagError``/``ValueError`` for a bad bag or topic, and
@@ -68,6 +70,8 @@ def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = DEFAULT_P
             view.announce()
         if on_start is not None:
             on_start(view)
+        if not view.wait_for_clients(wait_for, stop):
+            return 0
         while True:
             count = feed_paced(view, bag, selected, rate, stop)
             fed += abs(count)
@@ -80,7 +84,7 @@ def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = DEFAULT_P
 def feed_paced(view, bag, topics, rate: float, stop) -> int:
     """One pass over ``bag``, each message fed at its stamp's wall time over
     ``rate``; the messages fed, negated if ``stop()`` cut the pass short."""
-    scale = 1.0 / (float(rate) * 1e9)
+    scale = 1.0 / (float(rate) * 1e9) if rate else 0.0
     first = start = None
     fed = 0
     for message in bag.messages(topics):
@@ -99,11 +103,11 @@ def feed_paced(view, bag, topics, rate: float, stop) -> int:
     return fed
 
 
-def serve_recorded(view: LiveView, bag_dir, stop) -> None:
-    """A ``run --headless --foxglove`` bag, served to ``view`` at real time
+def serve_recorded(view: LiveView, bag_dir, stop, rate: float = 1.0) -> None:
+    """A ``run --headless --foxglove`` bag, served to ``view`` at ``rate``
     (until ``stop``)."""
     if (bag_dir / "metadata.yaml").exists():
-        feed_paced(view, open_bag(bag_dir, recover=True), list(LOOP_TOPICS), 1.0,
+        feed_paced(view, open_bag(bag_dir, recover=True), list(LOOP_TOPICS), rate,
                    stop=lambda: bool(stop))
 
 

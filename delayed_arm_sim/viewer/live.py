@@ -10,8 +10,10 @@ bytes as that topic's latest (one assignment) and, only while a client is
 subscribed to that loop topic, append them to a bounded queue that drops its
 oldest entry when full.  A thread of its own, ``RATE_HZ`` times a wall second,
 drains that queue into the server and builds the viewing topics from the
-latest messages.  Nothing in the loop waits for the viewer, and the viewer
-never changes what the loop computes.
+latest messages.  The viewer never changes what the loop computes, and the
+loop never waits for it, except to be paced: with ``rate`` > 0, ``tap`` holds
+each /joint_states until its stamp's wall time over ``rate`` (lockstep: the
+whole loop runs at that pace, exactly).
 """
 
 from __future__ import annotations
@@ -19,13 +21,14 @@ from __future__ import annotations
 import collections
 import sys
 import threading
+import time
 
 import foxglove
 from foxglove import Channel, Schema
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
 
 from delayed_arm_sim.bag.msgdefs import DefinitionError, full_definition
-from delayed_arm_sim.interface.topics import LOOP_TOPICS
+from delayed_arm_sim.interface.topics import JOINT_STATES, LOOP_TOPICS
 from delayed_arm_sim.viewer import DEFAULT_PORT, ViewerError, scene
 
 HOST = "127.0.0.1"
@@ -37,13 +40,16 @@ QUEUE_DEPTH = 2048
 
 
 class _Subscriptions:
-    """``foxglove.websocket.ServerListener``: which topics have a client."""
+    """``foxglove.websocket.ServerListener``: which topics have a client, and
+which clients have subscribed."""
 
     def __init__(self):
         self.counts = collections.Counter()
         self.topics = frozenset()          # replaced whole: read without a lock
+        self.clients = set()
 
     def on_subscribe(self, client, channel) -> None:
+        self.clients.add(client.id)
         self.counts[channel.topic] += 1
         self.topics = frozenset(t for t, n in self.counts.items() if n > 0)
 
@@ -59,9 +65,11 @@ def ros_schema(type_name: str) -> Schema:
 
 
 class LiveView:
-    """A Foxglove server fed by ``tap``; ``close()`` stops it."""
+    """A Foxglove server fed by ``tap``, paced at ``rate`` (0: not paced);
+    ``close()`` stops it."""
 
-    def __init__(self, ros_topics: dict, geometry: scene.ArmGeometry, port: int = DEFAULT_PORT):
+    def __init__(self, ros_topics: dict, geometry: scene.ArmGeometry, port: int = DEFAULT_PORT,
+                 rate: float = 0.0):
         self.geometry = geometry
         self._context = foxglove.Context()
         self._subscriptions = _Subscriptions()
@@ -91,6 +99,8 @@ class LiveView:
         self._period = 1.0 / RATE_HZ
         self._stop = threading.Event()
         self._shown = None
+        self._scale = 1.0 / (rate * 1e9) if rate else 0.0     # wall s per stamp ns
+        self._origin = None
         self._thread = threading.Thread(target=self._feed, name="foxglove-view", daemon=True)
         self._thread.start()
 
@@ -101,6 +111,13 @@ class LiveView:
         self.state.update(topic, data, t_ns)
         if topic in self._subscriptions.topics:
             self._queue.append((topic, data, t_ns))
+        if self._scale and topic == JOINT_STATES:
+            now = time.monotonic()
+            if self._origin is None:
+                self._origin = now - t_ns * self._scale
+            left = self._origin + t_ns * self._scale - now
+            if left > 0:
+                time.sleep(left)
 
     # --- the viewer's side ----------------------------------------------------------
 
@@ -108,6 +125,24 @@ class LiveView:
         """Print where to connect (one line, on stderr)."""
         print(f"foxglove: serving on ws://{HOST}:{self.port} (Foxglove: Open connection > "
               f"Foxglove WebSocket)", file=sys.stderr, flush=True)
+
+    def wait_for_clients(self, n: int, stop) -> bool:
+        """Until ``n`` clients have subscribed to a channel; False if ``stop()`` first."""
+        if n > 0:
+            print(f"foxglove: waiting for {n} client{'s' * (n > 1)} to subscribe",
+                  file=sys.stderr, flush=True)
+        while len(self._subscriptions.clients) < n:
+            if stop():
+                return False
+            time.sleep(0.05)
+        return True
+
+    def serve_until(self, stop) -> None:
+        """After the run: go on serving until ``stop()`` (Ctrl-C), saying so."""
+        print(f"foxglove: done; still serving on ws://{HOST}:{self.port} until Ctrl-C",
+              file=sys.stderr, flush=True)
+        while not stop():
+            time.sleep(0.05)
 
     def flush(self) -> None:
         """Send what is queued and the viewing topics of the latest sample."""
@@ -157,9 +192,10 @@ class LiveView:
         self.close()
 
 
-def open_run_view(port: int, tree, processes: bool = False) -> LiveView:
+def open_run_view(port: int, tree, processes: bool = False, rate: float = 0.0) -> LiveView:
     """``run --foxglove``: the loop topics' server, started before the run (a
-    port in use ends the command before anything is written), its URL printed.
+    port in use ends the command before anything is written), its URL printed;
+    ``rate`` paces an in-process run.
 
     In-process runs feed it from the recorder's callback, ``--processes`` runs
     from the parent's node (``processes._Watch``), which is one more
@@ -172,6 +208,6 @@ def open_run_view(port: int, tree, processes: bool = False) -> LiveView:
     if processes:
         tree[SHARED]["expected_recorders"] += 1
     view = LiveView(LOOP_TOPICS, scene.ArmGeometry.from_config(experiment_configs(tree)[0]),
-                    port=port)
+                    port=port, rate=rate)
     view.announce()
     return view
