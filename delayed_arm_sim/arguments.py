@@ -34,3 +34,11 @@ def positive_int(text: str) -> int:
 def port_number(text: str) -> int:
     """argparse type: a TCP port 0–65535 (0: any free port, printed)."""
     return _checked(text, int, lambda v: 0 <= v <= 65535, "a port number 0-65535")
+
+
+def setting(text: str) -> tuple[str, str]:
+    """argparse type: ``KEY=VALUE`` (the value's YAML is read by the command)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"must be KEY=VALUE, got {text!r}")
+    return key, value

@@ -32,7 +32,8 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
 import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from delayed_arm_sim.arguments import port_number, positive_float, positive_int, rate  # noqa: E402
+from delayed_arm_sim.arguments import port_number, positive_float, positive_int  # noqa: E402
+from delayed_arm_sim.arguments import rate, setting  # noqa: E402
 from delayed_arm_sim.viewer import DEFAULT_PORT  # noqa: E402
 
 
@@ -130,6 +131,11 @@ def _add_sweep(sub):
     p.add_argument("spec", type=Path, metavar="SPEC", help="sweep spec (YAML)")
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="output directory (default runs/sweeps/<SPEC name>)")
+    p.add_argument("--set", type=setting, action="append", default=[], metavar="KEY=VALUE",
+                   help="a grid key swept over this one value, any other key set in the "
+                        "base (repeatable; VALUE is YAML)")
+    p.add_argument("--duration", type=positive_float, metavar="SECONDS",
+                   help="simulated seconds per point instead of the spec's")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=positive_int, metavar="N",
                        help="worker processes of the embedded Dask cluster (default: one per core)")
@@ -151,7 +157,20 @@ def _sweep(args) -> int:
     return sweep(SweepOptions(spec=args.spec, out=args.out, workers=args.workers,
                               scheduler=args.scheduler, resume=args.resume, force=args.force,
                               progress=False if args.no_progress else None,
-                              batch=args.batch))
+                              batch=args.batch, sets=dict(args.set), duration=args.duration))
+
+
+def _add_delay_map(sub):
+    p = sub.add_parser("delay-map", help="the delay margins of a network-delay sweep")
+    p.add_argument("results", type=Path, metavar="RESULTS_CSV", help="the sweep's results.csv")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="where network_delay.png and .md go (default: beside RESULTS_CSV)")
+    p.set_defaults(func=_delay_map)
+
+
+def _delay_map(args) -> int:
+    from delayed_arm_sim.sweep.delay_map import main_from_args
+    return main_from_args(args)
 
 
 def _add_urdf(sub):
@@ -183,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "delays, as a ROS 2 node graph.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_run, _add_report, _add_play, _add_sweep, _add_urdf):
+    for add in (_add_run, _add_report, _add_play, _add_sweep, _add_delay_map, _add_urdf):
         add(sub)
     return parser
 

@@ -25,7 +25,8 @@ from delayed_arm_sim.run.output import parameter_file_text
 from delayed_arm_sim.sweep.execute import run_point
 from delayed_arm_sim.sweep.results import row_for
 from delayed_arm_sim.sweep.spec import load_spec
-from experiment_helpers import REPO, cli_env, descendants, kill_all, run_cli, start_cli
+from experiment_helpers import (REPO, cli_env, descendants, kill_all, one_line, run_cli,
+                                start_cli)
 
 pytestmark = pytest.mark.processes
 
@@ -312,3 +313,35 @@ def test_bags_true_records_each_point_and_force_replaces_the_sweep(tmp_path):
         params = yaml.safe_load((out / "bags" / bag / "params.yaml").read_text())
         assert params["controller"]["ros__parameters"]["beta"] == json.loads(
             row["controller.beta"])
+
+
+def test_a_shipped_spec_narrowed_by_set_and_its_delay_map(tmp_path):
+    """--set and --duration cut the shipped network-delay spec down to one point
+    (its relative base still found); the law × period × delay grid draws the delay
+    map; `delay-map` writes beside its input, and never into the package's docs."""
+    out = tmp_path / "one"
+    done = run_cli("sweep", REPO / "config" / "sweeps" / "network_delay.yaml", "--out", out,
+                   "--set", "controller.law=pd_gravity", "--set", "/**.control_period=0.0002",
+                   "--set", "feedback_delay.delay=0", "--duration", "0.05",
+                   "--workers", 1, "--no-progress", timeout=300)
+    assert done.returncode == 0, done.stderr
+    rows = read_table(out)
+    assert [(r["controller.law"], r["/**.control_period"], r["feedback_delay.delay"], r["steps"],
+             r["status"]) for r in rows] == [("pd_gravity", "0.0002", "0", "250", "ok")]
+    assert (out / "sweep_delay_map.png").stat().st_size > 0
+    assert load_spec(out / "spec.yaml").points()[0].tree == load_spec(
+        REPO / "config" / "sweeps" / "network_delay.yaml", duration=0.05, sets={
+            "controller.law": "pd_gravity", "/**.control_period": "0.0002",
+            "feedback_delay.delay": "0"}).points()[0].tree
+
+    mapped = run_cli("delay-map", out / "results.csv")
+    assert mapped.returncode == 0, mapped.stderr
+    assert "| pd_gravity |" in (out / "network_delay.md").read_text()
+    assert (out / "network_delay.png").stat().st_size > 0
+
+    docs = REPO / "docs" / "results"
+    before = {p.name: p.read_bytes() for p in docs.iterdir()}
+    refused = run_cli("delay-map", docs / "network_delay.csv")
+    assert refused.returncode == 1
+    assert "package's own docs" in one_line(refused.stderr, "delayed-arm delay-map: ")
+    assert {p.name: p.read_bytes() for p in docs.iterdir()} == before

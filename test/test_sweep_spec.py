@@ -232,6 +232,14 @@ def test_the_figure_follows_the_shape_of_the_sweep(tmp_path):
                                  "uniform": {"controller.rho": [0.01, 0.03]}}},
         "none": {"grid": {"controller.beta": [5.0], "controller.rho": [0.01],
                           "controller.nn.width": [2.0]}},
+        # three keys swept: small multiples (a single-valued key does not count)
+        "panels": {"grid": {"controller.beta": [5.0, 10.0], "controller.rho": [0.01, 0.02],
+                            "controller.nn.width": [2.0], "controller.filter.a": [0.001, 0.002, 0.003]}},
+        # the network-delay map's axes: its own figure
+        "delay_map": {"grid": {"controller.law": ["adaptive_nn", "pd_gravity", "computed_torque"],
+                               "/**.control_period": [0.0002],
+                               "feedback_delay.model": ["constant"],
+                               "feedback_delay.delay": [0.0, 0.001]}},
     }
     for name, doc in shapes.items():
         spec = load_spec(write_spec(tmp_path, doc, f"{name}.yaml"))
@@ -249,6 +257,50 @@ def test_the_figure_follows_the_shape_of_the_sweep(tmp_path):
             continue
         assert [p.name for p in written] == [f"sweep_{name}.png"]
         assert imread(written[0]).ndim == 3
+
+
+def test_the_histogram_title_fits_and_counts_are_whole():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from delayed_arm_sim.sweep.figures import _Cell, _histogram
+    spec = load_spec(REPO / "config" / "sweeps" / "disturbance_monte_carlo.yaml",
+                     check_points=False)
+    fig = _histogram(spec, _Cell(rms=[1e-3, 2e-3, 2.5e-3]))
+    FigureCanvasAgg(fig).draw()
+    ax, = fig.axes
+    title = ax.title.get_window_extent()
+    assert fig.bbox.x0 <= title.x0 and title.x1 <= fig.bbox.x1
+    assert fig.bbox.y0 <= title.y0 and title.y1 <= fig.bbox.y1
+    assert all(float(t).is_integer() for t in ax.get_yticks())
+
+
+def test_set_and_duration_narrow_a_shipped_spec():
+    """--set: a grid key swept over the one value given, any other key set in the
+    base (VALUE as YAML); --duration replaces the spec's; the relative base still
+    resolves (the spec stays where it is)."""
+    path = REPO / "config" / "sweeps" / "network_delay.yaml"
+    spec = load_spec(path, duration=0.5, sets={
+        "controller.law": "pd_gravity", "feedback_delay.delay": "1e-3",
+        "controller.k3": "[30.0, 31.0]"})
+    assert spec.duration == 0.5
+    assert spec.grid["controller.law"] == ["pd_gravity"]
+    assert spec.grid["feedback_delay.delay"] == [0.001]            # YAML's 1e-3, a number
+    points = spec.points()
+    assert len(points) == 1 * 4 * 1 * 1
+    assert all(p.tree["controller"]["k3"] == [30.0, 31.0] for p in points)
+    assert all(p.tree["controller"]["law"] == "pd_gravity" for p in points)
+
+
+@pytest.mark.parametrize("key, value, needle", [
+    ("controller.k9", "1", "--set controller.k9: unknown parameter controller.k9"),
+    ("controller.k3", "[1.0, -1.0]", "controller.k3"),
+    ("plant.disturbance.amplitude", "[0.1, 0.1]", "drawn at random"),
+])
+def test_a_bad_set_is_one_line_naming_it(key, value, needle):
+    path = REPO / "config" / "sweeps" / "disturbance_monte_carlo.yaml"
+    with pytest.raises(SpecError) as err:
+        load_spec(path, sets={key: value})
+    assert needle in str(err.value) and "\n" not in str(err.value)
 
 
 def test_run_point_turns_any_failure_into_one_line():

@@ -5,16 +5,16 @@ run stayed bounded, and the rms tracking error against the delay.  Bounded
 means: the divergence guard did not trip (status ``ok``) and the rms error
 over the second half stayed below ``BOUNDED_RMS``.
 
-    python -m delayed_arm_sim.sweep.delay_map runs/sweeps/network_delay/results.csv \
-        [--out docs/results]
+    delayed-arm delay-map runs/sweeps/network_delay/results.csv [--out DIR]
 
 writes ``network_delay.png`` and ``network_delay.md`` (the table) into ``--out``
-and prints the table.
+(default: beside the CSV, never into the package's own docs/) and prints the
+table.  A sweep whose grid is law × period × feedback delay draws the same
+figure itself (``sweep.figures``).
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import sys
@@ -31,11 +31,16 @@ BOUNDED_RMS = 0.05
 
 def read_map(path: Path) -> dict:
     """{(law, period): [(delay, status, rms), ...] sorted by delay}."""
-    cells = defaultdict(list)
     with open(path, newline="") as stream:
-        for row in map(parse_row, csv.DictReader(stream)):
-            cells[(row[LAW], json.loads(row[PERIOD]))].append(
-                (json.loads(row[DELAY]), row["status"], row["rms_tracking_error"]))
+        return map_of(csv.DictReader(stream))
+
+
+def map_of(rows) -> dict:
+    """``read_map`` of results rows (text, as results.csv holds them)."""
+    cells = defaultdict(list)
+    for row in map(parse_row, rows):
+        cells[(row[LAW], json.loads(row[PERIOD]))].append(
+            (json.loads(row[DELAY]), row["status"], row["rms_tracking_error"]))
     return {key: sorted(rows) for key, rows in cells.items()}
 
 
@@ -107,24 +112,32 @@ def figure(cells: dict, path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="delay_map", description=__doc__.splitlines()[0])
-    parser.add_argument("results", type=Path)
-    parser.add_argument("--out", type=Path, default=Path("docs/results"))
-    args = parser.parse_args(argv)
+def in_package_docs(path: Path) -> bool:
+    """Whether ``path`` is in the docs/ of a source tree of this package (the
+    tracked results there are not to be overwritten)."""
+    for d in (path.resolve(), *path.resolve().parents):
+        xml = d.parent / "package.xml"
+        if d.name == "docs" and xml.is_file() and "<name>delayed_arm_sim</name>" in xml.read_text():
+            return True
+    return False
+
+
+def main_from_args(args) -> int:
+    """``delayed-arm delay-map``: exit status 0, or 1 with one line on stderr."""
+    out = args.out or args.results.parent
     try:
-        cells = read_map(args.results)
-    except (OSError, KeyError, ValueError) as exc:
-        print(f"delay_map: {args.results}: cannot read the sweep's results ({exc})",
-              file=sys.stderr)
+        if in_package_docs(out):
+            raise ValueError(f"{out} is the package's own docs; choose another --out")
+        try:
+            cells = read_map(args.results)
+        except (OSError, KeyError, ValueError) as exc:
+            raise ValueError(f"{args.results}: cannot read the sweep's results ({exc})") from None
+        out.mkdir(parents=True, exist_ok=True)
+        figure(cells, out / "network_delay.png")
+        text = table(cells)
+        (out / "network_delay.md").write_text(text + "\n")
+    except (OSError, ValueError) as exc:
+        print(f"delayed-arm delay-map: {exc}", file=sys.stderr)
         return 1
-    args.out.mkdir(parents=True, exist_ok=True)
-    figure(cells, args.out / "network_delay.png")
-    text = table(cells)
-    (args.out / "network_delay.md").write_text(text + "\n")
     print(text)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -5,16 +5,23 @@
 - 2-D grid: ``sweep_heatmap.png``, ``rms_tracking_error`` per cell (log
   colour scale), diverged cells hatched and labelled with the time they
   diverged at;
+- 3-D and more: ``sweep_panels.png``, small multiples: the rms tracking error
+  against the last key, a line per value of the one before, a panel per
+  combination of the others; or, for law × period × feedback delay (the
+  network-delay map), ``sweep_delay_map.png``, ``delay_map``'s figure;
 - random points only (a Monte Carlo): ``sweep_histogram.png`` of the rms
   tracking error, with the count of diverged points.
 
-With random points crossed with a grid, a cell shows the median over its
-points that held, and the number that diverged.  Other shapes get no figure.
+The shape is that of the keys swept over more than one value.  With random
+points crossed with a grid, a cell shows the median over its points that
+held, and the number that diverged.  Other shapes get no figure.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+import textwrap
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,6 +30,7 @@ import numpy as np
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
+from matplotlib.ticker import MaxNLocator
 
 from delayed_arm_sim.sweep.results import parse_row, value_text
 
@@ -44,14 +52,14 @@ class _Cell:
         return float(np.median(values)) if values else math.nan
 
 
-def _cells(spec, points, rows) -> dict:
-    """{grid values as text: _Cell} over the points that have a row."""
+def _cells(keys, points, rows) -> dict:
+    """{values of ``keys`` as text: _Cell} over the points that have a row."""
     cells: dict = defaultdict(_Cell)
     for point in points:
         if point.index not in rows:
             continue
         row = parse_row(rows[point.index])
-        cell = cells[tuple(value_text(point.values[k]) for k in spec.grid)]
+        cell = cells[tuple(value_text(point.values[k]) for k in keys)]
         if row["status"] == "diverged":
             cell.diverged_at.append(row["sim_duration"])
         elif row["status"] == "error":
@@ -66,14 +74,22 @@ def _cells(spec, points, rows) -> dict:
 
 def write_figures(spec, points, rows, out: Path) -> list[Path]:
     """Write the figure this sweep's shape calls for; the paths written."""
+    from delayed_arm_sim.sweep import delay_map
     out = Path(out)
-    dims = len(spec.grid)
-    cells = _cells(spec, points, rows)
-    if dims == 1:
-        fig, path = _line(spec, cells), out / "sweep_line.png"
-    elif dims == 2:
-        fig, path = _heatmap(spec, cells), out / "sweep_heatmap.png"
-    elif dims == 0 and spec.uniform:
+    keys = [k for k, values in spec.grid.items() if len(values) > 1]
+    cells = _cells(keys, points, rows)
+    axes = {delay_map.LAW, delay_map.PERIOD, delay_map.DELAY}
+    if axes <= set(spec.grid) and set(keys) <= axes:
+        path = out / "sweep_delay_map.png"
+        delay_map.figure(delay_map.map_of(rows[i] for i in sorted(rows)), path)
+        return [path]
+    if len(keys) == 1:
+        fig, path = _line(spec, keys[0], cells), out / "sweep_line.png"
+    elif len(keys) == 2:
+        fig, path = _heatmap(spec, keys, cells), out / "sweep_heatmap.png"
+    elif len(keys) > 2:
+        fig, path = _panels(spec, keys, cells), out / "sweep_panels.png"
+    elif spec.uniform:
         fig, path = _histogram(spec, cells[()]), out / "sweep_histogram.png"
     else:
         return []
@@ -86,8 +102,7 @@ def _title(spec):
     return f"{spec.duration:g} s per point{extra}"
 
 
-def _line(spec, cells) -> Figure:
-    key = next(iter(spec.grid))
+def _line(spec, key, cells) -> Figure:
     labels = [value_text(v) for v in spec.grid[key]]
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in spec.grid[key])
     x = [float(v) for v in spec.grid[key]] if numeric else list(range(len(labels)))
@@ -115,8 +130,8 @@ def _line(spec, cells) -> Figure:
     return fig
 
 
-def _heatmap(spec, cells) -> Figure:
-    row_key, col_key = spec.grid
+def _heatmap(spec, keys, cells) -> Figure:
+    row_key, col_key = keys
     row_labels = [value_text(v) for v in spec.grid[row_key]]
     col_labels = [value_text(v) for v in spec.grid[col_key]]
     z = np.array([[cells[(r, c)].median() for c in col_labels] for r in row_labels])
@@ -167,6 +182,41 @@ def _histogram(spec, cell) -> Figure:
             ax.set_xscale("log")
     ax.set_xlabel(f"{METRIC}, rad")
     ax.set_ylabel("points")
-    ax.set_title(f"{len(values)} held, {len(cell.diverged_at)} diverged, {cell.errors} error "
-                 f"({spec.duration:g} s per point; {', '.join(spec.uniform)})", fontsize=9)
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_title(textwrap.fill(f"{len(values)} held, {len(cell.diverged_at)} diverged, "
+                               f"{cell.errors} error ({spec.duration:g} s per point; "
+                               f"{', '.join(spec.uniform)})", 80), fontsize=9)
+    return fig
+
+
+def _panels(spec, keys, cells) -> Figure:
+    *outer, hue, x_key = keys
+    labels = {k: [value_text(v) for v in spec.grid[k]] for k in keys}
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                  for v in spec.grid[x_key])
+    x = [float(v) for v in spec.grid[x_key]] if numeric else list(range(len(labels[x_key])))
+    combos = list(itertools.product(*(labels[k] for k in outer)))
+    ncols = min(len(combos), 4)
+    nrows = math.ceil(len(combos) / ncols)
+    fig = Figure(figsize=(3.2 * ncols + 1, 2.6 * nrows + 1), layout="constrained")
+    axes = fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False).ravel()
+    for ax, combo in zip(axes, combos):
+        for value in labels[hue]:
+            column = [cells[(*combo, value, t)] for t in labels[x_key]]
+            line, = ax.plot(x, [c.median() for c in column], "o-", ms=3,
+                            label=f"{hue} = {value}")
+            lost = [xi for xi, c in zip(x, column) if c.diverged_at or c.errors]
+            ax.plot(lost, [0.95] * len(lost), "x", color=line.get_color(),
+                    transform=ax.get_xaxis_transform())
+        ax.set_yscale("log")
+        ax.set_title(", ".join(f"{k} = {v}" for k, v in zip(outer, combo)), fontsize=8)
+        ax.grid(True, which="both", alpha=0.3)
+        if not numeric:
+            ax.set_xticks(x, labels[x_key])
+    for ax in axes[len(combos):]:
+        ax.set_visible(False)
+    axes[0].legend(fontsize=7)
+    fig.supxlabel(x_key)
+    fig.supylabel(f"{METRIC}, rad")
+    fig.suptitle(f"{METRIC} ({_title(spec)}; × at the top: diverged or failed)")
     return fig

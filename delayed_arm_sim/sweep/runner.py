@@ -48,6 +48,8 @@ class SweepOptions:
     force: bool = False
     progress: bool | None = None       # None: when stderr is a terminal
     batch: int = 1                     # points per Dask task
+    sets: dict | None = None           # --set KEY=VALUE: key -> VALUE's YAML text
+    duration: float | None = None      # --duration: instead of the spec's
 
 
 class SweepError(RuntimeError):
@@ -118,7 +120,7 @@ def sweep(options: SweepOptions) -> int:
     from delayed_arm_sim.run.loop import StopRequest
     from delayed_arm_sim.sweep.execute import ClusterError, Interrupted
     try:
-        spec = load_spec(options.spec)
+        spec = load_spec(options.spec, sets=options.sets, duration=options.duration)
         out = Path(options.out or Path("runs", "sweeps", Path(options.spec).stem))
         kept = prepare_dir(out, spec, options.resume, options.force)
     except (SpecError, SweepError, OutputError) as exc:

@@ -12,7 +12,10 @@
       uniform:                 # per key [low, high], elementwise for lists
         controller.k3: [[20.0, 20.0], [40.0, 40.0]]
 
-A key is ``<section>.<dotted parameter>``, ``/**`` the global section.  The
+A key is ``<section>.<dotted parameter>``, ``/**`` the global section.
+``sets`` (``sweep --set KEY=VALUE``) narrows a grid key to that one value and
+sets any other key in the base; ``duration`` (``--duration``) replaces the
+spec's.  The
 points are the grid's combinations, each crossed with the random draws (grid
 outer, draws inner); the draws come from ``numpy.random.default_rng(seed)``,
 one ``uniform(low, high)`` per key in the order written, draw after draw, so
@@ -189,21 +192,23 @@ def _checked(key: str, value, name: str | None = None):
         raise SpecError(str(exc)) from None
 
 
-def load_spec(path, check_points: bool = True) -> SweepSpec:
+def load_spec(path, check_points: bool = True, sets=None, duration=None) -> SweepSpec:
     """Read and check a spec file (the base included; every point's parameters
-    unless not ``check_points``); raises SpecError."""
+    unless not ``check_points``), ``sets`` and ``duration`` applied; raises SpecError."""
     path = Path(path)
     doc = _read_yaml(path)
     if not isinstance(doc, dict):
         raise SpecError(f"{path}: a sweep spec is a mapping with {', '.join(SPEC_KEYS)}")
     try:
-        return parse_spec(doc, path.parent, path, check_points)
+        if duration is not None:
+            doc["duration"] = duration
+        return parse_spec(doc, path.parent, path, check_points, sets or {})
     except SpecError as exc:
         raise SpecError(f"{path}: {exc}") from None
 
 
 def parse_spec(doc: dict, root: Path, path: Path | None = None,
-               check_points: bool = True) -> SweepSpec:
+               check_points: bool = True, sets=None) -> SweepSpec:
     """A spec from its YAML mapping; ``base`` is relative to ``root``."""
     unknown = [k for k in doc if k not in SPEC_KEYS]
     if unknown:
@@ -233,6 +238,18 @@ def parse_spec(doc: dict, root: Path, path: Path | None = None,
 
     spec = SweepSpec(path, tree, duration, bags, dict(grid))
     _parse_random(spec, doc.get("random"), tree)
+    for key, text in (sets or {}).items():
+        try:
+            check_key(tree, key)
+            value = load_yaml(text, key)
+        except (SpecError, ParameterError) as exc:
+            raise SpecError(f"--set {exc}") from None
+        if key in spec.uniform:
+            raise SpecError(f"--set {key}: drawn at random by this spec; it cannot be set")
+        if key in spec.grid:
+            spec.grid[key] = [value]
+        else:
+            set_value(tree, key, value)
     if not spec.keys:
         raise SpecError("no points: give a grid, or random with a count and uniform keys")
     n = math.prod(len(v) for v in grid.values()) * (spec.random_count if spec.uniform else 1)
