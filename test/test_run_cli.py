@@ -8,6 +8,7 @@ and leave a finished bag; two runs at once do not mix their traffic.
 from __future__ import annotations
 
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -94,6 +95,25 @@ def test_previous_run_is_kept_without_force_and_replaced_with_it(tmp_path):
     assert len(list(out.glob("*.mcap"))) == 1
     counts = {topic: len(messages) for topic, (_, messages) in eh.read_with_rosbags(out).items()}
     assert counts["/joint_states"] == counts["/effort_command"] == eh.steps_of(0.2)
+
+
+def test_force_log_lines_name_the_out_dir_not_the_staging_one(tmp_path):
+    out = tmp_path / "out"
+    for extra in ((), ("--force",)):
+        done = eh.run_cli("run", "--duration", "0.05", "--out", out, "--no-progress",
+                          "--no-report", *extra)
+        assert done.returncode == 0, done.stderr
+    assert f"recording 5 topics to {out} (intra-process)" in done.stderr
+    assert re.search(rf"recorded \d+ messages to {re.escape(str(out))}\n", done.stderr)
+    assert ".new-" not in done.stderr
+
+
+def test_version_is_the_package_xml_one():
+    xml = (eh.REPO / "package.xml").read_text()
+    version = re.search(r"<version>(.+)</version>", xml).group(1)
+    done = eh.run_cli("--version")
+    assert done.returncode == 0 and done.stdout == f"delayed-arm {version}\n"
+
 
 def test_processes_take_an_out_dir_whose_name_yaml_reads_as_a_number(tmp_path):
     # rcl reads `-p output:=42` as an integer; the recorder must still get the path

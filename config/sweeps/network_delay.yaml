@@ -3,7 +3,7 @@
 # 10 ms.  A message stamped t_j reaches the controller at t_j + d, so the
 # controller acts on the sample ceil(d / T_s) periods old.
 #   delayed-arm sweep config/sweeps/network_delay.yaml --out runs/sweeps/network_delay
-#   python -m delayed_arm_sim.sweep.delay_map runs/sweeps/network_delay/results.csv
+#   delayed-arm delay-map runs/sweeps/network_delay/results.csv
 base: ../paper.yaml
 duration: 5.0
 grid:

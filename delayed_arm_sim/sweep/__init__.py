@@ -5,7 +5,7 @@
   (an embedded ``LocalCluster`` or a scheduler);
 - ``results``: ``results.csv``, written as points complete, resumed, sorted;
 - ``figures``: a line plot (1-D grid), a heat map (2-D grid), a histogram;
-- ``runner``: the command itself; ``delay_map``: the delay margin table.
+- ``runner``: the command itself; ``delay_map``: the delay margins (``delayed-arm delay-map``).
 
 Nothing here imports ROS: a worker needs only the package and its
 requirements.
