@@ -170,6 +170,6 @@ def compute_metrics(recording) -> dict:
 def write_metrics(path, metrics: dict) -> Path:
     """Write metrics as JSON (sorted keys, indent 2, non-finite numbers as null)."""
     path = Path(path)
-    text = json.dumps(metrics, sort_keys=True, indent=2, allow_nan=False)
+    text = json.dumps(metrics, sort_keys=True, indent=2, allow_nan=False, ensure_ascii=False)
     path.write_text(text + "\n", encoding="utf-8")
     return path
