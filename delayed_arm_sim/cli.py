@@ -30,11 +30,17 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
     signal.signal(signal.SIGINT, _interrupted_at_start)
 
 import argparse  # noqa: E402
+import importlib  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from delayed_arm_sim.arguments import port_number, positive_float, positive_int  # noqa: E402
 from delayed_arm_sim.arguments import rate, setting  # noqa: E402
 from delayed_arm_sim.viewer import DEFAULT_PORT  # noqa: E402
+
+
+def _main_of(module: str):
+    """A subcommand's ``main_from_args(args)``, its module imported only when it runs."""
+    return lambda args: importlib.import_module(module).main_from_args(args)
 
 
 def _add_foxglove(p) -> None:
@@ -98,12 +104,7 @@ def _add_report(sub):
                    help="where metrics.json and the figures go (default: the bag directory)")
     p.add_argument("--recover", action="store_true",
                    help="report a truncated or damaged bag from what its intact chunks hold")
-    p.set_defaults(func=_report)
-
-
-def _report(args) -> int:
-    from delayed_arm_sim.report.report import main_from_args
-    return main_from_args(args)
+    p.set_defaults(func=_main_of("delayed_arm_sim.report.report"))
 
 
 def _add_play(sub):
@@ -118,12 +119,7 @@ def _add_play(sub):
                    help="before the first message, wait for N subscribers on every topic "
                         "(with --foxglove: N clients)")
     _add_foxglove(p)                      # --foxglove: served to Foxglove instead of DDS
-    p.set_defaults(func=_play)
-
-
-def _play(args) -> int:
-    from delayed_arm_sim.play import main_from_args
-    return main_from_args(args)
+    p.set_defaults(func=_main_of("delayed_arm_sim.play"))
 
 
 def _add_sweep(sub):
@@ -165,12 +161,7 @@ def _add_delay_map(sub):
     p.add_argument("results", type=Path, metavar="RESULTS_CSV", help="the sweep's results.csv")
     p.add_argument("--out", type=Path, metavar="DIR",
                    help="where network_delay.png and .md go (default: beside RESULTS_CSV)")
-    p.set_defaults(func=_delay_map)
-
-
-def _delay_map(args) -> int:
-    from delayed_arm_sim.sweep.delay_map import main_from_args
-    return main_from_args(args)
+    p.set_defaults(func=_main_of("delayed_arm_sim.sweep.delay_map"))
 
 
 def _add_urdf(sub):
@@ -179,12 +170,7 @@ def _add_urdf(sub):
                    help="ROS 2 parameter YAML (missing keys take the paper's values)")
     p.add_argument("--out", type=Path, metavar="FILE", default=None,
                    help="file to write (default: standard output)")
-    p.set_defaults(func=_urdf)
-
-
-def _urdf(args) -> int:
-    from delayed_arm_sim.viewer.urdf import main_from_args
-    return main_from_args(args)
+    p.set_defaults(func=_main_of("delayed_arm_sim.viewer.urdf"))
 
 
 def _version() -> str:

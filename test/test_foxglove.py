@@ -259,19 +259,18 @@ def test_play_serves_the_bag_in_stamp_order_at_the_rate(tmp_path):
     recorded = by_stamp(read_with_rosbags(bag)["/joint_states"][1])
     rate = 0.5                                 # 1 s of simulated time: 2 s of wall time
     started = time.monotonic()
-    proc = start_cli("play", bag, "--foxglove", "--foxglove-port", "0", "--rate", rate)
+    proc = start_cli("play", bag, "--foxglove", "--foxglove-port", "0", "--rate", rate,
+                     "--wait-for-subscribers", "1")
     try:
         lines = Lines(proc)
         client = watch(lines.port(), ["/joint_states", "/viewer/tf"],
-                       lambda c: False, timeout=30)           # until the server ends
-        proc.wait(timeout=60)
+                       lambda c: lines.saw(DONE), timeout=60)
+        wall = time.monotonic() - started
+        assert lines.end_run() == 0, "".join(lines.lines)
     finally:
         kill_all(proc)
-    wall = time.monotonic() - started
-    assert proc.returncode == 0, "".join(lines.lines)
     stamps = [t for t, _ in client.received("/joint_states")]
-    assert len(stamps) > len(recorded) / 4
-    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    assert stamps == sorted(recorded)           # --wait-for-subscribers: all, from the first
     assert set(stamps) <= set(recorded)
     # loosely timed: the received span of simulated time took about span / rate of wall time
     span_s = (stamps[-1] - stamps[0]) / 1e9

@@ -78,7 +78,7 @@ def test_the_npm_client_connects_with_foxglove_sdk_v1_only(npm_client, tmp_path)
         port = lines.port()
         refused = connect(npm_client, port, "foxglove.websocket.v1", 1)
         served = connect(npm_client, port, "foxglove.sdk.v1", 1000)
-        assert proc.wait(timeout=60) == 0, "".join(lines.lines)
+        assert lines.end_run() == 0
     finally:
         kill_all(proc)
     assert "400" in refused["error"] and not refused["stamps"]

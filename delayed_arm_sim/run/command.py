@@ -51,6 +51,10 @@ class RunOptions:
     wait_for_subscribers: int = 0      # --foxglove: start once this many clients subscribed
     viewer_topics: bool = False        # --viewer-topics: viewer.mcap beside the bag
 
+    @property
+    def pace(self) -> float:
+        return 1.0 if self.rate is None else self.rate
+
 
 #: ROS stamps hold int32 seconds: no run may reach past them.
 MAX_DURATION_S = 2**31 - 1
@@ -151,12 +155,12 @@ def _open_view(options: RunOptions, tree):
     except ImportError as exc:                   # a ROS workspace without the pip package
         raise ViewerError(f"--foxglove: needs foxglove-sdk ({exc}): "
                           f"pip install foxglove-sdk") from None
-    rate = 1.0 if options.rate is None else options.rate
-    if options.processes and rate:
-        print("delayed-arm run: note: --processes runs are not paced (each node runs as fast "
-              "as it can); --rate 0 says so, the other modes take a pace", file=sys.stderr)
+    if options.processes and options.pace:
+        print("delayed-arm run: note: --processes runs are not paced: each node is a process "
+              "of its own and runs as fast as it can", file=sys.stderr)
+    in_process = not (options.processes or options.headless)
     return open_run_view(options.foxglove_port, tree, options.processes,
-                         rate=0.0 if options.processes or options.headless else rate)
+                         rate=options.pace if in_process else 0.0)
 
 
 def _add_viewer_topics(bag_dir: Path) -> None:
@@ -242,7 +246,7 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
                                bag=not options.no_bag, report=options.report)
         if view is not None and not options.no_bag:     # --foxglove: the bag at real time
             from delayed_arm_sim.viewer.bags import serve_recorded
-            serve_recorded(view, bag_dir, stop, 1.0 if options.rate is None else options.rate)
+            serve_recorded(view, bag_dir, stop, options.pace)
         return outcome
     try:
         claim = claim_domain_id()

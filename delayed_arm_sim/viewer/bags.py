@@ -7,7 +7,8 @@ subscribed, the bag's messages, in stamp (log time) order, are fed to a
 (rate 0: at once), the player node's timing; the loop topics go to
 clients subscribed to them, the viewing topics are built at the viewer's
 rate.  With ``loop`` the clients are told to clear their buffers
-(``clearSession``: time starts over) and the bag is served again.
+(``clearSession``: time starts over) and the bag is served again; without,
+the server stays open after the end until Ctrl-C (or ``stop()``).
 
 ``add_viewer_topics`` (``run --viewer-topics``) samples ``/viewer/tf``,
 ``/viewer/scene`` (protobuf, Foxglove's schemas) and ``/viewer/series``
@@ -75,7 +76,13 @@ def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = DEFAULT_P
         while True:
             count = feed_paced(view, bag, selected, rate, stop)
             fed += abs(count)
-            if count <= 0 or not loop:         # stopped, an empty bag, or played once
+            if count <= 0:                     # stopped, or an empty bag
+                break
+            if not loop:
+                try:
+                    view.serve_until(stop)
+                except KeyboardInterrupt:      # Ctrl-C after the end: done
+                    pass
                 break
             view.clear()
     return fed

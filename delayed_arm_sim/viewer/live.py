@@ -37,6 +37,9 @@ RATE_HZ = 60.0
 #: Loop messages queued for subscribed clients before the oldest is dropped
 #: (~0.4 s of the 5 kHz /joint_states).
 QUEUE_DEPTH = 2048
+#: Messages the server holds per client that reads slower than they come
+#: (~4 s of /joint_states; the SDK's default, 1024, drops a start-up transient).
+BACKLOG = 20_000
 
 
 class _Subscriptions:
@@ -71,6 +74,7 @@ class LiveView:
     def __init__(self, ros_topics: dict, geometry: scene.ArmGeometry, port: int = DEFAULT_PORT,
                  rate: float = 0.0):
         self.geometry = geometry
+        geometry.exogenous(0.0)      # the compiled signals loaded now, not in the first flush
         self._context = foxglove.Context()
         self._subscriptions = _Subscriptions()
         try:
@@ -88,7 +92,7 @@ class LiveView:
         try:
             self.server = foxglove.start_server(
                 name="delayed_arm_sim", host=HOST, port=int(port), context=self._context,
-                server_listener=self._subscriptions)
+                server_listener=self._subscriptions, message_backlog_size=BACKLOG)
         except (RuntimeError, OverflowError, ValueError) as exc:
             reason = str(exc).split(": ", 1)[-1]
             raise ViewerError(f"--foxglove-port {port}: cannot serve on {HOST}:{port}: "
