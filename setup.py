@@ -78,5 +78,11 @@ setup(
     description=('Two-link arm with unknown time-varying delays under adaptive '
                  'neural tracking control, as ROS 2 Jazzy nodes.'),
     license='Apache-2.0',
-    entry_points={'console_scripts': [f'{name} = {target}' for name, target in SCRIPTS.items()]},
+    entry_points={
+        'console_scripts': [f'{name} = {target}' for name, target in SCRIPTS.items()],
+        # the control laws controller.law names (core/law_interface.py)
+        'delayed_arm_sim.laws': ['adaptive_nn = adaptive_nn_controller.law',
+                                 'pd_gravity = adaptive_nn_controller.baselines:PD_GRAVITY',
+                                 'computed_torque = adaptive_nn_controller.baselines:COMPUTED_TORQUE'],
+    },
 )

@@ -1,12 +1,12 @@
-"""Node ``controller``: the adaptive NN law between ``/joint_states`` and ``/effort_command``.
+"""Node ``controller``: the control law between ``/joint_states`` and ``/effort_command``.
 
 For each ``/joint_states`` sample t_k it takes the ``/reference`` sample of the
-same time, runs the law ``controller.law`` names (``law.AdaptiveNNController``,
-the paper's, or a baseline of ``baselines``) and publishes u_k on
+same time, runs the law ``controller.law`` names (``core.law_interface``: the
+paper's, a baseline or a plug-in) and publishes u_k on
 ``/effort_command`` stamped t_k, and the internal signals on
 ``/controller/diagnostics`` (on every ``diagnostics_every``-th sample): a
 ``sensor_msgs/JointState`` stamped t_k whose
-``name`` lists the signal labels (``law.DIAGNOSTIC_LABELS``) and whose
+``name`` lists the signal labels (the law's ``DIAGNOSTIC_LABELS``) and whose
 ``position`` holds their values.  A sample whose reference has not arrived yet
 waits for it.  Bad samples are dropped, counted, and warned about; so are,
 with a ``run_id``, messages that do not carry it (header.frame_id), and what
@@ -25,8 +25,7 @@ from delayed_arm_sim.ros.loop_node import LoopNode
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from adaptive_nn_controller.baselines import make_law
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, carries_diagnostics
+from delayed_arm_sim.core.law_interface import Controller, carries_diagnostics
 from delayed_arm_sim.core.params import MAX_REFERENCE_AHEAD
 from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
@@ -60,7 +59,7 @@ class ControllerNode(LoopNode):
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, on_live=self.apply_gains, **kwargs)
         c = self.config
-        self.law = make_law(c)              # controller.law (issue 11)
+        self.law = Controller(c)            # controller.law
         qos = loop_qos()
         self._effort_pub = self.loop_publisher(JointState, EFFORT_COMMAND, qos)
         self._diag_pub = self.loop_publisher(JointState, DIAGNOSTICS, qos)
@@ -71,20 +70,20 @@ class ControllerNode(LoopNode):
         self.pending = deque()              # samples waiting for their reference / the gate
         self.last_stamp = None
         self.steps = 0
+        self._finite_until = 0              # the first non-finite command is logged
         self._diag_every = c.diagnostics_every
         run_id = c.run_id
         self._state_cdr = JointStateReader(JOINT_NAMES, effort=True, frame_id=run_id)
         self._reference_cdr = JointTrajectoryReader(frame_id=run_id)
         self._effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False,
                                              frame_id=run_id)
-        self._diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False,
+        self._diag_cdr = JointStateEncoder(self.law.law.labels, velocity=False, effort=False,
                                            frame_id=run_id)
         self._retry = steady_timer(self, 0.01, self._drain)
         self._stalled_since = None
 
     def apply_gains(self, config):
-        """Live parameters (the gains the schema marks live: k1, k2, k3, eta,
-        rho, sigma, beta, gamma, singularity_tolerance) into the running law,
+        """Live parameters (those the table marks live) into the running law,
         its states kept; called after a successful ``set_parameters``."""
         self.config = config
         self.law.set_gains(config)
@@ -193,6 +192,11 @@ class ControllerNode(LoopNode):
         u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report,
                                        y_r_ddot)
         self.last_stamp = stamp
+        if not (math.isfinite(u[0]) and math.isfinite(u[1])) and self.steps == self._finite_until:
+            self.get_logger().error(f"t = {ns_to_seconds(stamp):.4f} s: non-finite command "
+                                    f"({u[0]}, {u[1]}) of the law {self.law.law.name}")
+        else:
+            self._finite_until = self.steps + 1
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
         if report:
             self._diag_pub.publish(self._diag_cdr.encode(stamp, diagnostics))

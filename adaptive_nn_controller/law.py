@@ -6,9 +6,10 @@ The controller's own states (s2, r1, r2, Ŵ) advance at the start of each
 sample over the actual stamp difference dt, with the inputs held from the
 sample before (zero-order hold, docs/MODEL.md "Sampling"): the command filter
 exactly, r1, r2 and Ŵ by explicit Euler.  Per-joint signals are pairs of
-floats.  The gains are one float64 array ``C`` (``law_params``) and the
-states one float64 array ``S`` (``law_state``), layouts below;
-``AdaptiveNNController`` holds them for the controller node and the tests.
+floats.  The gains are one float64 array ``C`` (``params``) and the
+states one float64 array ``S`` (``state``), layouts below: this module is
+the law ``adaptive_nn`` of ``core.law_interface`` (its parameters are the
+controller's own table's, so ``PARAMETERS`` is empty).
 """
 
 from __future__ import annotations
@@ -18,14 +19,13 @@ import math
 import numpy as np
 
 from delayed_arm_sim.core.jit import njit
+from delayed_arm_sim.core.law_interface import STEP
 
-#: Labels of the diagnostics vector, in the order ``step`` returns them.
+PARAMETERS: dict = {}
+#: Labels of the diagnostics vector, in the order ``step`` writes them.
 DIAGNOSTIC_LABELS = tuple(
     [f"{name}.joint{i}" for name in ("z1", "z1_tilde", "z2_tilde", "r1", "r2", "s2", "s2_dot")
      for i in (1, 2)] + ["W1_norm", "W2_norm", "Y"])
-N_DIAGNOSTICS = len(DIAGNOSTIC_LABELS)
-#: ``law_step`` writes u (2) then the diagnostics into an array of this size.
-OUT_SIZE = 2 + N_DIAGNOSTICS
 
 # Layout of C (gains, built once): pairs are [joint 1, joint 2].
 K1, K2, K3, ETA, RHO, BETA_GAMMA, BETA_GAMMA_SIGMA, TOLERANCE = 0, 2, 4, 6, 8, 9, 11, 13
@@ -35,18 +35,6 @@ S2, R1, R2, T_PREV, HAS_PREV = 0, 2, 4, 6, 7
 HELD_T, HELD_S2_0, HELD_R1_DOT, HELD_R2_DOT, HELD_Y, HELD_Z2_TILDE, HELD_HAS_S = \
     8, 9, 11, 13, 15, 16, 18
 BASIS = 19                                      # S(Z) of the last sample (l), then Ŵ (2 × l)
-
-
-@njit
-def carries_diagnostics(k, every):
-    """Whether sample k (k = 0, 1, ...) has its diagnostics published: every
-    ``every``-th (``diagnostics_every``), the first one included."""
-    return k % every == 0
-
-
-def diagnostics_count(steps: int, every: int) -> int:
-    """How many of samples 0 .. steps − 1 carry diagnostics: ⌈steps / every⌉."""
-    return (steps + every - 1) // every
 
 
 @njit
@@ -201,7 +189,7 @@ class RBFNetwork:
 # ---------------------------------------------------------------- one control period
 
 
-def law_params(config) -> np.ndarray:
+def params(config) -> np.ndarray:
     """C of the controller's ``params.Config``."""
     nodes = config.nn_nodes
     C = np.zeros(CENTERS + 3 * nodes)
@@ -226,7 +214,7 @@ def law_params(config) -> np.ndarray:
     return C
 
 
-def law_state(config) -> np.ndarray:
+def state(config) -> np.ndarray:
     """S at the start: s2(0) = r1(0) = r2(0) = 0, Ŵ_i(0) = 0, no sample yet."""
     return np.zeros(BASIS + 3 * config.nn_nodes)
 
@@ -255,16 +243,12 @@ def law_advance(S, C, dt):
                 S[row + j] += rate * dt
 
 
-@njit
-def law_step(S, C, t, q1, q2, v1, v2, y1, y2, yd1, yd2, out):
+@njit(signature=STEP)
+def step(S, C, t, q1, q2, v1, v2, y1, y2, yd1, yd2, ydd1, ydd2, out):
     """u(t_k) and the diagnostics (DIAGNOSTIC_LABELS) of the sample at t_k into
-    ``out`` (u1, u2, then the 17 values); 1 if t_k does not follow the sample
-    before (nothing changed), else 0."""
-    if S[HAS_PREV] != 0.0:
-        dt = t - S[T_PREV]
-        if not dt > 0:
-            return 1
-        law_advance(S, C, dt)
+    ``out`` (u1, u2, then the 17 values); ÿ_r is not used by this law."""
+    if S[HAS_PREV] != 0.0 and t > S[T_PREV]:
+        law_advance(S, C, t - S[T_PREV])
     S[T_PREV] = t
     S[HAS_PREV] = 1.0
     q, qdot = (q1, q2), (v1, v2)
@@ -308,48 +292,3 @@ def law_step(S, C, t, q1, q2, v1, v2, y1, y2, yd1, yd2, out):
     out[8], out[9], out[10], out[11] = r1 + r2
     out[12], out[13], out[14], out[15] = s2 + s2_dot
     out[16], out[17], out[18] = math.sqrt(w1), math.sqrt(w2), Y
-    return 0
-
-
-class AdaptiveNNController:
-    """u_k from (t_k, q, q̇, y_r, ẏ_r): eqs. (5)–(32), sampled."""
-
-    def __init__(self, config):
-        self.config = config
-        self.params = law_params(config)
-        self.out = np.zeros(OUT_SIZE)
-        self.reset()
-        # compile (or load from the cache) now, not on the first sample
-        law_step(self.state.copy(), self.params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                 self.out.copy())
-
-    def reset(self):
-        self.state = law_state(self.config)
-
-    def set_gains(self, config):
-        """New gains (the live parameters), the states kept: the layout of the
-        parameter array depends only on read-only parameters (nn.nodes)."""
-        self.config = config
-        self.params = law_params(config)
-
-    @property
-    def W(self) -> np.ndarray:
-        """Ŵ, row i for joint i (a view of the state)."""
-        nodes = self.config.nn_nodes
-        return self.state[BASIS + nodes:BASIS + 3 * nodes].reshape(2, nodes)
-
-    @property
-    def t_prev(self):
-        return float(self.state[T_PREV]) if self.state[HAS_PREV] else None
-
-    def step(self, t: float, q, qdot, y_r, y_r_dot, diagnostics: bool = True,
-             y_r_ddot=(0.0, 0.0)):
-        """u(t_k) and the diagnostics (DIAGNOSTIC_LABELS, or None if not wanted)
-        for the sample at t_k; ``y_r_ddot`` is not used by this law (the
-        baselines' ``step`` takes it: one call serves every law)."""
-        if law_step(self.state, self.params, t, q[0], q[1], qdot[0], qdot[1],
-                    y_r[0], y_r[1], y_r_dot[0], y_r_dot[1], self.out):
-            raise ValueError(f"sample time {t} does not follow {self.t_prev}")
-        values = self.out.tolist()
-        u = (values[0], values[1])
-        return u, (tuple(values[2:]) if diagnostics else None)

@@ -384,13 +384,13 @@ def processes_floor(duration: float, domain_id: int, repeat: int) -> dict:
 
 def step_split(duration: float) -> dict:
     """µs per step of the plant core and of the controller core (+ reference)."""
-    from adaptive_nn_controller.law import AdaptiveNNController
+    from delayed_arm_sim.core.law_interface import Controller
     from delayed_arm_sim.core.params import experiment_configs, parameter_tree
     from delayed_arm_sim.core.simulator import PlantSimulator
     from reference_gen.reference import ReferenceTrajectory
     plant_cfg, ref_cfg, ctl_cfg = experiment_configs(parameter_tree())
     plant, ref, law = (PlantSimulator(plant_cfg), ReferenceTrajectory(ref_cfg),
-                       AdaptiveNNController(ctl_cfg))
+                       Controller(ctl_cfg))
     steps = round(duration / plant.period)
     clock = time.perf_counter
     t_plant = t_ctl = 0.0

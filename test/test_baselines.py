@@ -6,8 +6,7 @@ import math
 
 import pytest
 
-from adaptive_nn_controller.baselines import BaselineController, make_law
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, AdaptiveNNController
+from delayed_arm_sim.core.law_interface import Controller as BaselineController
 from delayed_arm_sim.core.params import ParameterError, experiment_configs, parameter_tree
 
 G = 9.81
@@ -28,9 +27,7 @@ def test_pd_gravity_by_hand():
     u, diagnostics = law.step(0.0, (0.0, 0.0), (1.0, -2.0), (0.1, -0.2), (0.0, 0.0))
     assert u[0] == pytest.approx(100.0 * 0.1 - 10.0 * 1.0 + G1_0, rel=1e-14)
     assert u[1] == pytest.approx(-50.0 * 0.2 + 5.0 * 2.0 + G2_0, rel=1e-14)
-    assert len(diagnostics) == len(DIAGNOSTIC_LABELS)
-    assert diagnostics[:4] == pytest.approx((-0.1, 0.2, -0.1, 0.2))
-    assert diagnostics[-1] == 1.0
+    assert diagnostics == pytest.approx((-0.1, 0.2))   # z1
 
 
 def test_computed_torque_on_the_reference_is_the_inverse_dynamics():
@@ -71,9 +68,11 @@ def test_a_wrong_nominal_is_off_by_its_error():
 
 
 def test_law_selection_and_refusals():
-    assert isinstance(make_law(controller()), AdaptiveNNController)
-    assert isinstance(make_law(controller(law="computed_torque")), BaselineController)
-    with pytest.raises(ParameterError, match=r"^controller\.law: must be 'adaptive_nn'"):
+    assert BaselineController(controller()).law.name == "adaptive_nn"
+    assert BaselineController(controller(law="computed_torque")).law.labels == (
+        "z1.joint1", "z1.joint2")
+    with pytest.raises(ParameterError, match=r"^controller\.law: no law 'lqr': neither an "
+                                             r"entry point of delayed_arm_sim\.laws \(adaptive_nn"):
         controller(law="lqr")
     with pytest.raises(ParameterError, match=r"^controller\.pd_gravity\.kp: must be a list"):
         controller(pd_gravity={"kp": [1.0]})

@@ -167,14 +167,14 @@ def test_plain_python_gives_the_same_samples(tmp_path):
 def test_single_steps_in_lockstep_order_give_the_same_samples():
     """The nodes' route: the plant, reference and law objects stepped one sample at a
     time in lockstep order reproduce ``simulate`` exactly (same functions, same order)."""
-    from adaptive_nn_controller.law import AdaptiveNNController
+    from delayed_arm_sim.core.law_interface import Controller
     from delayed_arm_sim.core.simulator import PlantSimulator
     from reference_gen.reference import ReferenceTrajectory
 
     plant_cfg, ref_cfg, ctl_cfg = configs(2e-4, 0.2)
     result = simulate(plant_cfg, ref_cfg, ctl_cfg)
     plant, ref, law = (PlantSimulator(plant_cfg), ReferenceTrajectory(ref_cfg),
-                       AdaptiveNNController(ctl_cfg))
+                       Controller(ctl_cfg))
     for k in range(result.steps):
         q1, q2, v1, v2 = plant.state
         assert (q1, q2, v1, v2) == (*result.q[k], *result.qdot[k])

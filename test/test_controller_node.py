@@ -3,7 +3,7 @@
 A probe hand-feeds ``/joint_states`` and ``/reference`` and reads
 ``/effort_command`` and ``/controller/diagnostics``.  The law itself is checked
 against hand-worked numbers elsewhere; here the node must be an exact shell
-over ``law.AdaptiveNNController``: the same good samples in, bit-identical u
+over ``law_interface.Controller``: the same good samples in, bit-identical u
 and diagnostics out, and bad samples never reach it.
 """
 
@@ -18,7 +18,8 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from adaptive_nn_controller.controller_node import ControllerNode
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, AdaptiveNNController
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+from delayed_arm_sim.core.law_interface import Controller
 from delayed_arm_sim.interface.topics import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
@@ -87,7 +88,7 @@ class Loop:
         self.states = h.publisher(JointState, JOINT_STATES)
         self.refs = h.publisher(JointTrajectory, REFERENCE)
         self.ctrl = h.make(ControllerNode, params)
-        self.law = AdaptiveNNController(core_config("controller", params))
+        self.law = Controller(core_config("controller", params))
         h.wait_matched(self.states)
         h.wait_matched(self.refs)
 
@@ -231,7 +232,7 @@ def test_bad_samples_are_dropped_counted_and_never_reach_the_law(h):
 
 def test_nn_disabled_is_the_law_without_the_network(h):
     loop = Loop(h, {"nn.enabled": False})
-    with_nn = AdaptiveNNController(core_config("controller", {}))
+    with_nn = Controller(core_config("controller", {}))
     loop.refs.publish(reference(0, REFS))
     for k, (q, qdot) in enumerate(SAMPLES):
         loop.states.publish(joint_state(k, q, qdot))

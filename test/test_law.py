@@ -17,7 +17,6 @@ from hypothesis import strategies as st
 
 from adaptive_nn_controller.law import (
     DIAGNOSTIC_LABELS,
-    AdaptiveNNController,
     CommandFilter,
     RBFNetwork,
     actual_control,
@@ -29,6 +28,8 @@ from adaptive_nn_controller.law import (
     velocity_error,
     virtual_control,
 )
+from adaptive_nn_controller.law import BASIS
+from delayed_arm_sim.core.law_interface import Controller
 from delayed_arm_sim.core.params import controller_config, node_parameters, parameter_tree
 
 K1, K2, K3 = (19.0, 19.0), (37.0, 37.0), (37.0, 37.0)
@@ -39,7 +40,13 @@ approx = lambda x: pytest.approx(x, rel=1e-12, abs=1e-15)   # noqa: E731
 
 def controller(**params):
     tree = parameter_tree({"controller": {"ros__parameters": params}})
-    return AdaptiveNNController(controller_config(node_parameters(tree, "controller")))
+    return Controller(controller_config(node_parameters(tree, "controller")))
+
+
+def W(ctl):
+    """Ŵ, row i for joint i (a view of the law's state)."""
+    nodes = (len(ctl.state) - BASIS) // 3
+    return ctl.state[BASIS + nodes:].reshape(2, nodes)
 
 
 def diag(diagnostics):
@@ -285,7 +292,7 @@ def test_paper_initial_state_has_Y_zero_then_adapts():
     assert (d["z2_tilde.joint1"], d["z2_tilde.joint2"]) == (0.0, 0.0)
     # z1 = (0 − 0, 0 − 1.5) = (0, −1.5)
     assert (d["z1.joint1"], d["z1.joint2"]) == (0.0, -1.5)
-    assert not ctl.W.any()
+    assert not W(ctl).any()
 
     # second sample at t = T_s, hand-fed q = q̇ = 0 and y_r(T_s) = (1.5 sin T_s, 1.5 cos T_s).
     # Held from t = 0: s2⁰(0) = (−19 · 0 + 1.5, −19 · (−1.5) + 0) = (1.5, 28.5), so
@@ -296,7 +303,7 @@ def test_paper_initial_state_has_Y_zero_then_adapts():
     yd1 = (1.5 * math.cos(T_S), -1.5 * math.sin(T_S))
     u, d = ctl.step(T_S, (0.0, 0.0), (0.0, 0.0), y1, yd1)
     d = diag(d)
-    assert not ctl.W.any()
+    assert not W(ctl).any()
     assert (d["W1_norm"], d["W2_norm"]) == (0.0, 0.0)
     s2 = (closed_form_step(0, T_S, 1.5)[0], closed_form_step(0, T_S, 28.5)[0])
     assert (d["s2.joint1"], d["s2.joint2"]) == (approx(s2[0]), approx(s2[1]))
@@ -317,8 +324,8 @@ def test_paper_initial_state_has_Y_zero_then_adapts():
     centres = np.array([-2.0 + 4.0 * j / 19 for j in range(20)])
     S = np.exp(-((Z[None, :] - centres[:, None]) ** 2).sum(axis=1) / 4.0)
     ctl.step(2 * T_S, (0.0, 0.0), (0.0, 0.0), y1, yd1)
-    np.testing.assert_allclose(ctl.W[0], T_S * 10 * 0.5 * z2t[0] * S, rtol=1e-9, atol=1e-300)
-    np.testing.assert_allclose(ctl.W[1], T_S * 10 * 0.3 * z2t[1] * S, rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(W(ctl)[0], T_S * 10 * 0.5 * z2t[0] * S, rtol=1e-9, atol=1e-300)
+    np.testing.assert_allclose(W(ctl)[1], T_S * 10 * 0.3 * z2t[1] * S, rtol=1e-9, atol=1e-300)
 
 
 def test_ydot_r_paper_at_zero_is_not_exactly_zero_but_z2_is():
@@ -351,8 +358,8 @@ def test_adaptation_eq32_two_euler_steps_by_hand():
     # t = T_s:  Ŵ1 = T_s · 5 · (0.5 S − 0.005 · 0) = 2e-4 · 2.5 S = 5e-4 S
     #           Ŵ2 = T_s · 3 · (−0.5 S − 0.001 · 0) = −3e-4 S
     u, d = ctl.step(T_S, *state)
-    np.testing.assert_allclose(ctl.W[0], 5e-4 * S3, rtol=1e-13)
-    np.testing.assert_allclose(ctl.W[1], -3e-4 * S3, rtol=1e-13)
+    np.testing.assert_allclose(W(ctl)[0], 5e-4 * S3, rtol=1e-13)
+    np.testing.assert_allclose(W(ctl)[1], -3e-4 * S3, rtol=1e-13)
     # u = −gain z̃2 − Ŵᵀ S:  u1 = −49.75 − 5e-4 ‖S‖²,  u2 = 37.25 + 3e-4 ‖S‖²
     SS = float(S3 @ S3)
     assert u == (approx(-49.75 - 5e-4 * SS), approx(37.25 + 3e-4 * SS))
@@ -361,8 +368,8 @@ def test_adaptation_eq32_two_euler_steps_by_hand():
     #   = 5e-4 S (1 − 5 · 0.005 · 2e-4) + 5e-4 S = 5e-4 S (2 − 5e-6)
     #           Ŵ2 = −3e-4 S (1 − 3 · 0.001 · 2e-4) − 3e-4 S = −3e-4 S (2 − 6e-7)
     ctl.step(2 * T_S, *state)
-    np.testing.assert_allclose(ctl.W[0], 5e-4 * (2 - 5e-6) * S3, rtol=1e-13)
-    np.testing.assert_allclose(ctl.W[1], -3e-4 * (2 - 6e-7) * S3, rtol=1e-13)
+    np.testing.assert_allclose(W(ctl)[0], 5e-4 * (2 - 5e-6) * S3, rtol=1e-13)
+    np.testing.assert_allclose(W(ctl)[1], -3e-4 * (2 - 6e-7) * S3, rtol=1e-13)
 
 
 def test_states_advance_over_the_actual_stamp_difference():
@@ -392,7 +399,7 @@ def test_singularity_tolerance_freezes_small_errors():
     for k in range(3):
         u, d = ctl.step(k * T_S, *state)
         assert u == (0.0, 0.0) and diag(d)["Y"] == 0.0
-    assert not ctl.W.any()
+    assert not W(ctl).any()
 
 
 def test_without_the_network_u_has_no_nn_term():
@@ -411,12 +418,12 @@ def test_without_the_network_u_has_no_nn_term():
         assert d["Y"] == 1.0
         assert u == (approx(-99.5 * d["z2_tilde.joint1"]), approx(-74.5 * d["z2_tilde.joint2"]))
         assert (d["W1_norm"], d["W2_norm"]) == (0.0, 0.0)
-    assert not ctl.W.any()
+    assert not W(ctl).any()
 
 
 def test_diagnostics_on_every_n_th_sample_from_the_first():
     """diagnostics_every = 4: samples 0, 4, 8 of 0..9 carry them, 3 in all."""
-    from adaptive_nn_controller.law import carries_diagnostics, diagnostics_count
+    from delayed_arm_sim.core.law_interface import carries_diagnostics, diagnostics_count
 
     assert [k for k in range(10) if carries_diagnostics(k, 4)] == [0, 4, 8]
     assert [diagnostics_count(n, 4) for n in (0, 1, 4, 5, 9, 10)] == [0, 1, 1, 2, 3, 3]

@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from adaptive_nn_controller.controller_node import ControllerNode
-from adaptive_nn_controller.law import AdaptiveNNController
+from delayed_arm_sim.core.law_interface import Controller
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, BagWriter, open_bag
 from delayed_arm_sim.core.params import ParameterError, experiment_configs, parameter_tree
 from delayed_arm_sim.report.report import report
@@ -185,7 +185,7 @@ def test_the_controller_refuses_samples_and_references_of_another_run(h):
     h.spin_until(lambda: len(ctrl.pending) == 1, "the run's sample queued")
     refs.publish(reference(RUN, [(y, yd)]))
     h.spin_until(lambda: efforts and diags, "the answer to sample 0")
-    u, diagnostics = AdaptiveNNController(core_config("controller", params)).step(
+    u, diagnostics = Controller(core_config("controller", params)).step(
         0.0, q, qdot, y, yd)
     assert list(efforts[0].effort) == list(u)               # the run's reference, not (5, 5)
     assert efforts[0].header.frame_id == diags[0].header.frame_id == RUN

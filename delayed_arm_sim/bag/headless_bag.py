@@ -49,12 +49,6 @@ _SLOTS = 8
  _DIAGNOSTICS) = range(_SLOTS)
 
 
-def _diagnostic_labels():
-    from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
-
-    return DIAGNOSTIC_LABELS
-
-
 def reference_chunks(n_samples: int, period_ns: int, clock_every: int, points: int,
                      lookahead_ns: int):
     """(first step of each /reference chunk, its write-order key).
@@ -139,7 +133,7 @@ def headless_columns(result, plant_cfg, ref_cfg):
                         steps * _SLOTS + _COMMAND_DELAYED))
 
     diag_t = np.asarray(result.diagnostics_t_ns, dtype=np.int64)
-    diag_cdr = JointStateEncoder(_diagnostic_labels(), velocity=False, effort=False,
+    diag_cdr = JointStateEncoder(result.diagnostic_labels, velocity=False, effort=False,
                                  frame_id=frame_id)
     columns.append((DIAGNOSTICS, diag_t,
                     diag_cdr.encode_column(diag_t, position=np.asarray(result.diagnostics)),
@@ -178,14 +172,15 @@ def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: st
 class _Synthetic:
     """Arrays shaped like a ``SimulationResult`` of ``steps`` samples (for the bench)."""
 
-    def __init__(self, steps: int, period_ns: int, diagnostics_every: int, labels: int):
+    def __init__(self, steps: int, period_ns: int, diagnostics_every: int, labels: tuple):
         self.t_ns = np.arange(steps, dtype=np.int64) * period_ns
         t = ns_to_seconds(self.t_ns)
         wave = np.stack([np.sin(t), np.cos(t)], axis=1)
         self.q = self.qdot = self.effort_held = self.u = wave
         self.y_r, self.y_r_dot, self.y_r_ddot = 1.5 * wave, -wave, -1.5 * wave
         self.diagnostics_t_ns = self.t_ns[::diagnostics_every]
-        self.diagnostics = np.repeat(wave[::diagnostics_every, :1], labels, axis=1)
+        self.diagnostics = np.repeat(wave[::diagnostics_every, :1], len(labels), axis=1)
+        self.diagnostic_labels = labels
         self.steps = steps
         self.error = None
         self.diverged_at = None
@@ -198,13 +193,14 @@ def bench_write(duration: float = 20.0, tree=None, repeat: int = 1) -> dict:
 
     Returns {"messages", "bytes", "seconds", "messages_per_s", "mb_per_s"}.
     """
+    from delayed_arm_sim.core.law_interface import load_law
     from delayed_arm_sim.core.params import experiment_configs, parameter_tree
 
     plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree if tree is not None
                                                      else parameter_tree())
     period = plant_cfg.control_period_ns
     result = _Synthetic(round(duration * 1e9 / period), period, ctl_cfg.diagnostics_every,
-                        len(_diagnostic_labels()))
+                        load_law(ctl_cfg.law).labels)
     best = None
     with tempfile.TemporaryDirectory(prefix="delayed_arm_bench_bag_") as tmp:
         for i in range(max(1, repeat)):

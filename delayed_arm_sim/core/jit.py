@@ -103,6 +103,8 @@ _configure()
 import numba  # noqa: E402  (after the cache directory is set)
 
 
-def njit(function):
-    """``numba.njit(cache=True, error_model="numpy")``."""
-    return numba.njit(cache=True, error_model="numpy")(function)
+def njit(function=None, *, signature=None):
+    """``numba.njit(signature, cache=True, error_model="numpy")``: ``@njit``, or
+    ``@njit(signature=...)`` to compile for that signature at once."""
+    decorate = numba.njit(signature, cache=True, error_model="numpy")
+    return decorate if function is None else decorate(function)

@@ -74,7 +74,7 @@ controller:
   nn.enabled: {type: bool, default: true, text: "false drops Ŵ^T S(Z) (an ablation)"}
   singularity_tolerance: {type: float, default: 0.0, bounds: ">= 0", live: true, text: "ε_Y of the switch Y(z̃_2), eq. (26); the paper's is an exact zero"}
   diagnostics_every: {type: int, default: 5, bounds: ">= 1 and <= 1000000", text: "/controller/diagnostics on every N-th sample"}
-  law: {type: str, default: adaptive_nn, choices: [adaptive_nn, pd_gravity, computed_torque], text: "the control law"}
+  law: {type: str, default: adaptive_nn, pattern: ["[A-Za-z_][A-Za-z0-9_]*([.][A-Za-z_][A-Za-z0-9_]*)*", "an entry point of delayed_arm_sim.laws or a module path"], text: "the control law: adaptive_nn, pd_gravity, computed_torque or a plug-in (docs/LAWS.md)"}
   # the baselines, pd_gravity u = -K_p z_1 - K_d ż_1 + Ĝ(q) and computed_torque
   # u = M̂(q)(ÿ_r - K_d ż_1 - K_p z_1) + Ĉ q̇ + Ĝ(q), with the poles of the
   # paper's law linearised at q = 0 without the NN: K_i (s + k1),

@@ -186,6 +186,11 @@ def parameter_tree(overrides: dict | None = None) -> dict:
     """The defaults with a parameter file's sections laid over them: a key under
     /** for every section that has it, a shared key in a node's own section for
     that node; controller.nominal.* left unset take the plant's values."""
+    law_parameters("controller", {k: v for section, body in (overrides or {}).items()
+                                  if section.lstrip("/") in ("**", "controller")
+                                  and isinstance(body, dict)
+                                  and isinstance(body.get("ros__parameters"), dict)
+                                  for k, v in flatten(body["ros__parameters"]).items()})
     flat = {s: {n: copy.deepcopy(p.default) for n, p in SPECS[s].items()} for s in TREE_SECTIONS}
     given = set()
     for section, body in (overrides or {}).items():
@@ -294,6 +299,18 @@ _TABLE = load_table(
 for _section in (*TREE_SECTIONS, "recorder", "player"):
     add_parameters(_section, _TABLE["delay" if _section in DELAY_INITIAL else _section])
 
+#: The controller's own parameter names (a plug-in law's may not take one).
+PACKAGE_NAMES = frozenset(node_specs("controller"))
+
+
+def law_parameters(section: str, flat: dict) -> None:
+    """For the controller: add to its table the parameters of the laws its
+    flat parameters name (``core.law_interface.add_law_parameters``)."""
+    if section == "controller":
+        from delayed_arm_sim.core.law_interface import add_law_parameters
+        add_law_parameters(flat)
+
+
 #: Samples the reference may keep published ahead of /clock (lookahead over
 #: T_s), and points per message: bounds that the controller's store of
 #: reference samples (twice this plus one message) always holds.
@@ -312,8 +329,9 @@ def config_of(section: str, params: dict) -> Config:
     """Check a node's nested parameters (the shared ones and ``section``'s) in
     the table's order, then what ties them together (docs/MODEL.md)."""
     flat = flatten(params)
+    law_parameters(section, flat)
     specs = [s for s in node_specs(section).values() if not s.ros]
-    config = Config(**{s.name.replace(".", "_"): check(s, flat[s.name]) for s in specs})
+    config = Config(**{s.name.replace(".", "_"): check(s, flat.get(s.name, s.default)) for s in specs})
     ns = seconds_to_ns(config.control_period)
     if ns <= 0 or abs(ns - config.control_period * 1e9) > 1e-3:
         raise ParameterError(

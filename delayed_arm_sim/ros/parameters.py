@@ -40,6 +40,7 @@ from delayed_arm_sim.core.params import (
     Param,
     check,
     coerce,
+    law_parameters,
     node_specs,
     spec_of,
     unflatten,
@@ -104,6 +105,8 @@ def declare_and_check(node, section: str, on_live=None):
     parameter is set at run time (without it, every parameter is read-only).
     Raises ``ParameterError`` (one line) for a bad value.
     """
+    law_parameters(section, {n: _plain(node.get_parameter(n).value)
+                             for n in node.list_parameters([], 0).names})
     specs = {key: spec for key, spec in node_specs(section).items() if not spec.ros}
     for spec in node_specs(section).values():  # rclpy's own (it only logs a wrong type)
         if spec.ros and node.has_parameter(spec.name):

@@ -4,8 +4,10 @@ At t_k = k T_s: the plant's sample q(t_k), q̇(t_k); the reference y_r(t_k),
 ẏ_r(t_k), ÿ_r(t_k); the law's u_k from them; then the plant integrates over
 [t_k, t_k + T_s) with u_k held.  This is the order lockstep imposes on the
 nodes, which call the same compiled single steps (``plant_step``,
-``reference_at_step``, ``law_step``) one message at a time; ``simulate``
-runs N of them in compiled code and hands back the series as arrays.
+``reference_at_step``, the law's ``step``) one message at a time; ``simulate``
+runs N of them in compiled code and hands back the series as arrays.  The
+law's step is an argument of the kernel (``law_interface.STEP_TYPE``): one
+machine code, compiled and cached once, runs every law.
 """
 
 from __future__ import annotations
@@ -13,29 +15,22 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import typeof
 
-from adaptive_nn_controller.baselines import (
-    LAW_ADAPTIVE_NN,
-    LAW_CODES,
-    baseline_params,
-    baseline_step,
-)
-from adaptive_nn_controller.law import (
-    N_DIAGNOSTICS,
-    OUT_SIZE,
-    carries_diagnostics,
-    diagnostics_count,
-    law_params,
-    law_state,
-    law_step,
-)
 from delayed_arm_sim.core.arm_model import PERIOD, plant_params
 from delayed_arm_sim.core.jit import njit
+from delayed_arm_sim.core.law_interface import (
+    STEP_TYPE,
+    carries_diagnostics,
+    diagnostics_count,
+    load_law,
+)
 from delayed_arm_sim.core.signals import sinusoid_array_of
 from delayed_arm_sim.core.simulator import (
     DOMAIN_ERROR,
     EFFORT,
     K,
+    NONFINITE_COMMAND,
     OK,
     divergence_message,
     plant_state,
@@ -64,7 +59,7 @@ class SimulationResult:
     y_r_dot: np.ndarray           # float64 [N, 2]
     y_r_ddot: np.ndarray          # float64 [N, 2]
     diagnostics_t_ns: np.ndarray  # int64 [M], every diagnostics_every-th sample
-    diagnostics: np.ndarray       # float64 [M, 17], labels law.DIAGNOSTIC_LABELS
+    diagnostics: np.ndarray       # float64 [M, D], labels ``diagnostic_labels``
     steps: int                    # N: samples whose command was computed
     error: str | None             # the divergence guard's one line, or None
     diverged_at: float | None     # simulated s the guard names, or None
@@ -75,18 +70,19 @@ class SimulationResult:
     # command the plant stepped on (/command_delay/effort_command)
     feedback: np.ndarray | None = None        # float64 [N, 6]
     command: np.ndarray | None = None         # float64 [N, 2]
+    diagnostic_labels: tuple = ()             # the law's DIAGNOSTIC_LABELS
 
 
 @njit
 def _kernel(X, P, S, C, R, period_ns, diag_every, first, last, out, q, qdot, effort, u,
-            y_r, y_r_dot, y_r_ddot, diagnostics, progress, law, B, FB, fb_on, fb_out,
+            y_r, y_r_dot, y_r_ddot, diagnostics, progress, step, FB, fb_on, fb_out,
             CB, cmd_on, cmd_out):
     """Steps first .. last − 1 into the arrays; (steps done in all, plant status).
 
-    ``law``: LAW_CODES (the paper's or a baseline, B its parameters).  FB, CB:
-    the feedback and command relays (``transport_delay.relay_arrays``), used
-    where ``fb_on`` / ``cmd_on``: the law sees the feedback relay's output at
-    t_k, the plant steps on the command relay's (issue 11)."""
+    ``step``: the law's (S its state, C its parameters).  FB, CB: the feedback
+    and command relays (``transport_delay.relay_arrays``), used where
+    ``fb_on`` / ``cmd_on``: the law sees the feedback relay's output at t_k,
+    the plant steps on the command relay's."""
     fb_in = np.empty(6)
     cmd_in = np.empty(2)
     for k in range(first, last):
@@ -106,15 +102,12 @@ def _kernel(X, P, S, C, R, period_ns, diag_every, first, last, out, q, qdot, eff
         y_r[k, 0], y_r[k, 1] = y1, y2
         y_r_dot[k, 0], y_r_dot[k, 1] = yd1, yd2
         y_r_ddot[k, 0], y_r_ddot[k, 1] = ydd1, ydd2
-        if law == LAW_ADAPTIVE_NN:
-            law_step(S, C, t_ns / 1e9, x1, x2, v1, v2, y1, y2, yd1, yd2, out)
-        else:
-            baseline_step(B, law, x1, x2, v1, v2, y1, y2, yd1, yd2, ydd1, ydd2, out)
+        step(S, C, t_ns / 1e9, x1, x2, v1, v2, y1, y2, yd1, yd2, ydd1, ydd2, out)
         u1, u2 = out[0], out[1]
         u[k, 0], u[k, 1] = u1, u2
         if carries_diagnostics(k, diag_every):
             row = k // diag_every
-            for i in range(N_DIAGNOSTICS):
+            for i in range(diagnostics.shape[1]):
                 diagnostics[row, i] = out[2 + i]
         if cmd_on:
             cmd_in[0], cmd_in[1] = u1, u2
@@ -126,6 +119,20 @@ def _kernel(X, P, S, C, R, period_ns, diag_every, first, last, out, q, qdot, eff
         if status != OK:
             return k + 1, status
     return last, OK
+
+
+def _compiled(args):
+    """The kernel for these arguments' types, the law's step typed
+    ``STEP_TYPE``: compiled (or loaded from the cache) once for every law."""
+    if not hasattr(_kernel, "overloads"):  # NUMBA_DISABLE_JIT=1: plain Python
+        return _kernel
+    types = tuple(STEP_TYPE if i == _STEP_ARG else typeof(a) for i, a in enumerate(args))
+    if types not in _kernel.overloads:
+        _kernel.compile(types)
+    return _kernel.overloads[types].entry_point
+
+
+_STEP_ARG = 19
 
 
 def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
@@ -146,15 +153,15 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
     period_ns = plant_cfg.control_period_ns
     diag_every = ctl_cfg.diagnostics_every
     X, P = plant_state(plant_cfg), plant_params(plant_cfg)
-    S, C = law_state(ctl_cfg), law_params(ctl_cfg)
+    law = load_law(ctl_cfg.law)
+    S, C = law.arrays(ctl_cfg)
     R = sinusoid_array_of(ref_cfg.signal)
-    out = np.zeros(OUT_SIZE)
+    out = np.zeros(2 + len(law.labels))
     pairs = [np.zeros((steps, 2)) for _ in range(7)]
     q, qdot, effort, u, y_r, y_r_dot, y_r_ddot = pairs
-    diagnostics = np.zeros((diagnostics_count(steps, diag_every), N_DIAGNOSTICS))
+    diagnostics = np.zeros((diagnostics_count(steps, diag_every), len(law.labels)))
     mark = np.zeros(1, dtype=np.int64)
     relays = relays or {}
-    law, B = LAW_CODES[ctl_cfg.law], baseline_params(ctl_cfg)
     fb_cfg, cmd_cfg = relays.get("feedback_delay"), relays.get("command_delay")
     FB, CB = relay_arrays(fb_cfg, period_ns, 6), relay_arrays(cmd_cfg, period_ns, 2)
     fb_out = np.zeros((steps if fb_cfg else 0, 6))
@@ -163,10 +170,10 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
     while done < steps and status == OK:
         last = min(steps, done + CHUNK_STEPS)
         try:
-            done, status = _kernel(X, P, S, C, R, period_ns, diag_every, done, last, out,
-                                   q, qdot, effort, u, y_r, y_r_dot, y_r_ddot, diagnostics,
-                                   mark, law, B, FB, fb_cfg is not None, fb_out,
-                                   CB, cmd_cfg is not None, cmd_out)
+            args = (X, P, S, C, R, period_ns, diag_every, done, last, out, q, qdot, effort, u,
+                    y_r, y_r_dot, y_r_ddot, diagnostics, mark, law.step, FB,
+                    fb_cfg is not None, fb_out, CB, cmd_cfg is not None, cmd_out)
+            done, status = _compiled(args)(*args)
         except (ValueError, OverflowError, ZeroDivisionError) as exc:
             # plain Python (NUMBA_DISABLE_JIT=1) raises where compiled code gives inf/NaN
             done, status, overflow_text = int(mark[0]) + 1, DOMAIN_ERROR, str(exc)
@@ -178,6 +185,8 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
     error = diverged_at = None
     if status != OK:
         error = divergence_message(status, X, P, out[0], out[1], overflow_text)
+        if status == NONFINITE_COMMAND:
+            error += f" of the law {law.name}"
         diverged_at = int(X[K]) * float(P[PERIOD])
     n = done
     t_ns = np.arange(n, dtype=np.int64) * period_ns
@@ -187,5 +196,5 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
         diagnostics_t_ns=t_ns[::diag_every].copy(), diagnostics=diagnostics[:diagnostics_count(n, diag_every)],
         steps=n, error=error, diverged_at=diverged_at, control_period_ns=period_ns,
         interrupted=interrupted, feedback=fb_out[:n] if fb_cfg else None,
-        command=cmd_out[:n] if cmd_cfg else None)
+        command=cmd_out[:n] if cmd_cfg else None, diagnostic_labels=law.labels)
 

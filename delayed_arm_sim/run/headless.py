@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
 from delayed_arm_sim.run.closed_loop import SimulationResult, simulate
 from delayed_arm_sim.core.params import (
     ParameterError,
@@ -157,7 +156,7 @@ def recording_from_result(result: SimulationResult, plant_cfg, ref_cfg,
         y_r_ddot=result.y_r_ddot,
         t_diag_ns=result.diagnostics_t_ns, t_diag=ns_to_seconds(result.diagnostics_t_ns),
         diagnostics={label: result.diagnostics[:, i]
-                     for i, label in enumerate(DIAGNOSTIC_LABELS)},
+                     for i, label in enumerate(result.diagnostic_labels)},
         wall_time=wall_time, topic_counts=topic_counts(result, plant_cfg, ref_cfg))
 
 
