@@ -44,7 +44,7 @@ STEPS = eh.steps_of(DURATION)                # 10 000
 REPLAY_DURATION = 0.4                        # 2 000 steps, replayed at half speed
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 PNG_NAMES = {"fig1_tracking.png", "fig2_states.png", "fig3_control.png",
-             "fig4_tracking_error.png"}
+             "fig4_tracking_error.png", "fig5_diagnostics.png"}
 #: Metrics that depend on the machine, not on the run.
 TIMING_KEYS = {"wall_time", "real_time_factor"}
 

@@ -47,7 +47,7 @@ def long_recording(n=30000, period_ns=200_000):
 @pytest.mark.parametrize("make", [rh.recording, long_recording], ids=["table", "long"])
 def test_all_figures_written_as_png(tmp_path, make):
     paths = write_figures(make(), tmp_path)
-    assert set(paths) == {"fig1", "fig2", "fig3", "fig4"}
+    assert set(paths) == {"fig1", "fig2", "fig3", "fig4"} | ({"fig5"} if make().diagnostics else set())
     for key, path in paths.items():
         assert path == tmp_path / FILES[key]
         width, height = png_size(path)
@@ -57,7 +57,8 @@ def test_all_figures_written_as_png(tmp_path, make):
 
 def test_file_names_are_the_documented_ones():
     assert FILES == {"fig1": "fig1_tracking.png", "fig2": "fig2_states.png",
-                     "fig3": "fig3_control.png", "fig4": "fig4_tracking_error.png"}
+                     "fig3": "fig3_control.png", "fig4": "fig4_tracking_error.png",
+                     "fig5": "fig5_diagnostics.png"}
 
 
 def test_envelope_keeps_a_one_sample_spike():

@@ -7,7 +7,9 @@
   the torque axis fitted to t ≥ 1 s (the spike is clipped and its peak
   written on the panel), and the first 0.1 s at full scale;
 - ``fig4_tracking_error.png``: ‖q − y_r‖ on a log scale, the second-half
-  window (the one metrics.json measures) shaded.
+  window (the one metrics.json measures) shaded;
+- ``fig5_diagnostics.png``: the law's diagnostics (/controller/diagnostics), a
+  panel per signal (both joints in one), for any law that publishes some.
 
 Matplotlib's object API: no display, no pyplot state.
 Lines of more than ``MAX_POINTS`` samples are drawn through a min/max
@@ -38,6 +40,7 @@ FILES = {
     "fig2": "fig2_states.png",
     "fig3": "fig3_control.png",
     "fig4": "fig4_tracking_error.png",
+    "fig5": "fig5_diagnostics.png",
 }
 
 
@@ -209,10 +212,36 @@ def fig4_tracking_error(rec) -> Figure:
     return fig
 
 
+def fig5_diagnostics(rec) -> Figure:
+    """The law's diagnostics, one panel per signal ("z1.joint1" and "z1.joint2" in one)."""
+    signals: dict[str, list[str]] = {}
+    for label in rec.diagnostics:
+        signals.setdefault(label.rsplit(".joint", 1)[0], []).append(label)
+    rows = math.ceil(len(signals) / 2)
+    fig = _figure(10.0, 1.0 + 1.6 * rows)
+    axes = fig.subplots(rows, 2, sharex=True, squeeze=False).ravel()
+    for ax, (signal, labels) in zip(axes, signals.items()):
+        for i, label in enumerate(labels):
+            _plot(ax, rec.t_diag, rec.diagnostics[label], color=f"C{i}", lw=0.9,
+                  label=label[len(signal) + 1:] or None)
+        ax.set_title(signal, loc="left", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        if len(labels) > 1:
+            ax.legend(loc="upper right", fontsize=8)
+    for ax in axes[len(signals):]:
+        ax.set_visible(False)
+    for ax in axes[-2:]:
+        ax.set_xlabel("t (s)")
+    return fig
+
+
 def write_figures(rec, out_dir) -> dict:
-    """All four figures into out_dir; {'fig1': path, ...}."""
+    """The figures into out_dir, fig5 where the law published diagnostics;
+    {'fig1': path, ...}."""
     makers = {"fig1": fig1_tracking, "fig2": fig2_states, "fig3": fig3_control,
               "fig4": fig4_tracking_error}
+    if rec.diagnostics:
+        makers["fig5"] = fig5_diagnostics
     paths = {key: Path(out_dir) / FILES[key] for key in makers}
     for key, make in makers.items():
         make(rec).savefig(paths[key], dpi=DPI)

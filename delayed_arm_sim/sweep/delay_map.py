@@ -25,6 +25,12 @@ from delayed_arm_sim.sweep.results import parse_row
 
 LAW, PERIOD, DELAY = "controller.law", "/**.control_period", "feedback_delay.delay"
 LAWS = ("adaptive_nn", "pd_gravity", "computed_torque")
+
+
+def laws_of(cells: dict) -> list:
+    """The laws of a map: the shipped ones in LAWS' order, then any plug-in."""
+    swept = {law for law, _ in cells}
+    return [law for law in LAWS if law in swept] + sorted(swept - set(LAWS))
 #: rms error (rad) above which a run that did not trip the guard still counts as lost.
 BOUNDED_RMS = 0.05
 
@@ -59,7 +65,7 @@ def table(cells: dict) -> str:
     head = ("| largest bounded delay; rms at 0 → at it | "
             + " | ".join(f"T_s = {p * 1e3:g} ms" for p in periods) + " |")
     lines = [head, "|---|" + "---|" * len(periods)]
-    for law in LAWS:
+    for law in laws_of(cells):
         out = []
         for period in periods:
             rows = cells.get((law, period))
@@ -85,9 +91,10 @@ def figure(cells: dict, path: Path) -> None:
     from matplotlib.figure import Figure
 
     periods = sorted({period for _, period in cells})
-    fig = Figure(figsize=(4.2 * len(LAWS), 3.8), layout="tight")
-    axes = fig.subplots(1, len(LAWS), sharey=True)
-    for ax, law in zip(axes, LAWS):
+    laws = laws_of(cells)
+    fig = Figure(figsize=(4.2 * len(laws), 3.8), layout="tight")
+    axes = fig.subplots(1, len(laws), sharey=True, squeeze=False)[0]
+    for ax, law in zip(axes, laws):
         for i, period in enumerate(periods):
             rows = cells.get((law, period), [])
             ok = [(d * 1e3, rms) for d, status, rms in rows if bounded(status, rms)]

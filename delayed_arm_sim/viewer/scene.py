@@ -59,8 +59,10 @@ SERIES_SCHEMA = {
     "type": "object",
     "description": "What the loop's messages hide, at a viewer's rate: t (simulated s), "
                    "q, y_r (rad), u (N m), e = q - y_r and its norm (rad), the delays "
-                   "theta(t) (s), the disturbance p(t), the weight norms.",
-    "properties": {name: {"type": "number"} for name in SERIES_FIELDS},
+                   "theta(t) (s), the disturbance p(t), the weight norms, and every "
+                   "diagnostic the law publishes (diagnostics, by label).",
+    "properties": {**{name: {"type": "number"} for name in SERIES_FIELDS},
+                   "diagnostics": {"type": "object", "additionalProperties": {"type": "number"}}},
 }
 
 #: 90° about x: the base's x-y plane (the arm's) upright in the world's x-z.
@@ -114,6 +116,7 @@ class Sample:
     u: tuple | None
     W_norm: tuple | None
     exogenous: tuple             # ϑ1, ϑ2, p1, p2
+    diagnostics: dict | None = None  # the law's /controller/diagnostics, by label
 
 
 class ViewState:
@@ -162,16 +165,17 @@ class ViewState:
         if state is None or len(state[2]) < 2:
             return None
         t_ns, position = state[0], state[2]
-        u = w = None
+        u = w = diag = None
         effort = self._joint_state(EFFORT_COMMAND)
         if effort is not None and len(effort[4]) >= 2:
             u = tuple(effort[4][:2])
         diagnostics = self._joint_state(DIAGNOSTICS)
-        if diagnostics is not None and {"W1_norm", "W2_norm"} <= set(diagnostics[1]):
-            names = list(diagnostics[1])
-            w = tuple(diagnostics[2][names.index(label)] for label in ("W1_norm", "W2_norm"))
+        if diagnostics is not None:
+            diag = dict(zip(diagnostics[1], diagnostics[2]))
+            if {"W1_norm", "W2_norm"} <= set(diag):
+                w = (diag["W1_norm"], diag["W2_norm"])
         return Sample(t_ns, tuple(position[:2]), self._y_r(t_ns), u, w,
-                      self.geometry.exogenous(ns_to_seconds(t_ns)))
+                      self.geometry.exogenous(ns_to_seconds(t_ns)), diag)
 
 
 def _stamp(t_ns: int) -> Timestamp:
@@ -241,6 +245,8 @@ def series(sample: Sample) -> dict:
     out.update(theta1=th1, theta2=th2, p1=p1, p2=p2)
     if sample.W_norm is not None:
         out.update(W1_norm=sample.W_norm[0], W2_norm=sample.W_norm[1])
+    if sample.diagnostics:
+        out["diagnostics"] = {k: float(v) for k, v in sample.diagnostics.items()}
     return out
 
 

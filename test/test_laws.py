@@ -1,0 +1,165 @@
+"""Plug-in laws (core/law_interface.py, docs/LAWS.md): found by name, their
+parameters under controller.<law>.*, run by the one compiled loop, and each
+kind of bad law refused in one line naming it."""
+
+from __future__ import annotations
+
+import textwrap
+import uuid
+
+import numpy as np
+import pytest
+
+from delayed_arm_sim.core.law_interface import Controller, LawError, installed, load_law
+from delayed_arm_sim.core.params import ParameterError, experiment_configs, parameter_tree
+from delayed_arm_sim.run.closed_loop import simulate
+from delayed_arm_sim.sweep.spec import check_key
+
+#: A law u = −gain · (q − y_r), diagnostics z1; ``{body}`` replaces its step's body.
+LAW = '''
+import numpy as np
+from numba import njit
+from delayed_arm_sim.core.law_interface import STEP
+
+PARAMETERS = {parameters}
+DIAGNOSTIC_LABELS = ("z1.joint1", "z1.joint2")
+
+def params(config):
+    return {params}
+
+def state(config):
+    return np.zeros(1)
+
+@njit({signature})
+def step(S, C, t, q1, q2, v1, v2, y1, y2, yd1, yd2, ydd1, ydd2, out):
+{body}
+'''
+GAIN = '{"gain": {"type": "float", "default": 3.0, "bounds": "> 0", "live": True, "text": "K"}}'
+BODY = """    S[0] += 1.0
+    out[0], out[1] = -C[0] * (q1 - y1), -C[0] * (q2 - y2)
+    out[2], out[3] = q1 - y1, q2 - y2"""
+
+
+def a_law(tmp_path, monkeypatch, *, parameters=GAIN, params="np.array([config.gain])",
+          signature="STEP", body=BODY, text=None) -> str:
+    """A new module holding a law; its (fresh) name."""
+    name = f"law_{uuid.uuid4().hex[:8]}"
+    source = text if text is not None else LAW.format(
+        parameters=parameters, params=params, signature=signature, body=body)
+    (tmp_path / f"{name}.py").write_text(textwrap.dedent(source))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    return name
+
+
+def configs(duration=0.01, **controller):
+    return experiment_configs(parameter_tree({
+        "plant": {"ros__parameters": {"duration": duration}},
+        "controller": {"ros__parameters": controller}}))
+
+
+def refused(name, pattern):
+    with pytest.raises(LawError, match=pattern) as info:
+        load_law(name)
+    assert "\n" not in str(info.value)
+
+
+def test_the_three_shipped_laws_are_entry_points():
+    assert {"adaptive_nn", "pd_gravity", "computed_torque"} <= set(installed())
+    assert load_law("adaptive_nn").labels[-3:] == ("W1_norm", "W2_norm", "Y")
+
+
+def test_a_module_law_runs_with_its_parameters_under_its_name(tmp_path, monkeypatch):
+    name = a_law(tmp_path, monkeypatch)
+    plant, ref, ctl = configs(law=name, **{name: {"gain": 2.0}})
+    result = simulate(plant, ref, ctl)
+    # u_k = −2 (q − y_r) at every sample, z1 its diagnostics
+    np.testing.assert_array_equal(result.u, -2.0 * (result.q - result.y_r))
+    assert result.diagnostic_labels == ("z1.joint1", "z1.joint2")
+    np.testing.assert_array_equal(result.diagnostics, (result.q - result.y_r)[::5])
+    # its default, checked as any other parameter, sweepable as any other key
+    assert configs(law=name)[2].__dict__[f"{name}_gain"] == 3.0
+    with pytest.raises(ParameterError, match=rf"^controller\.{name}\.gain: must be > 0, got -1"):
+        configs(law=name, **{name: {"gain": -1.0}})
+    assert check_key(parameter_tree(), f"controller.{name}.gain") == 3.0
+
+
+def test_the_controller_object_keeps_the_state_and_takes_live_gains(tmp_path, monkeypatch):
+    name = a_law(tmp_path, monkeypatch)
+    ctl = Controller(configs(law=name)[2])
+    assert ctl.step(0.0, (0.5, 0.0), (0, 0), (0.0, 0.0), (0, 0))[0] == (-1.5, 0.0)
+    ctl.set_gains(configs(law=name, **{name: {"gain": 1.0}})[2])
+    u, d = ctl.step(0.1, (0.5, 0.0), (0, 0), (0.0, 0.0), (0, 0))
+    assert u == (-0.5, 0.0) and d == (0.5, 0.0) and ctl.state[0] == 2.0
+    with pytest.raises(ValueError, match="does not follow"):
+        ctl.step(0.1, (0.5, 0.0), (0, 0), (0.0, 0.0), (0, 0))
+
+
+def test_a_law_that_cannot_be_found():
+    with pytest.raises(ParameterError, match=r"^controller\.law: no law 'no_such_law_x': "
+                                             r"neither an entry point of delayed_arm_sim\.laws"):
+        configs(law="no_such_law_x")
+    with pytest.raises(ParameterError, match=r"^controller\.law: must be an entry point"):
+        load_law("not a name")
+
+
+def test_a_law_whose_import_fails(tmp_path, monkeypatch):
+    name = a_law(tmp_path, monkeypatch, text="import no_such_dependency_x\n")
+    refused(name, rf"^the law {name}: its import failed: ModuleNotFoundError: "
+                  r"No module named 'no_such_dependency_x'$")
+
+
+def test_a_law_lacking_a_piece(tmp_path, monkeypatch):
+    name = a_law(tmp_path, monkeypatch, text="PARAMETERS = {}\ndef params(c): pass\n")
+    refused(name, rf"^the law {name} lacks state, step, DIAGNOSTIC_LABELS \(docs/LAWS\.md\)$")
+
+
+def test_a_step_that_does_not_compile_quotes_numba(tmp_path, monkeypatch):
+    name = a_law(tmp_path, monkeypatch, signature="", body='    out[0] = q1 + "text"')
+    refused(name, rf"^the law {name}: step does not compile: TypingError: Failed in "
+                  r"nopython mode pipeline")
+
+
+def test_a_step_of_another_signature(tmp_path, monkeypatch):
+    name = a_law(tmp_path, monkeypatch, text=(
+        "from numba import njit\nPARAMETERS = {}\nDIAGNOSTIC_LABELS = ()\n"
+        "params = state = None\n@njit('void(float64)')\ndef step(t):\n    pass\n"))
+    refused(name, rf"^the law {name}: step is compiled for \(float64\), not law_interface\.STEP$")
+
+
+@pytest.mark.parametrize("parameters, pattern", [
+    ('{"gain": {"type": "float", "default": -1.0, "bounds": "> 0"}}',
+     r"PARAMETERS: controller\.gain: its default: must be > 0, got -1\.0"),
+    ('{"gain": {"type": "complex", "default": 1}}', r"PARAMETERS: controller\.gain: type: must"),
+    ('{"k1": {"type": "float", "default": 1.0}}', r"parameter 'k1': the controller already has"),
+    ('{"nominal.gravity": {"type": "float", "default": 1.0}}',
+     r"parameter 'nominal\.gravity': the controller already has"),
+])
+def test_a_bad_parameter_declaration(tmp_path, monkeypatch, parameters, pattern):
+    name = a_law(tmp_path, monkeypatch, parameters=parameters)
+    refused(name, rf"^the law {name}: {pattern}")
+
+
+@pytest.mark.parametrize("params, pattern", [
+    ("1 / 0", r"params\(config\) failed: ZeroDivisionError: division by zero$"),
+    ("[config.gain]", r"params\(config\) must give a 1-D float64 array, got list"),
+    ("np.array([1, 2])", r"params\(config\) must give a 1-D float64 array, got ndarray int64"),
+])
+def test_params_that_fail_or_are_not_arrays(tmp_path, monkeypatch, params, pattern):
+    name = a_law(tmp_path, monkeypatch, params=params)
+    plant, ref, ctl = configs(law=name)
+    with pytest.raises(LawError, match=rf"^the law {name}: {pattern}"):
+        simulate(plant, ref, ctl)
+
+
+def test_a_non_finite_command_names_the_law(tmp_path, monkeypatch):
+    name = a_law(tmp_path, monkeypatch, body="    out[0] = np.inf\n    out[1] = 0.0")
+    result = simulate(*configs(law=name))
+    assert result.steps == 1
+    assert result.error == (f"plant diverged at t = 0.0000 s: non-finite command (inf, 0.0) "
+                            f"of the law {name}")
+
+
+def test_a_diverging_law_says_so_as_before(tmp_path, monkeypatch):
+    name = a_law(tmp_path, monkeypatch, body="    out[0] = 1e9\n    out[1] = 0.0")
+    result = simulate(*configs(0.2, law=name))
+    assert result.error.startswith("plant diverged at t = ") and "max_speed" in result.error
