@@ -197,10 +197,10 @@ def _peer_main(role: str):
 # ---------------------------------------------------------------- runs
 
 
-def timed_run(duration: float, mode: str, out: Path) -> dict:
+def timed_run(duration: float, mode: str, out: Path, config: Path | None = None) -> dict:
     """One recorded run; its metrics (stdout of the run swallowed)."""
     from delayed_arm_sim.run.command import RunOptions, run
-    options = RunOptions(duration=duration, out=out, processes=mode == "processes",
+    options = RunOptions(config=config, duration=duration, out=out, processes=mode == "processes",
                          headless=mode.startswith("headless"), no_bag=mode == "headless_no_bag",
                          force=True, progress=False, report=mode != "headless_no_bag")
     with contextlib.redirect_stdout(io.StringIO()):
@@ -208,6 +208,22 @@ def timed_run(duration: float, mode: str, out: Path) -> dict:
     if code != 0:
         raise RuntimeError(f"{mode} run failed with status {code}")
     return json.loads((out / "metrics.json").read_text())
+
+
+SLIDING_MODE = Path(__file__).resolve().parents[1] / "examples" / "sliding_mode"
+
+
+def plugin_law_ratio(tmp: Path, repeat: int):
+    """RTF of ``run --headless --no-bag`` (20 s) of the example plug-in law
+    (examples/sliding_mode, pip-installed) over the paper law's, median of
+    pairs run back to back (None if the example is not installed)."""
+    from delayed_arm_sim.core.law_interface import installed
+    if "sliding_mode" not in installed():
+        return None
+    pairs = [timed_run(20.0, "headless_no_bag", tmp / "plugin", SLIDING_MODE / "params.yaml")
+             ["real_time_factor"] / timed_run(20.0, "headless_no_bag", tmp / "paper")
+             ["real_time_factor"] for _ in range(max(repeat, 3))]
+    return _median(pairs)
 
 
 #: lockstep mode -> whether its ping-pong partner is cross-process.
@@ -524,6 +540,7 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
         result["headless_no_bag_paper_20s"] = {
             "real_time_factor": paper["real_time_factor"],
             "us_per_step": paper["wall_time"] / paper["steps"] * 1e6, "steps": paper["steps"]}
+        result["ratios"] = {"plugin_law_over_paper_no_bag": plugin_law_ratio(tmp, repeat)}
         result["start_s"] = start_times(tmp, max(repeat, 3))
         result["lockstep"] = lockstep
         split = [step_split(duration) for _ in range(repeat)]
