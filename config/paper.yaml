@@ -83,7 +83,7 @@ controller:
       enabled: true                     # false drops Ŵ^T S(Z) (an ablation) (project)
     singularity_tolerance: 0.0          # ε_Y of the switch Y(z̃_2), eq. (26); the paper's is an exact zero (project)
     diagnostics_every: 5                # /controller/diagnostics on every N-th sample (project)
-    law: adaptive_nn                    # the control law (project)
+    law: adaptive_nn                    # the control law: adaptive_nn, pd_gravity, computed_torque or a plug-in (docs/LAWS.md) (project)
     pd_gravity:
       kp: [1890.5, 1415.5]              # K_p of pd_gravity, K_i k1 [N m/rad] (project)
       kd: [99.5, 74.5]                  # K_d of pd_gravity, K_i [N m s/rad] (project)

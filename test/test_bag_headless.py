@@ -14,6 +14,7 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
 from delayed_arm_sim.bag import read_bag
 from delayed_arm_sim.bag.headless_bag import bench_write, reference_chunks, write_headless_bag
 from delayed_arm_sim.core.params import experiment_configs, parameter_tree
@@ -45,6 +46,7 @@ class Result:
     error: str | None = None
     diverged_at: int | None = None
     control_period_ns: int = 200_000
+    diagnostic_labels: tuple = DIAGNOSTIC_LABELS
 
 
 def _messages(path):

@@ -4,12 +4,14 @@ kind of bad law refused in one line naming it."""
 
 from __future__ import annotations
 
+import copy
 import textwrap
 import uuid
 
 import numpy as np
 import pytest
 
+from delayed_arm_sim.core import params as P
 from delayed_arm_sim.core.law_interface import Controller, LawError, installed, load_law
 from delayed_arm_sim.core.params import ParameterError, experiment_configs, parameter_tree
 from delayed_arm_sim.run.closed_loop import simulate
@@ -38,6 +40,15 @@ GAIN = '{"gain": {"type": "float", "default": 3.0, "bounds": "> 0", "live": True
 BODY = """    S[0] += 1.0
     out[0], out[1] = -C[0] * (q1 - y1), -C[0] * (q2 - y2)
     out[2], out[3] = q1 - y1, q2 - y2"""
+
+
+@pytest.fixture(autouse=True)
+def _own_table():
+    """The controller's table as before each test (a test's laws add to it)."""
+    specs, defaults = dict(P.SPECS["controller"]), copy.deepcopy(P.DEFAULTS["controller"])
+    yield
+    P.SPECS["controller"], P.DEFAULTS["controller"] = specs, defaults
+    load_law.cache_clear()
 
 
 def a_law(tmp_path, monkeypatch, *, parameters=GAIN, params="np.array([config.gain])",

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+
 sys.path.insert(0, str(Path(__file__).parent))
 import report_helpers as rh  # noqa: E402
 
@@ -172,7 +174,7 @@ def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
     from delayed_arm_sim.core.params import experiment_configs, parameter_tree
 
     bag = tmp_path / "run"
-    write_headless_bag(bag, _Synthetic(5000, 200_000, 5, 17),
+    write_headless_bag(bag, _Synthetic(5000, 200_000, 5, DIAGNOSTIC_LABELS),
                        *experiment_configs(parameter_tree()), "", 1.0)
     (path,) = bag.glob("*.mcap")
     with open(path, "rb") as stream:

@@ -85,9 +85,8 @@ class Law:
     def arrays(self, config) -> tuple[np.ndarray, np.ndarray]:
         """(state, params) of ``config``, checked: 1-D float64 arrays."""
         config = self.own(config)
-        return tuple(self._array(what, build, config)
-                     for what, build in (("state", self.build_state),
-                                         ("params", self.build_params)))
+        return (self._array("state", self.build_state, config),
+                self._array("params", self.build_params, config))
 
     def params(self, config) -> np.ndarray:
         return self._array("params", self.build_params, self.own(config))
@@ -141,7 +140,7 @@ def load_law(name: str) -> Law:
     if missing:
         raise LawError(f"the law {name} lacks {', '.join(missing)} (docs/LAWS.md)")
     step = found.step
-    if not (numba_config.DISABLE_JIT and callable(step)):  # else plain Python: no signature
+    if not (numba_config.DISABLE_JIT and callable(step)):  # type: ignore[attr-defined]
         _check_step(name, step)
     labels = found.DIAGNOSTIC_LABELS
     if isinstance(labels, str) or not all(isinstance(x, str) for x in labels):
@@ -166,7 +165,7 @@ def _check_step(name: str, step) -> None:
             step.compile(STEP.args)
         except Exception as exc:  # numba's error, its first line
             raise LawError(f"the law {name}: step does not compile: {_first(exc)}") from None
-    returns = step.overloads[STEP.args].signature.return_type
+    returns = step.overloads[STEP.args].signature.return_type  # type: ignore[attr-defined]
     if returns != types.none:
         raise LawError(f"the law {name}: step returns {returns}; it must return nothing")
 

@@ -186,11 +186,17 @@ def parameter_tree(overrides: dict | None = None) -> dict:
     """The defaults with a parameter file's sections laid over them: a key under
     /** for every section that has it, a shared key in a node's own section for
     that node; controller.nominal.* left unset take the plant's values."""
-    law_parameters("controller", {k: v for section, body in (overrides or {}).items()
-                                  if section.lstrip("/") in ("**", "controller")
-                                  and isinstance(body, dict)
-                                  and isinstance(body.get("ros__parameters"), dict)
-                                  for k, v in flatten(body["ros__parameters"]).items()})
+    law_parameters(
+        "controller",
+        {
+            k: v
+            for section, body in (overrides or {}).items()
+            if section.lstrip("/") in ("**", "controller")
+            and isinstance(body, dict)
+            and isinstance(body.get("ros__parameters"), dict)
+            for k, v in flatten(body["ros__parameters"]).items()
+        },
+    )
     flat = {s: {n: copy.deepcopy(p.default) for n, p in SPECS[s].items()} for s in TREE_SECTIONS}
     given = set()
     for section, body in (overrides or {}).items():
@@ -308,6 +314,7 @@ def law_parameters(section: str, flat: dict) -> None:
     flat parameters name (``core.law_interface.add_law_parameters``)."""
     if section == "controller":
         from delayed_arm_sim.core.law_interface import add_law_parameters
+
         add_law_parameters(flat)
 
 
@@ -331,7 +338,9 @@ def config_of(section: str, params: dict) -> Config:
     flat = flatten(params)
     law_parameters(section, flat)
     specs = [s for s in node_specs(section).values() if not s.ros]
-    config = Config(**{s.name.replace(".", "_"): check(s, flat.get(s.name, s.default)) for s in specs})
+    config = Config(
+        **{s.name.replace(".", "_"): check(s, flat.get(s.name, s.default)) for s in specs}
+    )
     ns = seconds_to_ns(config.control_period)
     if ns <= 0 or abs(ns - config.control_period * 1e9) > 1e-3:
         raise ParameterError(

@@ -105,8 +105,9 @@ def declare_and_check(node, section: str, on_live=None):
     parameter is set at run time (without it, every parameter is read-only).
     Raises ``ParameterError`` (one line) for a bad value.
     """
-    law_parameters(section, {n: _plain(node.get_parameter(n).value)
-                             for n in node.list_parameters([], 0).names})
+    law_parameters(
+        section, {n: _plain(node.get_parameter(n).value) for n in node.list_parameters([], 0).names}
+    )
     specs = {key: spec for key, spec in node_specs(section).items() if not spec.ros}
     for spec in node_specs(section).values():  # rclpy's own (it only logs a wrong type)
         if spec.ros and node.has_parameter(spec.name):
