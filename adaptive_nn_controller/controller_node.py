@@ -71,6 +71,7 @@ class ControllerNode(LoopNode):
         self.last_stamp = None
         self.steps = 0
         self._finite_until = 0              # the first non-finite command is logged
+        self.nonfinite = None               # ... and kept, its one line
         self._diag_every = c.diagnostics_every
         run_id = c.run_id
         self._state_cdr = JointStateReader(JOINT_NAMES, effort=True, frame_id=run_id)
@@ -193,8 +194,9 @@ class ControllerNode(LoopNode):
                                        y_r_ddot)
         self.last_stamp = stamp
         if not (math.isfinite(u[0]) and math.isfinite(u[1])) and self.steps == self._finite_until:
-            self.get_logger().error(f"t = {ns_to_seconds(stamp):.4f} s: non-finite command "
-                                    f"({u[0]}, {u[1]}) of the law {self.law.law.name}")
+            self.nonfinite = (f"the control law diverged at t = {ns_to_seconds(stamp):.4f} s: "
+                              f"non-finite command ({u[0]}, {u[1]}) of the law {self.law.law.name}")
+            self.get_logger().error(self.nonfinite)
         else:
             self._finite_until = self.steps + 1
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))

@@ -222,7 +222,7 @@ def plugin_law_ratio(tmp: Path, repeat: int):
         return None
     pairs = [timed_run(20.0, "headless_no_bag", tmp / "plugin", SLIDING_MODE / "params.yaml")
              ["real_time_factor"] / timed_run(20.0, "headless_no_bag", tmp / "paper")
-             ["real_time_factor"] for _ in range(max(repeat, 3))]
+             ["real_time_factor"] for _ in range(repeat)]
     return _median(pairs)
 
 

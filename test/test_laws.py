@@ -5,6 +5,10 @@ kind of bad law refused in one line naming it."""
 from __future__ import annotations
 
 import copy
+import os
+import re
+import subprocess
+import sys
 import textwrap
 import uuid
 
@@ -174,3 +178,52 @@ def test_a_diverging_law_says_so_as_before(tmp_path, monkeypatch):
     name = a_law(tmp_path, monkeypatch, body="    out[0] = 1e9\n    out[1] = 0.0")
     result = simulate(*configs(0.2, law=name))
     assert result.error.startswith("plant diverged at t = ") and "max_speed" in result.error
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("mode", [[], ["--headless"]], ids=["graph", "headless"])
+def test_a_non_finite_command_ends_the_run_in_one_line_naming_the_law(tmp_path, mode):
+    (tmp_path / "inf_law.py").write_text(LAW.format(
+        parameters="{}", params="np.zeros(1)", signature="STEP",
+        body="    out[0] = np.inf if t > 0.005 else 0.0\n    out[1] = 0.0"))
+    (tmp_path / "p.yaml").write_text("controller:\n  ros__parameters:\n    law: inf_law\n")
+    done = subprocess.run(
+        [sys.executable, "-m", "delayed_arm_sim.cli", "run", "--config", tmp_path / "p.yaml",
+         "--duration", "0.01", *mode, "--out", tmp_path / "out", "--no-progress"],
+        capture_output=True, text=True, timeout=300,
+        env={**os.environ, "PYTHONPATH": str(tmp_path)})
+    assert done.returncode == 1
+    assert re.search(r"^delayed-arm run: (plant|the control law) diverged at t = 0\.0052 s: "
+                     r"non-finite command \(inf, 0\.0\) of the law inf_law$",
+                     done.stderr, re.M), done.stderr
+
+
+@pytest.mark.ros
+def test_the_controller_node_runs_a_plug_in_with_its_live_parameters(h, tmp_path, monkeypatch):
+    from rclpy.parameter import Parameter
+
+    from adaptive_nn_controller.controller_node import ControllerNode
+
+    name = a_law(tmp_path, monkeypatch)
+    node = h.make(ControllerNode, {"law": name, f"{name}.gain": 2.0})
+    assert node.law.law.name == name and list(node.law.params) == [2.0]
+    assert node.get_parameter(f"{name}.gain").value == 2.0
+    assert node.set_parameters([Parameter(f"{name}.gain", value=5.0)])[0].successful
+    assert list(node.law.params) == [5.0]
+    refusal = node.set_parameters([Parameter(f"{name}.gain", value=-1.0)])[0]
+    assert not refusal.successful and refusal.reason.startswith(f"{name}.gain: must be > 0")
+
+
+def test_the_live_series_carries_every_diagnostic_of_the_law():
+    from delayed_arm_sim.interface.cdr import JointStateEncoder
+    from delayed_arm_sim.interface.topics import DIAGNOSTICS, JOINT_NAMES, JOINT_STATES
+    from delayed_arm_sim.viewer.scene import ArmGeometry, ViewState, series
+
+    view = ViewState(ArmGeometry.from_config(configs()[0]))
+    view.update(JOINT_STATES, JointStateEncoder(JOINT_NAMES).encode(
+        1000, (0.1, 0.2), (0.0, 0.0), (0.0, 0.0)), 1000)
+    view.update(DIAGNOSTICS, JointStateEncoder(("s.joint1", "s.joint2"), velocity=False,
+                                               effort=False).encode(1000, (0.5, -0.25)), 1000)
+    out = series(view.sample())
+    assert out["diagnostics"] == {"s.joint1": 0.5, "s.joint2": -0.25}
+    assert "W1_norm" not in out

@@ -3,8 +3,7 @@
 A law is a module (or any object) with
 
 - ``PARAMETERS``: its own parameters, ``{name: {type, default, text, unit,
-  bounds, live}}`` as in core/parameters.yaml (a mapping or its YAML text),
-  set under ``controller.<law>.*``;
+  bounds, live}}`` as in core/parameters.yaml, set under ``controller.<law>.*``;
 - ``params(config)`` and ``state(config)``: its float64 parameter and state
   arrays, from the controller's config, where the law's own parameters are
   also under their own names (``config.lam``);
@@ -172,23 +171,16 @@ def _check_step(name: str, step) -> None:
 
 def _own_parameters(name: str, declared) -> dict:
     try:
-        table = P.load_table({"controller": declared} if isinstance(declared, dict) else
-                             f"controller:\n{_indent(declared)}", f"the law {name}: PARAMETERS")
+        table = P.load_table({"controller": declared}, f"the law {name}: PARAMETERS")
     except ParameterError as exc:
         raise LawError(str(exc)) from None
     taken = {n.replace(".", "_") for n in P.PACKAGE_NAMES} | {"nominal", "control_period_ns"}
-    for own in table.get("controller", {}):
+    for own in table["controller"]:
         if not NAME.fullmatch(own) or own.replace(".", "_") in taken:
             raise LawError(f"the law {name}: parameter {own!r}: "
                            + ("not a dotted name" if not NAME.fullmatch(own)
                               else "the controller already has that name"))
-    return table.get("controller", {})
-
-
-def _indent(text) -> str:
-    if not isinstance(text, str):
-        raise LawError(f"PARAMETERS: must be a mapping or its YAML text, got {type(text).__name__}")
-    return "\n".join("  " + line for line in text.splitlines())
+    return table["controller"]
 
 
 def add_law_parameters(flat: dict) -> None:

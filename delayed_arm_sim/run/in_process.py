@@ -82,7 +82,9 @@ def run_in_process(tree, out, params_path, env, progress, stop, view=None) -> Lo
             return LoopOutcome(130, INTERRUPTED, steps)
         if recorder.failure:
             return LoopOutcome(1, recorder.failure, steps)
-        return LoopOutcome(plant.exit_code or 0, plant.error, steps)
+        # the plant sees a non-finite command; the controller knows whose it is
+        error = controller.nonfinite if plant.exit_code else None
+        return LoopOutcome(plant.exit_code or 0, error or plant.error, steps)
     finally:
         bar.close()
         for node in nodes:
