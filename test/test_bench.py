@@ -39,6 +39,9 @@ def test_bench_quick_prints_every_figure():
     assert positive(result["headless_no_bag"]["us_per_step"])
     paper = result["headless_no_bag_paper_20s"]
     assert paper["steps"] == 100_000 and positive(paper["real_time_factor"])
+    # the example plug-in law over the paper's (None: examples/sliding_mode not installed)
+    plugin = result["ratios"]["plugin_law_over_paper_no_bag"]
+    assert plugin is None or positive(plugin)
     # cold (empty numba cache) and warm start of a node and of a short headless run
     for name in ("node_plant", "run_headless_no_bag"):
         start = result["start_s"][name]
