@@ -65,7 +65,7 @@ class SimulationResult:
     diverged_at: float | None     # simulated s the guard names, or None
     control_period_ns: int
     interrupted: bool = False     # stopped early by ``stop`` (not an error)
-    # issue 11, None without the relay: what the controller used at t_k
+    # None without the relay: what the controller used at t_k
     # (q1, q2, q̇1, q̇2, effort1, effort2 of /feedback_delay/joint_states), and the
     # command the plant stepped on (/command_delay/effort_command)
     feedback: np.ndarray | None = None        # float64 [N, 6]
@@ -139,7 +139,7 @@ def simulate(plant_cfg, ref_cfg, ctl_cfg, steps: int | None = None, *,
              progress=None, stop=None, relays=None) -> SimulationResult:
     """``steps`` samples (default: the plant's ``duration``) of the closed loop.
 
-    ``relays``: ``params.transport_delay_configs`` of the tree (issue 11),
+    ``relays``: ``params.transport_delay_configs`` of the tree,
     {"feedback_delay": ..., "command_delay": ...}, each optional.
 
     ``progress(sim_seconds)`` and ``stop()`` (true: end early) are called
