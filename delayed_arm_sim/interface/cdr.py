@@ -1,38 +1,26 @@
 """Plain-CDR bytes of the loop messages: one message, or a whole column at once.
 
-The one CDR module of the project, and ROS-free (numpy and ``struct`` only), so
-the nodes, the recorder, the headless run and ``report`` share it, and the
-last two run where rclpy is not installed.
+ROS-free (numpy and ``struct``), so the nodes, the recorder, the headless run
+and ``report`` share it.  The nodes publish ready CDR bytes and take raw bytes
+from their subscriptions: building rclpy message objects costs more than the
+physics.  Layouts are the ROS 2 .msg files under XCDR1 ("plain CDR"):
+primitives aligned to their size from the end of the 4-byte encapsulation
+header, strings as uint32 length (with the NUL) + bytes + NUL, sequences as
+uint32 count + elements.
 
-The loop sends ~15,000 messages per simulated second.  Building an rclpy
-message object and having rclpy convert it to C and serialize it costs more
-than the physics; so the nodes publish ready CDR bytes (``publish(bytes)``) and
-take raw bytes from their subscriptions, and the headless run writes the same
-bytes into its bag.  The layouts are those of the ROS 2 .msg files under
-XCDR1 ("plain CDR", encapsulation CDR_LE), which Fast DDS uses for ROS types:
-primitives aligned to their size relative to the end of the 4-byte
-encapsulation header, strings as uint32 length (with the NUL) + bytes + NUL,
-sequences as uint32 count + elements.
+An encoder is one message shape (names, array lengths): a constant template
+with the numbers at fixed offsets, so a numpy structured dtype encodes
+(``encode_column``) or decodes (``decode_column``) ~10^5 messages without a
+Python loop.  A row that equals the template outside the numbers and the
+alignment padding (which Fast CDR leaves uninitialized) decodes to it.
 
-A ``Layout`` is one message shape (names, array lengths): its bytes are a
-constant template with the numbers at fixed offsets, so a numpy structured
-dtype over equal-length rows encodes (``encode_column``) or decodes
-(``decode_column``) ~10^5 messages without a Python loop.  A row whose bytes
-outside the numbers and the alignment padding (which Fast CDR leaves
-uninitialized) equal the template decodes, by CDR's own rules, to the template
-with its numbers put in.
-
-Encapsulations: CDR_LE and CDR_BE are read here; every other one (PL_CDR,
-XCDR2 in its plain, delimited and parameter-list forms) makes the readers
-return ``None`` (``stamp_ns`` too), so that the caller refuses the buffer or
-hands it to the one fallback, rclpy's deserializer (``ros/wire.py``, and
-``report/recording.py`` only where rclpy exists).  ``test_cdr`` checks every
-layout against rclpy's own serializer.
+CDR_LE and CDR_BE are read; for any other encapsulation the readers return
+``None``, and the caller refuses the buffer or hands it to rclpy
+(``ros/wire.py``).  ``test_cdr`` checks every layout against rclpy's serializer.
 """
 
 from __future__ import annotations
 
-import operator
 import struct
 from dataclasses import dataclass
 
@@ -72,45 +60,6 @@ def encapsulation(data) -> str:
     return ENCAPSULATION_NAMES.get(data[1], f"unknown (0x{data[1]:02x})")
 
 
-class _Layout:
-    """Accumulates a struct format, and the place of every named number, for one layout."""
-
-    def __init__(self):
-        self.fmt = ["<", "4s"]    # the encapsulation, outside the alignment origin
-        self.offset = 0           # from the end of the encapsulation header
-        self.fields = []          # (name, absolute offset, numpy dtype, count)
-        self.padding = []         # absolute offsets of alignment padding bytes
-
-    def align(self, n: int):
-        pad = (-self.offset) % n
-        if pad:
-            self.fmt.append(f"{pad}x")
-            self.padding.extend(range(4 + self.offset, 4 + self.offset + pad))
-            self.offset += pad
-
-    def add(self, code: str, size: int, count: int = 1, name: str | None = None):
-        self.align(size)
-        if name is not None:
-            self.fields.append((name, 4 + self.offset, _CODES[code], count))
-        self.fmt.append(f"{count}{code}" if count != 1 else code)
-        self.offset += size * count
-
-    def string(self, text: str):
-        self.align(4)
-        body = text.encode() + b"\x00"
-        self.fmt.append("I")
-        self.offset += 4
-        self.raw(body)
-
-    def raw(self, data: bytes):
-        """Constant bytes (alignment already handled by the caller)."""
-        self.fmt.append(f"{len(data)}s")
-        self.offset += len(data)
-
-    def struct(self) -> struct.Struct:
-        return struct.Struct("".join(self.fmt))
-
-
 @dataclass(frozen=True)
 class Column:
     """What ``decode_column`` finds: ``values`` (a structured array of the rows that
@@ -121,32 +70,73 @@ class Column:
 
 
 class _Fixed:
-    """A fixed layout: struct packing for one message, numpy for columns."""
+    """A fixed layout, described field by field (``_add``, ``_string``) and then
+    ``_finish``-ed: struct packing for one message, numpy for columns."""
 
-    def _finish(self, lay: _Layout, template_args):
-        self.struct = lay.struct()
+    def _start(self):
+        self._fmt = ["<", "4s"]   # the encapsulation, outside the alignment origin
+        self._offset = 0          # from the end of the encapsulation header
+        self._fields = []         # (name, absolute offset, numpy dtype, count)
+        self._padding = []        # absolute offsets of alignment padding bytes
+
+    def _align(self, n: int):
+        pad = (-self._offset) % n
+        if pad:
+            self._fmt.append(f"{pad}x")
+            self._padding.extend(range(4 + self._offset, 4 + self._offset + pad))
+            self._offset += pad
+
+    def _add(self, code: str, size: int, count: int = 1, name: str | None = None):
+        self._align(size)
+        if name is not None:
+            self._fields.append((name, 4 + self._offset, _CODES[code], count))
+        self._fmt.append(f"{count}{code}" if count != 1 else code)
+        self._offset += size * count
+
+    def _stamp(self, prefix: str = ""):
+        self._add("i", 4, name=prefix + "sec")
+        self._add("I", 4, name=prefix + "nanosec")
+
+    def _header_and_names(self, frame_id: str, names) -> None:
+        """header (stamp, frame_id) then a sequence of names: the names packed as
+        one constant block ``_const`` (fast packing)."""
+        self._stamp()
+        args = []
+        for text in (frame_id, None, *names):
+            self._align(4)
+            self._fmt.append("I")
+            self._offset += 4
+            if text is None:                     # the names' count
+                args.append(len(names))
+                continue
+            body = text.encode() + b"\x00"
+            self._fmt.append(f"{len(body)}s")
+            self._offset += len(body)
+            args += [len(body), body]
+        self._const = struct.pack("<" + "".join(self._fmt[4:]), *args)
+        self._fmt[4:] = [f"{len(self._const)}s"]
+
+    def _finish(self, template_args):
+        self.struct = struct.Struct("".join(self._fmt))
         self._pack = self.struct.pack
         self.size = self.struct.size
         self.template = self.struct.pack(*template_args)
+        fields = self._fields
         self.dtype = np.dtype({
-            "names": [f[0] for f in lay.fields],
-            "formats": [(f"<{d}", (c,)) if c != 1 else f"<{d}" for _, _, d, c in lay.fields],
-            "offsets": [f[1] for f in lay.fields],
+            "names": [f[0] for f in fields],
+            "formats": [(f"<{d}", (c,)) if c != 1 else f"<{d}" for _, _, d, c in fields],
+            "offsets": [f[1] for f in fields],
             "itemsize": self.size,
         })
         variable = np.zeros(self.size, dtype=bool)
         variable[2:4] = True                       # encapsulation options
-        variable[lay.padding] = True
-        for _, offset, dtype, count in lay.fields:
+        variable[self._padding] = True
+        for _, offset, dtype, count in fields:
             variable[offset:offset + int(dtype[1]) * count] = True
         self._constant = np.flatnonzero(~variable)
         self._places = {name: (offset, "<" + dtype, count)
-                        for name, offset, dtype, count in lay.fields}
+                        for name, offset, dtype, count in fields}
         self._template_row = np.frombuffer(self.template, dtype=np.uint8)
-
-    def empty_column(self, n: int) -> np.ndarray:
-        """(n, size) uint8: n copies of the template; ``set_field`` fills the numbers."""
-        return tile(self.template, n)
 
     def set_field(self, rows: np.ndarray, name: str, values) -> None:
         """Write ``values`` (n,) or (n, count) into field ``name`` of every row."""
@@ -157,10 +147,12 @@ class _Fixed:
         rows[:, offset:offset + width] = data.view(np.uint8).reshape(len(rows), width)
 
     def _stamped(self, t_ns) -> np.ndarray:
-        rows = self.empty_column(len(t_ns))
-        sec, nanosec = _split_ns(t_ns)
+        """(N, size) uint8: the template once per stamp, the stamps filled in."""
+        rows = tile(self.template, len(t_ns))
+        t = np.asarray(t_ns, dtype=np.int64)
+        sec = t // NS_PER_S
         self.set_field(rows, "sec", sec)
-        self.set_field(rows, "nanosec", nanosec)
+        self.set_field(rows, "nanosec", t - sec * NS_PER_S)
         return rows
 
     def decode_column(self, datas) -> Column:
@@ -198,12 +190,6 @@ def stamps_ns(column: np.ndarray, prefix: str = "") -> np.ndarray:
             + column[prefix + "nanosec"].astype(np.int64))
 
 
-def _split_ns(t_ns) -> tuple[np.ndarray, np.ndarray]:
-    t = np.asarray(t_ns, dtype=np.int64)
-    sec = t // NS_PER_S
-    return sec, t - sec * NS_PER_S
-
-
 class JointStateEncoder(_Fixed):
     """sensor_msgs/JointState with fixed names and n values per array present.
 
@@ -216,37 +202,23 @@ class JointStateEncoder(_Fixed):
 
     def __init__(self, names, position: bool = True, velocity: bool = True,
                  effort: bool = True, frame_id: str = "", sizes=None):
-        n = len(names)
-        self.n = n
+        self.n = len(names)
         self.names = tuple(names)
         self.frame_id = frame_id
         if sizes is None:
-            sizes = tuple(n if has else 0 for has in (position, velocity, effort))
+            sizes = tuple(self.n if has else 0 for has in (position, velocity, effort))
         self.sizes = tuple(int(s) for s in sizes)
         self.present = tuple(s > 0 for s in self.sizes)
-        lay = _Layout()
-        lay.add("i", 4, name="sec")             # header.stamp
-        lay.add("I", 4, name="nanosec")
-        start = lay.offset
-        lay.string(frame_id)
-        lay.add("I", 4)                          # names
-        for name in names:
-            lay.string(name)
-        const_fmt = lay.fmt[4:]
-        self._const = struct.pack("<" + "".join(const_fmt),
-                                  *_const_args(frame_id, names)) if const_fmt else b""
-        # rebuild the format with the names as one constant block (fast packing)
-        lay.fmt = lay.fmt[:4] + [f"{len(self._const)}s"]
-        assert lay.offset - start == len(self._const)
+        self._start()
+        self._header_and_names(frame_id, names)
         for key, size in zip(self.ARRAYS, self.sizes):
-            lay.add("I", 4)                      # sequence length
+            self._add("I", 4)                    # sequence length
             if size:
-                lay.add("d", 8, size, name=key)
+                self._add("d", 8, size, name=key)
         args = [CDR_LE, 0, 0, self._const]
         for size in self.sizes:
-            args.append(size)
-            args.extend([0.0] * size)
-        self._finish(lay, args)
+            args += [size, *[0.0] * size]
+        self._finish(args)
 
     def encode(self, t_ns: int, position=None, velocity=None, effort=None) -> bytes:
         sec, nanosec = divmod(t_ns, NS_PER_S)
@@ -266,25 +238,13 @@ class JointStateEncoder(_Fixed):
         return rows
 
 
-def _const_args(frame_id, names):
-    out = []
-    body = frame_id.encode() + b"\x00"
-    out += [len(body), body]
-    out.append(len(names))
-    for name in names:
-        body = name.encode() + b"\x00"
-        out += [len(body), body]
-    return out
-
-
 class ClockEncoder(_Fixed):
     """rosgraph_msgs/Clock."""
 
     def __init__(self):
-        lay = _Layout()
-        lay.add("i", 4, name="sec")
-        lay.add("I", 4, name="nanosec")
-        self._finish(lay, [CDR_LE, 0, 0])
+        self._start()
+        self._stamp()
+        self._finish([CDR_LE, 0, 0])
 
     def encode(self, t_ns: int) -> bytes:
         sec, nanosec = divmod(t_ns, NS_PER_S)
@@ -304,35 +264,26 @@ class JointTrajectoryEncoder(_Fixed):
     ``p{j}.accelerations`` and ``p{j}.sec``/``p{j}.nanosec`` (its time_from_start).
     """
 
+    KEYS = ("positions", "velocities", "accelerations")
+
     def __init__(self, joint_names, offsets_ns, frame_id: str = ""):
-        n = len(joint_names)
-        self.n = n
+        n = self.n = len(joint_names)
         self.names = tuple(joint_names)
         self.frame_id = frame_id
         self.points = len(offsets_ns)
-        lay = _Layout()
-        lay.add("i", 4, name="sec")
-        lay.add("I", 4, name="nanosec")
-        lay.string(frame_id)
-        lay.add("I", 4)
-        for name in joint_names:
-            lay.string(name)
-        self._const = struct.pack("<" + "".join(lay.fmt[4:]), *_const_args(frame_id, joint_names))
-        lay.fmt = lay.fmt[:4] + [f"{len(self._const)}s"]
-        lay.add("I", 4)                   # number of points
-        self._durations = []
-        for j, offset in enumerate(offsets_ns):
-            for key in ("positions", "velocities", "accelerations"):
-                lay.add("I", 4)
-                lay.add("d", 8, n, name=f"p{j}.{key}")
-            lay.add("I", 4)               # effort: empty
-            lay.add("i", 4, name=f"p{j}.sec")       # time_from_start
-            lay.add("I", 4, name=f"p{j}.nanosec")
-            self._durations.append(divmod(int(offset), NS_PER_S))
+        self._start()
+        self._header_and_names(frame_id, joint_names)
+        self._add("I", 4)                   # number of points
+        self._durations = [divmod(int(offset), NS_PER_S) for offset in offsets_ns]
         args = [CDR_LE, 0, 0, self._const, self.points]
-        for d_sec, d_ns in self._durations:
+        for j, (d_sec, d_ns) in enumerate(self._durations):
+            for key in self.KEYS:
+                self._add("I", 4)
+                self._add("d", 8, n, name=f"p{j}.{key}")
+            self._add("I", 4)               # effort: empty
+            self._stamp(f"p{j}.")           # time_from_start
             args += [n, *[0.0] * n, n, *[0.0] * n, n, *[0.0] * n, 0, d_sec, d_ns]
-        self._finish(lay, args)
+        self._finish(args)
 
     def encode(self, t_ns: int, samples) -> bytes:
         """``samples``: per point (positions, velocities, accelerations)."""
@@ -340,22 +291,15 @@ class JointTrajectoryEncoder(_Fixed):
         n = self.n
         args = [CDR_LE, sec, nanosec, self._const, self.points]
         for (y, yd, ydd), (d_sec, d_ns) in zip(samples, self._durations):
-            args.append(n)
-            args.extend(y)
-            args.append(n)
-            args.extend(yd)
-            args.append(n)
-            args.extend(ydd)
-            args += (0, d_sec, d_ns)
+            args += (n, *y, n, *yd, n, *ydd, 0, d_sec, d_ns)
         return self._pack(*args)
 
     def encode_column(self, t_ns, positions, velocities, accelerations) -> np.ndarray:
         """(N, size) uint8 for stamps (N,) and per-point values, each (N, points, n)."""
         rows = self._stamped(t_ns)
         for j in range(self.points):
-            self.set_field(rows, f"p{j}.positions", positions[:, j])
-            self.set_field(rows, f"p{j}.velocities", velocities[:, j])
-            self.set_field(rows, f"p{j}.accelerations", accelerations[:, j])
+            for key, values in zip(self.KEYS, (positions, velocities, accelerations)):
+                self.set_field(rows, f"p{j}.{key}", values[:, j])
         return rows
 
 
@@ -368,8 +312,6 @@ class _Reader:
     __slots__ = ("data", "pos", "e")
 
     def __init__(self, data: bytes):
-        if len(data) < 4 or data[0] != 0 or data[1] not in PLAIN_CDR:
-            raise _NotPlainCDR
         self.data = data
         self.pos = 4
         self.e = PLAIN_CDR[data[1]]
@@ -377,17 +319,21 @@ class _Reader:
     def _align(self, n):
         self.pos += (-(self.pos - 4)) % n
 
-    def u32(self) -> int:
+    def _unpack(self, code: str):
         self._align(4)
-        (v,) = struct.unpack_from(self.e + "I", self.data, self.pos)
+        (v,) = struct.unpack_from(self.e + code, self.data, self.pos)
         self.pos += 4
         return v
 
-    def i32(self) -> int:
-        self._align(4)
-        (v,) = struct.unpack_from(self.e + "i", self.data, self.pos)
-        self.pos += 4
-        return v
+    def u32(self) -> int:
+        return self._unpack("I")
+
+    def count(self) -> int:
+        """A sequence's length, refused past the buffer's."""
+        n = self.u32()
+        if n > len(self.data):
+            raise ValueError("sequence longer than the buffer")
+        return n
 
     def string(self) -> str:
         n = self.u32()
@@ -398,10 +344,7 @@ class _Reader:
         return s
 
     def strings(self) -> tuple:
-        count = self.u32()
-        if count > len(self.data):
-            raise ValueError("sequence longer than the buffer")
-        return tuple(self.string() for _ in range(count))
+        return tuple(self.string() for _ in range(self.count()))
 
     def doubles(self) -> tuple:
         n = self.u32()
@@ -413,73 +356,69 @@ class _Reader:
         return v
 
     def time_ns(self) -> int:
-        sec = self.i32()
+        sec = self._unpack("i")
         return sec * NS_PER_S + self.u32()
 
+    def header(self, frame_id: str = "") -> tuple[int, str]:
+        """(stamp ns, frame_id) of a Header; ``OtherRun`` if ``frame_id`` is
+        given and the header's is another."""
+        t = self.time_ns()
+        frame = self.string()
+        if frame_id and frame != frame_id:
+            raise OtherRun(frame)
+        return t, frame
 
-class _NotPlainCDR(Exception):
-    pass
+
+def _reader(data) -> _Reader | None:
+    """A cursor over a plain-CDR buffer; None for another encapsulation."""
+    if len(data) < 4 or data[0] != 0 or data[1] not in PLAIN_CDR:
+        return None
+    return _Reader(data)
 
 
-def _header(r: _Reader, frame_id: str) -> int:
-    """The stamp (ns) of the Header at ``r``; ``OtherRun`` if ``frame_id`` is
-    given and the header's is another."""
-    t = r.time_ns()
-    frame = r.string()
-    if frame_id and frame != frame_id:
-        raise OtherRun(frame)
-    return t
+def _joint_state(r: _Reader, frame_id: str):
+    t, frame = r.header(frame_id)
+    return frame, (t, r.strings(), r.doubles(), r.doubles(), r.doubles())
 
 
 def read_joint_state(data: bytes, frame_id: str = ""):
     """(stamp_ns, names, position, velocity, effort), or None if not plain CDR.
 
-    Raises ``ValueError`` (struct.error / UnicodeDecodeError) on a malformed
-    buffer, and ``OtherRun`` if ``frame_id`` is given and the message's is another.
+    Raises one of ``DECODE_ERRORS`` on a malformed buffer, and ``OtherRun`` if
+    ``frame_id`` is given and the message's is another.
     """
-    try:
-        r = _Reader(data)
-    except _NotPlainCDR:
-        return None
-    t = _header(r, frame_id)
-    return t, r.strings(), r.doubles(), r.doubles(), r.doubles()
+    r = _reader(data)
+    return None if r is None else _joint_state(r, frame_id)[1]
+
+
+def _joint_trajectory(r: _Reader, frame_id: str):
+    t, frame = r.header(frame_id)
+    names = r.strings()
+    points = []
+    for _ in range(r.count()):
+        y, yd, ydd, _effort = r.doubles(), r.doubles(), r.doubles(), r.doubles()
+        points.append((r.time_ns(), y, yd, ydd))
+    return frame, (t, names, points)
 
 
 def read_joint_trajectory(data: bytes, accelerations: bool = False, frame_id: str = ""):
     """(stamp_ns, joint_names, [(t_from_start_ns, positions, velocities)]) or None;
     with ``accelerations`` each point also has its accelerations, last.  A
     ``frame_id`` given: ``OtherRun`` for a message with another."""
-    try:
-        r = _Reader(data)
-    except _NotPlainCDR:
+    r = _reader(data)
+    if r is None:
         return None
-    t = _header(r, frame_id)
-    names = r.strings()
-    points = []
-    count = r.u32()
-    if count > len(data):
-        raise ValueError("sequence longer than the buffer")
-    for _ in range(count):
-        y = r.doubles()
-        yd = r.doubles()
-        ydd = r.doubles()
-        r.doubles()                        # effort
-        tfs = r.time_ns()
-        points.append((tfs, y, yd, ydd) if accelerations else (tfs, y, yd))
-    return t, names, points
+    t, names, points = _joint_trajectory(r, frame_id)[1]
+    return t, names, points if accelerations else [p[:3] for p in points]
 
 
 def read_float64_multi_array(data: bytes):
     """std_msgs/Float64MultiArray: (dimension labels, data), or None if not plain CDR."""
-    try:
-        r = _Reader(data)
-    except _NotPlainCDR:
+    r = _reader(data)
+    if r is None:
         return None
-    count = r.u32()
-    if count > len(data):
-        raise ValueError("sequence longer than the buffer")
     labels = []
-    for _ in range(count):
+    for _ in range(r.count()):
         labels.append(r.string())
         r.u32()                            # size
         r.u32()                            # stride
@@ -489,21 +428,14 @@ def read_float64_multi_array(data: bytes):
 
 def header_frame_id(data: bytes) -> str | None:
     """header.frame_id of a Header-carrying message, or None if not plain CDR."""
-    try:
-        r = _Reader(data)
-    except _NotPlainCDR:
-        return None
-    r.time_ns()
-    return r.string()
+    r = _reader(data)
+    return None if r is None else r.header()[1]
 
 
 def read_clock(data: bytes):
     """Clock stamp in ns, or None."""
-    try:
-        r = _Reader(data)
-    except _NotPlainCDR:
-        return None
-    return r.time_ns()
+    r = _reader(data)
+    return None if r is None else r.time_ns()
 
 
 _TIME = {"<": struct.Struct("<iI").unpack_from, ">": struct.Struct(">iI").unpack_from}
@@ -515,37 +447,28 @@ def stamp_ns(data) -> int | None:
 
     Raises ``ValueError`` (struct.error) if the buffer is too short.
     """
-    if len(data) < 4 or data[0] != 0:
+    if len(data) < 4 or data[0] != 0 or data[1] not in PLAIN_CDR:
         return None
-    order = PLAIN_CDR.get(data[1])
-    if order is None:
-        return None
-    sec, nanosec = _TIME[order](data, 4)
+    sec, nanosec = _TIME[PLAIN_CDR[data[1]]](data, 4)
     return sec * NS_PER_S + nanosec
 
 
 def layout_of_joint_state(data: bytes) -> JointStateEncoder | None:
     """The fixed layout of a plain-CDR JointState buffer (to decode others like it)."""
-    values = read_joint_state(data)
-    if values is None:
+    r = _reader(data)
+    if r is None:
         return None
-    r = _Reader(data)
-    r.time_ns()
-    frame_id = r.string()
-    _, names, *arrays = values
+    frame_id, (_, names, *arrays) = _joint_state(r, "")
     return JointStateEncoder(names, frame_id=frame_id, sizes=[len(a) for a in arrays])
 
 
 def layout_of_joint_trajectory(data: bytes) -> JointTrajectoryEncoder | None:
     """The fixed layout of a plain-CDR JointTrajectory buffer whose points all carry
     positions, velocities, accelerations of len(joint_names) and no effort; else None."""
-    values = read_joint_trajectory(data, accelerations=True)
-    if values is None:
+    r = _reader(data)
+    if r is None:
         return None
-    r = _Reader(data)
-    r.time_ns()
-    frame_id = r.string()
-    _, names, points = values
+    frame_id, (_, names, points) = _joint_trajectory(r, "")
     n = len(names)
     if any(len(y) != n or len(yd) != n or len(ydd) != n for _, y, yd, ydd in points):
         return None
@@ -559,14 +482,12 @@ class JointTrajectoryReader:
 
     The first buffer is read by the generic reader and its fixed layout learnt
     (``layout_of_joint_trajectory``); a later buffer of that length that equals
-    the layout's template at every constant byte (names, counts, every point's
-    time_from_start) is unpacked with one precompiled struct: the same values
-    (Python floats, tuples), about five times faster.  Anything else goes
-    through the generic reader and becomes the layout to expect.
-
-    ``frame_id`` (a run id): a message with another header.frame_id raises
-    ``OtherRun`` (the fast path's constant bytes hold the frame_id, so only
-    the generic reader meets such a message); empty: any frame_id is read.
+    the layout's template at every constant byte (names, counts) is unpacked
+    with one precompiled struct: the same values, about five times faster.
+    Anything else goes through the generic reader and becomes the layout to
+    expect.  ``frame_id`` (a run id): a message with another header.frame_id
+    raises ``OtherRun`` (the fast path's constant bytes hold the frame_id);
+    empty: any frame_id is read.
     """
 
     def __init__(self, frame_id: str = ""):
@@ -576,31 +497,19 @@ class JointTrajectoryReader:
     def _learn(self, data: bytes) -> None:
         try:
             layout = layout_of_joint_trajectory(data)
-        except (ValueError, struct.error):
+        except DECODE_ERRORS:
             layout = None
         if layout is None or len(data) != layout.size or layout.points == 0:
             self._layout = None
             return
         n = layout.n
-        stride = 3 * (1 + n) + 3                # per point: 3 arrays, effort count, duration
-        first = 5                                # encapsulation, sec, nanosec, names, count
+        stride = 3 * (1 + n) + 3     # per point: 3 arrays with counts, effort count, duration
+        # unpacked: encapsulation, sec, nanosec, names, count, then the points
+        self._points = [(at + 3 * n + 4, slice(at + 1, at + 1 + n),
+                         slice(at + 2 + n, at + 2 + 2 * n), slice(at + 3 + 2 * n, at + 3 + 3 * n))
+                        for at in range(5, 5 + stride * layout.points, stride)]
         self._layout = layout
-        self._names = layout.names
-        self._points = [(d_sec * NS_PER_S + d_ns,
-                         slice(at + 1, at + 1 + n),
-                         slice(at + 2 + n, at + 2 + 2 * n),
-                         slice(at + 3 + 2 * n, at + 3 + 3 * n))
-                        for (d_sec, d_ns), at in zip(
-                            layout._durations, range(first, first + stride * layout.points,
-                                                     stride))]
-        self._constant = layout._constant
         self._expected = layout._template_row[layout._constant]
-        # time_from_start is a field of the layout, not a constant byte: checked apart
-        durations = [at + 3 * (1 + n) + k
-                     for at in range(first, first + stride * layout.points, stride)
-                     for k in (1, 2)]
-        self._durations = operator.itemgetter(*durations)
-        self._expected_durations = self._durations(layout.struct.unpack(layout.template))
 
     def read(self, data: bytes):
         """(stamp_ns, joint_names, [(time_from_start_ns, positions, velocities,
@@ -608,11 +517,11 @@ class JointTrajectoryReader:
         layout = self._layout
         if layout is not None and len(data) == layout.size and data[:2] == b"\x00\x01":
             row = np.frombuffer(data, dtype=np.uint8)
-            if np.array_equal(row[self._constant], self._expected):
+            if np.array_equal(row[layout._constant], self._expected):
                 v = layout.struct.unpack(data)
-                if self._durations(v) == self._expected_durations:
-                        return (v[1] * NS_PER_S + v[2], self._names,
-                            [(tfs, v[y], v[yd], v[ydd]) for tfs, y, yd, ydd in self._points])
+                return (v[1] * NS_PER_S + v[2], layout.names,
+                        [(v[d] * NS_PER_S + v[d + 1], v[y], v[yd], v[ydd])
+                         for d, y, yd, ydd in self._points])
         values = read_joint_trajectory(data, accelerations=True, frame_id=self.frame_id)
         if values is not None:
             self._learn(data)
