@@ -55,22 +55,25 @@ def _split(type_name: str) -> tuple[str, str, str]:
     return package, namespace or "msg", name
 
 
-def find_msg_file(type_name: str) -> Path:
-    """The ``.msg`` file of ``pkg/msg/Type`` (or ``pkg/Type``)."""
+def _find(type_name: str, suffix: str) -> Path | None:
+    """``share/<pkg>/msg/<Type><suffix>`` of ``pkg/msg/Type`` (or ``pkg/Type``), if any."""
     package, namespace, name = _split(type_name)
     for prefix in search_prefixes():
-        candidate = prefix / "share" / package / namespace / f"{name}.msg"
+        candidate = prefix / "share" / package / namespace / f"{name}{suffix}"
         if candidate.is_file():
             return candidate
-    raise DefinitionError(
-        f"no definition of {type_name}: {package}/{namespace}/{name}.msg not found under "
-        f"share/ of AMENT_PREFIX_PATH or {sys.prefix}"
-    )
+    return None
 
 
 @lru_cache(maxsize=None)
 def _msg_text(type_name: str) -> str:
-    return find_msg_file(type_name).read_text(encoding="utf-8")
+    path = _find(type_name, ".msg")
+    if path is None:
+        package, namespace, name = _split(type_name)
+        raise DefinitionError(
+            f"no definition of {type_name}: {package}/{namespace}/{name}.msg not found under "
+            f"share/ of AMENT_PREFIX_PATH or {sys.prefix}")
+    return path.read_text(encoding="utf-8")
 
 
 def dependencies(text: str, package: str) -> list[str]:
@@ -118,16 +121,6 @@ JAZZY_TYPE_HASHES = {
 }
 
 
-def find_type_description(type_name: str) -> Path | None:
-    """The ``share/<pkg>/msg/<Type>.json`` rosidl ships beside the ``.msg``, if any."""
-    package, namespace, name = _split(type_name)
-    for prefix in search_prefixes():
-        candidate = prefix / "share" / package / namespace / f"{name}.json"
-        if candidate.is_file():
-            return candidate
-    return None
-
-
 @lru_cache(maxsize=None)
 def type_description_hash(type_name: str) -> str:
     """The RIHS01 type hash rosbag2 stores (``type_description_hash``, channel
@@ -136,7 +129,7 @@ def type_description_hash(type_name: str) -> str:
     import json
 
     try:
-        path = find_type_description(type_name)
+        path = _find(type_name, ".json")
     except DefinitionError:
         return ""
     if path is not None:
