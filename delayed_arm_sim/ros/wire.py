@@ -1,11 +1,9 @@
 """Raw subscription bytes -> values, with rclpy's deserializer as the fallback.
 
 ``cdr`` reads the plain-CDR buffers Fast DDS delivers; a buffer in another
-encoding (another DDS's XCDR2, say) is handed to rclpy: this module is the
-project's one rclpy fallback (nodes, recorder, and ``report`` where rclpy is
-installed).  A buffer neither can read raises ``MalformedMessage``; a message
-whose header.frame_id is not the run id the reader expects raises
-``NotThisRun``.  Both are ``Refused``, which the nodes count by its text.
+encoding (another DDS's XCDR2, say) is handed to rclpy.  A buffer neither
+reads raises ``MalformedMessage``, a message of another run ``NotThisRun``:
+both are ``Refused``, which the nodes count by its text.
 """
 
 from __future__ import annotations
@@ -73,14 +71,6 @@ def _joint_trajectory_values(m):
              for p in m.points])
 
 
-def _clock_values(m):
-    return stamp_to_ns(m.clock)
-
-
-def _float64_multi_array_values(m):
-    return tuple(dim.label for dim in m.layout.dim), tuple(m.data)
-
-
 def message_class(type_name: str):
     """``pkg/msg/Type`` -> the generated Python class; ``MalformedMessage`` if unknown."""
     parts = type_name.split("/")
@@ -94,8 +84,9 @@ def message_class(type_name: str):
 _VALUES = {
     "sensor_msgs/msg/JointState": _joint_state_values,
     "trajectory_msgs/msg/JointTrajectory": _joint_trajectory_values,
-    "std_msgs/msg/Float64MultiArray": _float64_multi_array_values,
-    "rosgraph_msgs/msg/Clock": _clock_values,
+    "std_msgs/msg/Float64MultiArray": lambda m: (tuple(d.label for d in m.layout.dim),
+                                                 tuple(m.data)),
+    "rosgraph_msgs/msg/Clock": lambda m: stamp_to_ns(m.clock),
 }
 
 
@@ -142,4 +133,4 @@ def joint_trajectory(data: bytes, reader: cdr.JointTrajectoryReader):
 
 def clock(data: bytes) -> int:
     """The stamp of a Clock, ns."""
-    return _read(cdr.read_clock, data, Clock, _clock_values)
+    return _read(cdr.read_clock, data, Clock, _VALUES["rosgraph_msgs/msg/Clock"])
