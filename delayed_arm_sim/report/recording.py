@@ -1,25 +1,14 @@
-"""A recording of the loop topics as numpy time series.
+"""A recording of the loop topics as numpy time series (``load_recording``).
 
-``load_recording(bag_dir)`` reads a bag (through ``delayed_arm_sim.bag.reader``)
-and ``Recording.from_messages`` turns its messages, CDR bytes as recorded, into
-arrays:
-
-- ``/joint_states``: ``t`` (s), ``q``, ``qdot``, ``effort_held`` (N x 2);
-- ``/effort_command``: ``t_u`` (s), ``u`` (M x 2);
-- ``/reference``: every point of every message, ``points[j]`` at
-  ``header.stamp + time_from_start``, deduplicated by time (a point with the
-  smaller ``time_from_start`` wins, so ``points[0]`` beats a preview), as
-  ``t_ref``, ``ref_pos``, ``ref_vel``, ``ref_acc``; and the same aligned to the
-  joint-state times by exact integer nanoseconds as ``y_r``, ``y_r_dot``,
-  ``y_r_ddot`` (NaN at a joint-state time no reference point names);
-- ``/controller/diagnostics``: ``t_diag`` and ``diagnostics``, a dict
-  label -> array, the labels read from each message (a ``JointState``'s
-  ``name``/``position``, or a ``Float64MultiArray`` whose ``layout.dim``
-  labels its ``data``); a label missing from a message is NaN there.
-
-Every time is kept twice: integer nanoseconds (``*_ns``, exact, for matching)
-and float seconds.  Joint values follow ``JOINT_NAMES`` order whatever order a
-message lists its ``name`` in.
+/joint_states gives ``t``, ``q``, ``qdot``, ``effort_held``; /effort_command
+``t_u``, ``u``; /reference every point of every message at header.stamp +
+time_from_start, deduplicated by time (the smaller time_from_start wins), as
+``t_ref``, ``ref_pos``, ``ref_vel``, ``ref_acc``, and aligned to the
+joint-state times by exact nanoseconds as ``y_r``, ``y_r_dot``, ``y_r_ddot``
+(NaN where no point names that time); /controller/diagnostics ``t_diag`` and
+``diagnostics`` (label -> array, NaN where a message lacks the label).  Times
+are kept as int64 ns (``*_ns``) and float s, joint values in ``JOINT_NAMES``
+order whatever order a message lists them in.
 """
 
 from __future__ import annotations
@@ -398,7 +387,7 @@ class _Decoder:
         arrays = {name: np.full((n, 2), np.nan) for name in names}
         keep = np.ones(n, dtype=bool)
         if n:
-            self._read_once(raw, topic)
+            _read_one(raw, topic, 0)         # bad CDR: one clear error
         found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
         for layout, column, rows in found:
             order = joint_order(layout.names, extra_joints=True)
@@ -443,16 +432,12 @@ class _Decoder:
         later[order[1:][same]] = True
         return ~later
 
-    def _read_once(self, raw, topic):
-        """One clear error for bad CDR in the first message (as before columns)."""
-        _read_one(raw, topic, 0)
-
     def _reference(self, raw):
         topic = REFERENCE
         n = len(raw.datas)
         times, tfss, pos, vel, acc, arrival = [], [], [], [], [], []
         if n:
-            self._read_once(raw, topic)
+            _read_one(raw, topic, 0)         # bad CDR: one clear error
         found, left = _layouts(raw, topic, cdr.layout_of_joint_trajectory)
         skipped = 0
         for layout, column, rows in found:
@@ -469,31 +454,19 @@ class _Decoder:
                 pos.append(_joint_columns(_field(column, f"p{j}.positions"), order))
                 vel.append(_joint_columns(_field(column, f"p{j}.velocities"), order))
                 acc.append(_joint_columns(_field(column, f"p{j}.accelerations"), order))
-        rows = ([], [], [], [], [], [])
         for k in left.tolist():
             values = _read_one(raw, topic, k, self.run_id)
-            if values is None:
+            order = None if values is None else joint_order(values[1], extra_joints=True)
+            if order is None:                      # another run's, or not the loop's joints
                 skipped += 1
                 continue
-            t0, names, points = values
-            order = joint_order(names, extra_joints=True)
-            if order is None:
-                skipped += 1
-                continue
-            for j, (tfs, y, yd, ydd) in enumerate(points):
-                rows[0].append(t0 + tfs)
-                rows[1].append(tfs)
-                rows[2].append(_pick(y, order))
-                rows[3].append(_pick(yd, order))
-                rows[4].append(_pick(ydd, order))
-                rows[5].append(k * (1 << 20) + j)
-        if rows[0]:
-            times.append(np.asarray(rows[0], dtype=np.int64))
-            tfss.append(np.asarray(rows[1], dtype=np.int64))
-            pos.append(_pairs(rows[2]))
-            vel.append(_pairs(rows[3]))
-            acc.append(_pairs(rows[4]))
-            arrival.append(np.asarray(rows[5], dtype=np.int64))
+            t0, _, points = values
+            tfs = np.asarray([p[0] for p in points], dtype=np.int64)
+            times.append(t0 + tfs)
+            tfss.append(tfs)
+            arrival.append(k * (1 << 20) + np.arange(len(points), dtype=np.int64))
+            for out, at in ((pos, 1), (vel, 2), (acc, 3)):
+                out.append(_pairs([_pick(p[at], order) for p in points]))
         if skipped:
             self._skip(topic, skipped)
         if not times:
@@ -518,7 +491,7 @@ class _Decoder:
         if raw.type_name not in (JOINT_STATE, FLOAT64_MULTI_ARRAY):
             raise SeriesError(f"{topic}: cannot read signals from {raw.type_name}")
         stamped = raw.type_name == JOINT_STATE
-        self._read_once(raw, topic)
+        _read_one(raw, topic, 0)         # bad CDR: one clear error
         log_ns = np.asarray(raw.log_times, dtype=np.int64)
         t = log_ns.copy()
         table: dict = {}
