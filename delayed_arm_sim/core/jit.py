@@ -1,22 +1,15 @@
 """``njit``: numba's compiler as every core uses it, and where its cache lives.
 
-Every compiled function of the cores is ``@njit`` from here:
-``numba.njit(cache=True, error_model="numpy")`` (a float division by zero
-gives inf or NaN, as IEEE arithmetic does, for the divergence guard to see,
-instead of raising inside compiled code).  ``NUMBA_DISABLE_JIT=1`` runs the
-same functions as plain Python.
+``numba.njit(cache=True, error_model="numpy")``: a float division by zero gives
+inf or NaN, for the divergence guard to see, instead of raising in compiled
+code; ``NUMBA_DISABLE_JIT=1`` runs the same functions as plain Python.
 
-The on-disk cache.  numba keys a cached function on its own source file only:
-a change in a function it calls from another module would leave a stale
-machine code in place.  So the cache directory is named after a hash of all
-the compiled sources (``compiled_sources``): any change of any of them
-starts a fresh cache.  It lives in the installed package
-(``delayed_arm_sim/__pycache__/numba-<hash>``, for a pip ``.venv`` or a
-colcon install) and, where that is not writable (a read-only install), in
-the user's cache, ``$XDG_CACHE_HOME/delayed_arm_sim/numba-<hash>`` (default
-``~/.cache``).  A ``NUMBA_CACHE_DIR`` the user set is left alone.  This must
-run before numba is imported, so this module sets it at import, and every
-core imports ``njit`` from here.
+numba keys a cached function on its own source file only, so the cache
+directory is named after a hash of every compiled source (``compiled_sources``):
+any change of any of them starts a fresh cache.  It lives in the package's
+``__pycache__`` or, where that is not writable, in the user's cache
+(``$XDG_CACHE_HOME/delayed_arm_sim``); a ``NUMBA_CACHE_DIR`` the user set is
+kept.  It is set at import, before numba is imported.
 """
 
 from __future__ import annotations

@@ -1,19 +1,14 @@
-"""Transport delay of one topic, in simulated time (issue 11; not in the paper).
+"""Transport delay of one topic, in simulated time (not in the paper; docs/NETWORK_DELAY.md).
 
-A message stamped t_j (the j-th on its topic, j = 0, 1, ...) is available to
-the receiver from t_j + d(t_j) on, unless it is lost; at a sample time t_k the
-receiver uses the newest message available (the largest stamp among those
-available: with jitter a later message can overtake an earlier one) and holds
-it (zero-order hold); before the first one it holds an initial value.
-
-The delay d(t_j) of each model and the loss draw are pure functions of
-(parameters, seed, j, t_j): the random draws come from a counter-based
-generator (splitmix64 of the seed and j), so the relay node and the compiled
-headless loop compute the same delays without sharing any state.  Everything
-here is ``@njit`` (``core.jit``); the node and the closed loop call the same functions.
-
-Parameters are one float64 vector ``p`` (``PARAM_*`` indices) and two seeds,
-made from a relay's ``params.Config`` by ``parameter_vector``.
+A message stamped t_j (the j-th on its topic) is available to the receiver
+from t_j + d(t_j) on, unless it is lost; at a sample time t_k the receiver
+holds the newest available message (the largest stamp: with jitter a later
+message can overtake an earlier one), before the first one an initial value.
+Delays and losses are pure functions of (parameters, seed, j, t_j), drawn from
+a counter-based generator (splitmix64 of the seed and j), so the relay node
+and the compiled headless loop compute the same delays sharing no state.
+Parameters are one float64 vector ``p`` (``PARAM_*``) and two seeds
+(``parameter_vector``).
 """
 
 from __future__ import annotations

@@ -1,20 +1,15 @@
 """A node's parameters from the table (``core.params``): declared, checked, live.
 
-- Every node of the project is made with rclpy's
-  ``automatically_declare_parameters_from_overrides``: what rcl resolved from
-  its command line and parameter files, and its constructor's overrides, are
-  then declared parameters, read through rclpy's public API.
-  ``declare_and_check`` takes the node's own (a key of another loop node,
-  which a ``/**`` section hands to every node, is skipped with a log line;
-  any other is refused), checks them all, and declares each anew with its
-  descriptor: its text with unit and bounds, ``floating_point_range`` or
-  ``integer_range`` where both bounds are set, ``read_only`` unless live, and
-  dynamic typing, so that a wrong type meets the project's one-line check.
-- At run time a read-only parameter refuses ``set_parameters`` (rclpy gives the
-  reason); a live one is checked as at start, then handed to the node.
-- ``-p name:=value`` wins over ``--params-file`` whatever their order
-  (``ros_arguments``): rcl would let a file's node-specific entry win over
-  the wildcard ``-p``.
+Every node is made with rclpy's ``automatically_declare_parameters_from_overrides``;
+``declare_and_check`` takes the node's own (another loop node's key, which a
+``/**`` section hands to every node, is skipped with a log line; any other is
+refused), checks them all and declares each anew with its descriptor: text,
+unit, bounds (as ``floating_point_range``/``integer_range`` where both are
+set), ``read_only`` unless live, and dynamic typing, so that a wrong type
+meets the project's one-line check.  A live parameter set at run time is
+checked as at start, then handed to the node.  ``ros_arguments`` makes
+``-p name:=value`` win over ``--params-file`` whatever their order (rcl would
+let a file's node-specific entry win over the wildcard ``-p``).
 """
 
 from __future__ import annotations

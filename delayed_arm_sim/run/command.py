@@ -1,18 +1,11 @@
 """``delayed-arm run``: the lockstep experiment, recorded, reported.
 
-Three ways to drive the same nodes and cores:
-
-- in-process (default): plant, reference, controller and recorder nodes in
-  one process on one executor, over real DDS;
-- ``--processes``: each node its own OS process, started through the same
-  executables ``ros2 run`` finds in the ament index, with its own parameters;
-- ``--headless``: the cores stepped in one Python loop with no messaging
-  (``headless.py``), writing the same bag.
-
-Each run claims a ROS domain id of its own and keeps discovery on this host
-unless ``--open-network``.  The output directory is the rosbag2 bag, with the
-parameters, metrics and figures beside it; metrics and figures are made by
-``report`` from the bag alone, so ``delayed-arm report DIR`` reproduces them.
+The same nodes and cores driven three ways: in one process on one executor
+over real DDS (default), each node its own OS process as ``ros2 run`` starts
+them (``--processes``), or the cores in one Python loop with no messaging
+(``--headless``).  Each run claims a ROS domain id of its own; the output
+directory is the rosbag2 bag with params.yaml, metrics and figures beside it,
+made by ``report`` from the bag alone.
 """
 
 from __future__ import annotations

@@ -1,18 +1,12 @@
 """Where and how the points run: one point, and the Dask workers that run them.
 
 ``run_point`` is the only function a worker runs (``run_batch``: several in
-one task), so it never raises: a point that diverges is ``status: diverged``
-(``sim_duration`` the time it diverged at), any other failure ``status:
-error``, each with a one-line ``error``.
-
-``open_client(workers=N)`` starts a ``distributed.LocalCluster`` on the
-loopback interface: N worker processes (default one per core), each with one
-thread, since a point is one single-threaded loop; no dashboard, Dask's own
-logging silenced (a point's failure is in its row; the connection noise of a
-cluster torn down mid-task is not worth a screen of tracebacks).
-``open_client(scheduler="tcp://HOST:8786")`` connects to a running scheduler
-instead; its workers need this package installed (they need no ROS).
-``run_points`` submits the points and hands each result back as it completes.
+one task), so it never raises: a point that diverges is ``status: diverged``,
+any other failure ``status: error``, each with a one-line ``error``.
+``open_client`` starts a loopback ``distributed.LocalCluster`` (a
+single-threaded worker process per core, no dashboard, Dask's logging
+silenced) or connects to a running scheduler; ``run_points`` submits the
+points and hands each result back as it completes.
 """
 
 from __future__ import annotations

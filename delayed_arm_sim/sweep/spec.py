@@ -1,24 +1,12 @@
-"""The sweep spec: YAML in, checked, expanded into points in spec order.
-
-    base: ../paper.yaml        # parameter file, relative to the spec (default: the paper's)
-    duration: 10.0             # simulated s per point (default 20)
-    bags: false                # true: record each point, DIR/bags/point-NNNNN (on the worker)
-    grid:                      # every combination, itertools.product order of the keys as written
-      plant.delay.amplitude: [[0.5, 0.2], [1.5, 0.7]]
-      /**.control_period: [0.0001, 0.0002]
-    random:                    # count points drawn with seed, crossed with the grid
-      count: 0
-      seed: 1
-      uniform:                 # per key [low, high], elementwise for lists
-        controller.k3: [[20.0, 20.0], [40.0, 40.0]]
+"""The sweep spec (docs/SWEEPS.md): YAML in, checked, expanded into points.
 
 A key is ``<section>.<dotted parameter>``, ``/**`` the global section.  The
-points are the grid's combinations, each crossed with the random draws (grid
-outer, draws inner); the draws come from ``numpy.random.default_rng(seed)``,
-one ``uniform(low, high)`` per key in the order written, draw after draw, so
-they are the same whatever runs them.  Everything is checked before anything
-runs (every point's tree through ``experiment_configs``); a mistake is a
-``SpecError`` whose text is one line naming it.
+points are the grid's combinations (``itertools.product`` of the keys as
+written), each crossed with the random draws (grid outer, draws inner); the
+draws come from ``numpy.random.default_rng(seed)``, one ``uniform(low, high)``
+per key in the order written, so they are the same whatever runs them.
+Everything is checked before anything runs (every point's tree through
+``experiment_configs``); a mistake is a ``SpecError`` of one line naming it.
 """
 
 from __future__ import annotations

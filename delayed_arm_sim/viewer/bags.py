@@ -1,23 +1,12 @@
 """A recorded bag for the viewer: served live, or its viewing topics beside it.
 
 ``serve_bag`` (``play BAG --foxglove``; ``serve_recorded`` for ``run
---headless --foxglove``) needs no ROS: the bag's messages, in stamp (log
-time) order, are fed to a ``LiveView`` each at ``first wall time + (stamp −
-first stamp) / rate``, the player node's timing; the loop topics go to
-clients subscribed to them, the viewing topics are built at the viewer's
-rate.  With ``loop`` the clients are told to clear their buffers
-(``clearSession``: time starts over) and the bag is served again.
-
-``add_viewer_topics`` (``run --viewer-topics``) samples ``/viewer/tf``,
-``/viewer/scene`` (protobuf, Foxglove's schemas) and ``/viewer/series``
-(JSON) every ``PERIOD_NS`` of simulated time from the recorded messages, as
-the live viewer samples them (``scene.ViewState``), into
-``viewer/viewer.mcap`` in the bag directory.  They are not written into the
-rosbag2 MCAP itself: ROS readers (rosbag2's MCAP plugin, rosbags) accept only
-ros2msg/ros2idl schemas there, and fail on a protobuf or JSON one.
-``metadata.yaml`` does not list ``viewer.mcap``, so ROS tools see the bag as
-before; Foxglove opens ``viewer.mcap`` alone (the shipped layout uses the
-viewing topics only) or together with the bag's file.
+--headless --foxglove``) needs no ROS: the bag's messages are fed to a
+``LiveView`` at the player node's timing; with ``loop`` the clients' buffers
+are cleared and the bag is served again.  ``add_viewer_topics`` (``run
+--viewer-topics``) samples the viewing topics as the live viewer does into
+``viewer/viewer.mcap`` beside the bag, not into it: ROS readers accept only
+ros2msg/ros2idl schemas there (docs/LIVE_VIEW.md).
 """
 
 from __future__ import annotations

@@ -1,19 +1,13 @@
 """The viewing topics, built from the loop's messages (no ROS import).
 
-``ViewState`` keeps the latest value of each loop topic it is fed (the CDR
-bytes, decoded lazily) and turns them into one ``Sample`` of what a viewer
-shows at a time t: q, y_r, u, the tracking error, ϑ(t), p(t), ‖Ŵ1‖, ‖Ŵ2‖.
-``frame_transforms``, ``scene_update`` and ``series`` turn a sample into the
-messages of the three viewing topics (``viewing_messages``: all three):
-
-- ``/viewer/tf`` (``foxglove.FrameTransforms``): world → base (the arm's
-  plane upright: base x, y = world x, z, gravity along −y of the base as in
-  docs/MODEL.md's G), base → link1 (rotation q1 about z), link1 → link2 (L_a along
-  x, rotation q2), link2 → end_point (L_b along x): so the origin of link2 is
-  the elbow p_1 and end_point is p_2 of ``core.kinematics``;
-- ``/viewer/scene`` (``foxglove.SceneUpdate``): both links drawn in the base
-  frame, and the arm at y_r with its end point as a translucent ghost;
-- ``/viewer/series`` (JSON, schema ``SERIES_SCHEMA``): the scalar series.
+``ViewState`` keeps the latest CDR bytes of each loop topic (decoded lazily)
+and makes the ``Sample`` a viewer shows at a time t: q, y_r, u, the tracking
+error, ϑ(t), p(t), ‖Ŵ1‖, ‖Ŵ2‖.  ``viewing_messages`` turns a sample into the
+three viewing topics (docs/LIVE_VIEW.md): ``/viewer/tf`` (world → base, the
+arm's plane upright with gravity along −y of the base, → link1 → link2 →
+end_point: link2's origin is the elbow p_1 and end_point p_2 of
+``core.kinematics``), ``/viewer/scene`` (the links, and the arm at y_r as a
+translucent ghost) and ``/viewer/series`` (JSON, ``SERIES_SCHEMA``).
 """
 
 from __future__ import annotations
