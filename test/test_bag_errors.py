@@ -18,7 +18,7 @@ from mcap.data_stream import ReadDataStream
 from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
-from delayed_arm_sim.bag import BagError, BagWriteError, BagWriter, open_bag, read_bag
+from delayed_arm_sim.bag import BagError, BagWriteError, BagWriter, open_bag
 
 T_S = 200_000
 N = 400
@@ -93,8 +93,8 @@ def test_truncated_in_summary_keeps_every_message(full_bag, tmp_path):
     layout = chunk_layout(full_bag / "full_0.mcap")
     bag = truncated_copy(full_bag, tmp_path, layout[-1][0] + 40)
     with pytest.raises(BagError, match=f"recovered {N} messages"):
-        read_bag(bag)
-    assert len(list(read_bag(bag, recover=True))) == N
+        open_bag(bag).messages()
+    assert len(list(open_bag(bag, recover=True).messages())) == N
 
 
 def test_finished_bag_is_not_truncated(full_bag):
@@ -143,7 +143,7 @@ def test_unreadable_bags_are_one_line_errors(tmp_path, setup, message):
 
 def test_unknown_topic_is_refused(full_bag):
     with pytest.raises(BagError, match="topic /nope is not in bag"):
-        read_bag(full_bag, topics=["/nope"])
+        open_bag(full_bag).messages(["/nope"])
 
 
 def test_writer_refuses_non_empty_or_unwritable_output(tmp_path, full_bag):

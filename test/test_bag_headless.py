@@ -14,7 +14,7 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from delayed_arm_sim.bag import read_bag
+from delayed_arm_sim.bag import open_bag
 from delayed_arm_sim.bag.headless_bag import bench_write, reference_chunks, write_headless_bag
 from delayed_arm_sim.core.params import experiment_configs, parameter_tree
 from reference_gen.reference import PreviewSchedule
@@ -159,7 +159,7 @@ def test_metadata_statistics_and_independent_readers(tmp_path):
                    for c, _, raw in rosbags_reader.messages()]
     assert len(decoded) == len(old)
     # and our reader merges by log time as the library does
-    ours = [(m.topic, m.log_time_ns, m.data) for m in read_bag(tmp_path / "new")]
+    ours = [(m.topic, m.log_time_ns, m.data) for m in open_bag(tmp_path / "new").messages()]
     assert [m[1] for m in ours] == [m[1] for m in in_time_order]
     assert sorted(ours) == sorted(in_time_order)
 

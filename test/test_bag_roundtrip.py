@@ -21,7 +21,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from delayed_arm_sim.bag import BagWriter, bag_topics, open_bag, read_bag
+from delayed_arm_sim.bag import BagWriter, open_bag
 from delayed_arm_sim.bag.msgdefs import full_definition
 
 T_S = 200_000                                   # ns between samples
@@ -174,7 +174,7 @@ def test_mcap_records_follow_rosbag2_storage_mcap(bag):
 
 
 def test_reader_returns_bytes_in_log_time_order(bag):
-    messages = list(read_bag(bag))
+    messages = list(open_bag(bag).messages())
     assert len(messages) == 2 * N + N // 2
     times = [m.log_time_ns for m in messages]
     assert times == sorted(times)
@@ -184,12 +184,12 @@ def test_reader_returns_bytes_in_log_time_order(bag):
         msg = deserialize_message(m.data, JointState)
         assert list(msg.effort) == [3.0, float(k)]
         assert m.log_time_ns == 1_000_000_000 + k * T_S
-    assert bag_topics(bag) == {
+    assert open_bag(bag).topics == {
         "/clock": ("rosgraph_msgs/msg/Clock", N),
         "/joint_states": ("sensor_msgs/msg/JointState", N),
         "/reference": ("trajectory_msgs/msg/JointTrajectory", N // 2),
     }
-    only = list(read_bag(bag, topics=["/reference"]))
+    only = list(open_bag(bag).messages(["/reference"]))
     assert [m.log_time_ns for m in only] == [1_000_000_000 + k * T_S for k in range(0, N, 2)]
 
 
@@ -210,8 +210,8 @@ def test_reader_sorts_messages_written_out_of_order(tmp_path):
 
 def test_bare_mcap_without_metadata_yaml(bag):
     (bag / "metadata.yaml").unlink()
-    assert bag_topics(bag)["/joint_states"] == ("sensor_msgs/msg/JointState", N)
-    assert bag_topics(bag / "run1_0.mcap")["/clock"] == ("rosgraph_msgs/msg/Clock", N)
+    assert open_bag(bag).topics["/joint_states"] == ("sensor_msgs/msg/JointState", N)
+    assert open_bag(bag / "run1_0.mcap").topics["/clock"] == ("rosgraph_msgs/msg/Clock", N)
 
 
 def test_chunks_packed_in_the_background_read_back_in_order(tmp_path):

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import pytest
 
-from delayed_arm_sim.bag import open_bag, read_bag
+from delayed_arm_sim.bag import open_bag
 
 sys.path.insert(0, str(Path(__file__).parent))
 import experiment_helpers as eh  # noqa: E402
@@ -126,7 +126,7 @@ def test_divergence_is_one_line_and_keeps_the_bag(tmp_path):
     ours = [line for line in result.stderr.splitlines() if line.startswith("delayed-arm")]
     assert len(ours) == 1 and "diverged" in ours[0], result.stderr
     stamps = {}
-    for message in read_bag(out):             # finished: no recover needed
+    for message in open_bag(out).messages():             # finished: no recover needed
         stamps.setdefault(message.topic, []).append(message.log_time_ns)
     n = len(stamps["/joint_states"])
     assert n > 0

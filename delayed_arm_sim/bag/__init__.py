@@ -5,7 +5,7 @@ message definitions and type hashes.
 No ROS import: the CDR bytes pass through untouched.
 """
 
-from delayed_arm_sim.bag.reader import Bag, BagError, BagMessage, bag_topics, open_bag, read_bag
+from delayed_arm_sim.bag.reader import Bag, BagError, BagMessage, open_bag
 from delayed_arm_sim.bag.writer import BagWriteError, BagWriter
 
 #: MCAP metadata record holding the run's parameter YAML: keys ``path``, ``text``.
@@ -17,5 +17,5 @@ RUN_METADATA = "delayed_arm_sim/run"
 
 __all__ = [
     "Bag", "BagError", "BagMessage", "BagWriteError", "BagWriter",
-    "CONFIG_METADATA", "RUN_METADATA", "bag_topics", "open_bag", "read_bag",
+    "CONFIG_METADATA", "RUN_METADATA", "open_bag",
 ]

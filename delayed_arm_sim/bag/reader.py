@@ -361,14 +361,3 @@ class Bag:
 def open_bag(path, recover: bool = False) -> Bag:
     """Open a bag directory (or .mcap file); ``BagError`` if it cannot be read."""
     return Bag(path, recover=recover)
-
-
-def read_bag(path, topics: Iterable[str] | None = None,
-             recover: bool = False) -> Iterator[BagMessage]:
-    """The bag's messages in log-time order; errors are raised here, not mid-iteration."""
-    return open_bag(path, recover=recover).messages(topics)
-
-
-def bag_topics(path, recover: bool = False) -> dict[str, tuple[str, int]]:
-    """{topic: (type name, message count)} of a bag."""
-    return open_bag(path, recover=recover).topics
