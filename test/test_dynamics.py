@@ -26,10 +26,9 @@ from delayed_arm_sim.core.dynamics import (
     gravity_vector,
     inertia_matrix,
     jacobian,
-    kinetic_energy,
-    matrix_form,
 )
 from delayed_arm_sim.core.params import node_parameters, parameter_tree, plant_config
+from dynamics_helpers import kinetic_energy, matrix_form
 
 ARM = ArmParameters()          # the paper's values (section 4)
 HALF_PI = math.pi / 2

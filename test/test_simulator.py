@@ -12,9 +12,10 @@ import math
 
 import pytest
 
-from delayed_arm_sim.core.dynamics import gravity_vector, kinetic_energy
+from delayed_arm_sim.core.dynamics import gravity_vector
 from delayed_arm_sim.core.params import node_parameters, parameter_tree, plant_config
 from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
+from dynamics_helpers import kinetic_energy
 
 NO_DISTURBANCE = {"amplitude": [0.0, 0.0], "offset": [0.0, 0.0]}
 

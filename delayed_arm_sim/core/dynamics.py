@@ -4,8 +4,7 @@ Each term is a compiled function (``core.jit.njit``) named after the paper's
 symbol, in scalar ``math`` arithmetic (it runs four times per RK4 step),
 returning its entries as a tuple.  The arm enters as ``arm``, the float64
 array of constant groups ``ArmParameters.constants`` (indices below), built
-once.  ``matrix_form`` gives the same entries as numpy arrays for reading and
-testing.  Rows and signs follow docs/MODEL.md (readings 2–5).
+once.  Rows and signs follow docs/MODEL.md (readings 2–5).
 """
 
 from __future__ import annotations
@@ -109,19 +108,3 @@ def forward_dynamics(arm, q1, q2, qd1, qd2, u1, u2, T1, T2, p1, p2):
     b2 = u2 - c21 * qd1 - g2 - (j12 * p1 + j22 * p2) - T2
     det = m11 * m22 - m12 * m12
     return (m22 * b1 - m12 * b2) / det, (m11 * b2 - m12 * b1) / det
-
-
-def matrix_form(parameters: ArmParameters, q, qdot):
-    """M, C, G, J at (q, q̇) as numpy arrays (for reading and tests)."""
-    arm = parameters.constants
-    m11, m12, m22 = inertia_matrix(arm, q[1])
-    return (np.array([[m11, m12], [m12, m22]]),
-            np.array(coriolis_matrix(arm, q[1], qdot[0], qdot[1])).reshape(2, 2),
-            np.array(gravity_vector(arm, q[0], q[1])),
-            np.array(jacobian(arm, q[0], q[1])).reshape(2, 2))
-
-
-def kinetic_energy(parameters: ArmParameters, q, qdot) -> float:
-    """½ q̇ᵀ M(q) q̇."""
-    m11, m12, m22 = inertia_matrix(parameters.constants, q[1])
-    return 0.5 * (m11 * qdot[0] ** 2 + 2 * m12 * qdot[0] * qdot[1] + m22 * qdot[1] ** 2)
