@@ -1,11 +1,5 @@
-"""Watching a run: the Foxglove live server, the viewing topics, the URDF.
-
-The viewing topics (``/viewer/...``) are built from the loop's own messages
-at a viewer's rate, off the loop's critical path; ``scene`` builds them,
-``live`` serves them with the loop topics over the Foxglove WebSocket
-protocol (``foxglove-sdk``, no ROS), ``bags`` serves a recorded bag or writes
-the viewing topics beside it (``viewer.mcap``), ``urdf`` describes the arm
-for RViz.
+"""Watching a run (docs/LIVE_VIEW.md): the Foxglove live server (``live``), the
+viewing topics (``scene``), recorded bags (``bags``), the URDF (``urdf``).
 This module imports no foxglove-sdk, so that ``run`` can name these without it.
 """
 
