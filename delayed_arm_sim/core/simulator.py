@@ -201,12 +201,9 @@ class PlantSimulator:
         self.X = plant_state(config)
         self.period_ns = config.control_period_ns
         self.period = float(self.params[PERIOD])
-        self.substeps = config.substeps
-        self.h = float(self.params[STEP])
-        self.max_speed = config.max_speed
-        self.history = VariableDelayLine.__new__(VariableDelayLine)
+        self.history = VariableDelayLine.__new__(VariableDelayLine)   # a view of X's line
         self.history.hist = self.X[HISTORY:]
-        self.history.h = self.h
+        self.history.h = float(self.params[STEP])
         self.history.capacity = int(self.history.hist[2])
         self.history.initial = tuple(config.initial_position)
         # compile (or load from the cache) now, not on the first sample
