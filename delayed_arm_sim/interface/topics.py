@@ -33,7 +33,7 @@ LOOP_TOPICS = {
 #: Empty (a node started alone): every message is taken, and sent with "".
 NOT_THIS_RUN = "not this run's (header.frame_id)"
 
-#: The relays' outputs (issue 11, node ``delay``): relay name -> (input, output).
+#: The relays' outputs (node ``delay``): relay name -> (input, output).
 FEEDBACK_DELAYED = "/feedback_delay/joint_states"
 COMMAND_DELAYED = "/command_delay/effort_command"
 DELAY_ROUTES = {
