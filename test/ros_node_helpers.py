@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from delayed_arm_sim.core.params import CONFIGS, node_parameters, parameter_tree, unflatten
+from delayed_arm_sim.core.timebase import NS_PER_S
 from delayed_arm_sim.ros.executor import make_executor
 from delayed_arm_sim.ros.qos import loop_qos
 
@@ -82,3 +83,8 @@ class Harness:
             for node in reversed(self.nodes):
                 node.destroy_node()
             self.context.try_shutdown()
+
+
+def set_stamp(stamp, t_ns: int) -> None:
+    """Write integer nanoseconds into a builtin_interfaces/Time in place."""
+    stamp.sec, stamp.nanosec = divmod(t_ns, NS_PER_S)

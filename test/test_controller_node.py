@@ -25,11 +25,10 @@ from delayed_arm_sim.interface.topics import (
     JOINT_STATES,
     LOOP_TOPICS,
     REFERENCE,
-    set_stamp,
     stamp_to_ns,
 )
 
-from ros_node_helpers import core_config
+from ros_node_helpers import core_config, set_stamp
 
 pytestmark = pytest.mark.ros
 

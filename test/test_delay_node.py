@@ -19,10 +19,9 @@ from delayed_arm_sim.interface.topics import (
     FEEDBACK_DELAYED,
     JOINT_NAMES,
     JOINT_STATES,
-    set_stamp,
     stamp_to_ns,
 )
-from ros_node_helpers import core_config, overrides
+from ros_node_helpers import core_config, overrides, set_stamp
 
 pytestmark = pytest.mark.ros
 

@@ -27,8 +27,9 @@ from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim import cli
 from delayed_arm_sim import play as play_cli
 from delayed_arm_sim.nodes.player_node import Player
-from delayed_arm_sim.interface.topics import CLOCK, JOINT_STATES, set_stamp, stamp_to_ns
+from delayed_arm_sim.interface.topics import CLOCK, JOINT_STATES, stamp_to_ns
 from delayed_arm_sim.ros.qos import loop_qos
+from ros_node_helpers import set_stamp
 
 
 STEP = 20_000_000                       # 20 ms of recorded time between samples

@@ -27,8 +27,8 @@ from sensor_msgs.msg import JointState
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA, open_bag
 from delayed_arm_sim.core.params import ParameterError
 from delayed_arm_sim.nodes.recorder_node import STOP_GRACE, Recorder, cdr_stamp_ns
-from delayed_arm_sim.interface.topics import (CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES,
-                                             set_stamp)
+from delayed_arm_sim.interface.topics import CLOCK, DIAGNOSTICS, EFFORT_COMMAND, JOINT_STATES
+from ros_node_helpers import set_stamp
 
 
 T_S = 200_000

@@ -14,11 +14,11 @@ import pytest
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from delayed_arm_sim.interface.topics import CLOCK, REFERENCE, set_stamp, stamp_to_ns
+from delayed_arm_sim.interface.topics import CLOCK, REFERENCE, stamp_to_ns
 from reference_gen.reference import ReferenceTrajectory
 from reference_gen.reference_node import ReferenceNode
 
-from ros_node_helpers import core_config
+from ros_node_helpers import core_config, set_stamp
 
 pytestmark = pytest.mark.ros
 

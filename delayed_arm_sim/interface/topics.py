@@ -45,17 +45,12 @@ DELAYED_TOPICS = {
     COMMAND_DELAYED: "sensor_msgs/msg/JointState",
 }
 
-#: Depth of every loop queue (writers' and readers' histories).  Lockstep
-#: keeps at most one sample in flight, but a recorder process starved of CPU
-#: on a loaded machine falls far behind: with 1000, its reader dropped the
-#: oldest unread samples and the writers dropped unacknowledged ones, for good
-#: (with a finished node also waiting for its readers' acknowledgements,
-#: ``ros.main.flush_publishers``).  20,000 is 4 s of the 5 kHz loop.  A history
-#: keeps what it holds until it is full, so the depth is also the memory a
-#: long run ends up with per topic (100,000 made a 100 s run's peak 30 %
-#: above a 20 s run's); it also keeps a burst of 10,000 foreign commands from
-#: pushing out the one the plant awaits.  (KEEP_ALL is no alternative: Fast
-#: DDS caps it at 5,000 samples and then fails the publish.)
+#: Depth of every loop queue (writers' and readers' histories): 4 s of the
+#: 5 kHz loop, so that a recorder process starved of CPU falls behind without
+#: losing samples, and a burst of foreign commands does not push out the one
+#: the plant awaits.  A history keeps what it holds until it is full: the depth
+#: is also the memory a long run ends up with per topic.  (Fast DDS caps
+#: KEEP_ALL at 5,000 samples and then fails the publish.)
 LOOP_QUEUE_DEPTH = 20_000
 
 
@@ -88,8 +83,3 @@ def joint_order(names, extra_joints: bool = False) -> tuple[int, int] | None:
 def stamp_to_ns(stamp) -> int:
     """builtin_interfaces/Time -> integer nanoseconds."""
     return stamp.sec * NS_PER_S + stamp.nanosec
-
-
-def set_stamp(stamp, t_ns: int) -> None:
-    """Write integer nanoseconds into a builtin_interfaces/Time in place."""
-    stamp.sec, stamp.nanosec = divmod(t_ns, NS_PER_S)
