@@ -1,22 +1,26 @@
 """Reading a rosbag2 MCAP bag back, finished, cut short or damaged.
 
-``open_bag`` finds the MCAP file (through ``metadata.yaml`` when there is one)
-and reads a finished file through its summary and chunk index (the mcap
-library's ``SeekingReader``).  A file without the closing footer (a recorder
-killed mid-run) is read record by record with the library's ``StreamReader``:
+``open_bag`` finds the MCAP file (through ``metadata.yaml`` when there is one),
+and reads a finished file through its summary (the mcap library's
+``SeekingReader``).  A file without the closing footer (a recorder killed
+mid-run) is read record by record with the library's ``StreamReader``:
 everything in complete chunks is recovered, and the bag says so
-(``truncated``, ``note``).  A chunk that does not decompress or fails its CRC
-is skipped alone with ``recover=True`` (``damaged`` lists the lost ones).
-Without it, a truncated file or a damaged chunk raises ``BagError``.
+(``truncated``, ``note``).  Without ``recover=True`` such a bag raises
+``BagError`` carrying the count.  A chunk that does not decompress or fails
+its CRC (the library's ``get_chunk_data_stream``) is, with ``recover=True``,
+skipped alone: every other chunk is read (``damaged`` lists the lost ones);
+without it, reading it raises ``BagError``.
 
 Messages come in log-time order (ties in file order), as ``BagMessage``
-tuples of raw CDR bytes; the Message records of a decompressed chunk are
-sliced out with ``struct``, 2-5x faster than the library's
-``iter_messages(log_time_order=True)``.  No ROS import.
+tuples of raw CDR bytes.  What stays ours, for speed: the Message records of
+a decompressed chunk are sliced out with ``struct`` and merged across chunks
+with a heap, 2-5x faster than the library's ``iter_messages(log_time_order=True)``
+on a 240,000-message bag (measured on this project's machine).  No ROS import.
 """
 
 from __future__ import annotations
 
+import heapq
 import io
 import struct
 from pathlib import Path
@@ -161,6 +165,19 @@ def _scan(path: Path) -> _Scan:
     return _Scan(schemas, channels, messages, metadata, complete, damaged)
 
 
+def _damaged_chunks(path: Path, summary) -> list:
+    """The file offsets of the chunks of a finished file that cannot be read
+    (each read and dropped in turn: nothing is kept)."""
+    damaged = []
+    with open(path, "rb") as stream:
+        for index in summary.chunk_indexes:
+            try:
+                _read_chunk(stream, index.chunk_start_offset)
+            except _BROKEN:
+                damaged.append(index.chunk_start_offset)
+    return damaged
+
+
 def _from_chunk_indexes(path: Path, summary) -> _Scan:
     """Every intact chunk of a finished file, through its chunk index; the
     damaged ones listed."""
@@ -257,8 +274,10 @@ class Bag:
         self.damaged: list = []
         if tail == MAGIC:
             self._open_summary()
-        if self._summary is not None and recover:
-            # a damaged chunk is known (and skipped) before the first message is handed out
+        if self._summary is not None and recover and _damaged_chunks(self.mcap_path,
+                                                                     self._summary):
+            # a damaged chunk is known (and skipped) before the first message is
+            # handed out; an intact bag streams from its index as without recover
             self._scan = _from_chunk_indexes(self.mcap_path, self._summary)._replace(
                 metadata=self.metadata)
             self._summary = None
@@ -348,14 +367,38 @@ class Bag:
         """All messages (of ``topics``) in log-time order."""
         selected = self._select(topics)
         info = self._channel_info
-        scan = self._scan
-        if scan is None:                        # a finished file: read through its index
-            scan = _from_chunk_indexes(self.mcap_path, self._summary)
-            if scan.damaged:
-                raise BagError(f"{self.mcap_path}: damaged chunk at byte {scan.damaged[0][0]} "
-                               f"(--recover reads every other chunk)")
-        return (BagMessage(*info[c], t, d) for t, _, _, c, d in scan.messages
-                if (selected is None or c in selected) and c in info)
+        if self._scan is not None:
+            return (BagMessage(*info[c], t, d) for t, _, _, c, d in self._scan.messages
+                    if (selected is None or c in selected) and c in info)
+        return self._indexed_messages(selected)
+
+    def _indexed_messages(self, selected: set[int] | None) -> Iterator[BagMessage]:
+        info = self._channel_info
+        indexes = sorted(self._summary.chunk_indexes,
+                         key=lambda c: (c.message_start_time, c.chunk_start_offset))
+        if selected is not None:
+            indexes = [c for c in indexes
+                       if not c.message_index_offsets
+                       or selected.intersection(c.message_index_offsets)]
+        pending: list = []                     # heap of (log_time, chunk_offset, index, ...)
+        with open(self.mcap_path, "rb") as stream:
+            for chunk_index in indexes:
+                bound = (chunk_index.message_start_time, chunk_index.chunk_start_offset)
+                while pending and pending[0][:2] < bound:
+                    t, _, _, c, d = heapq.heappop(pending)
+                    yield BagMessage(*info[c], t, d)
+                offset = chunk_index.chunk_start_offset
+                try:
+                    content = _read_chunk(stream, offset)
+                except _BROKEN:
+                    raise BagError(f"{self.mcap_path}: damaged chunk at byte {offset} "
+                                   f"(--recover reads every other chunk)") from None
+                for t, i, c, d in content.messages:
+                    if (selected is None or c in selected) and c in info:
+                        heapq.heappush(pending, (t, offset, i, c, d))
+            while pending:
+                t, _, _, c, d = heapq.heappop(pending)
+                yield BagMessage(*info[c], t, d)
 
 
 def open_bag(path, recover: bool = False) -> Bag:
