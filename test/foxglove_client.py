@@ -62,14 +62,17 @@ class FoxgloveClient:
             self.channels = {t: c for t, c in self.channels.items() if c["id"] not in gone}
 
     async def receive_until(self, condition, deadline: float) -> bool:
-        """Read frames until ``condition(self)`` or the deadline (or the server closes)."""
+        """Read frames until ``condition(self)`` or the deadline (or the server closes);
+        the condition is checked at least every 0.1 s, frames or not."""
         while not condition(self):
             left = deadline - time.monotonic()
             if left <= 0:
                 return False
             try:
-                frame = await asyncio.wait_for(self.ws.recv(), timeout=left)
-            except (asyncio.TimeoutError, websockets.exceptions.ConnectionClosed):
+                frame = await asyncio.wait_for(self.ws.recv(), timeout=min(left, 0.1))
+            except asyncio.TimeoutError:
+                continue
+            except websockets.exceptions.ConnectionClosed:
                 return condition(self)
             self._take(frame)
         return True

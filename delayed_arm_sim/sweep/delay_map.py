@@ -31,6 +31,8 @@ def laws_of(cells: dict) -> list:
     """The laws of a map: the shipped ones in LAWS' order, then any plug-in."""
     swept = {law for law, _ in cells}
     return [law for law in LAWS if law in swept] + sorted(swept - set(LAWS))
+
+
 #: rms error (rad) above which a run that did not trip the guard still counts as lost.
 BOUNDED_RMS = 0.05
 
