@@ -42,6 +42,7 @@ class RunOptions:
     foxglove_port: int | None = None   # --foxglove: serve live on this port
     rate: float | None = None          # --foxglove's pace (None: 1, real time)
     wait_for_subscribers: int = 0      # --foxglove: start once this many clients subscribed
+    serve_after: bool = True           # --foxglove: serve on after the end, until Ctrl-C
     viewer_topics: bool = False        # --viewer-topics: viewer.mcap beside the bag
 
     @property
@@ -129,7 +130,7 @@ def run(options: RunOptions) -> int:
                 plan.abort()
                 return _fail(INTERRUPTED_NO_BAG, 130)
             code = _run(options, tree, plan, view, stop)
-            if view and not stop:
+            if view and options.serve_after and not stop:
                 view.serve_until(lambda: stop)       # Ctrl-C: the run's own status
             return code
 
