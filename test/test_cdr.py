@@ -218,16 +218,6 @@ def test_trajectory_layout_from_rclpy_bytes():
     assert deserialize_message(ours, JointTrajectory) == m   # padding aside, the same
 
 
-def test_float64_multi_array_reader():
-    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
-
-    d = Float64MultiArray()
-    d.layout.dim = [MultiArrayDimension(label=label, size=1, stride=1) for label in ("a", "bc")]
-    d.layout.data_offset = 3
-    d.data = [0.5, -1.25]
-    assert cdr.read_float64_multi_array(serialize_message(d)) == (("a", "bc"), (0.5, -1.25))
-
-
 @pytest.mark.processes
 def test_cdr_module_imports_no_ros(tmp_path):
     """interface/cdr.py, the interfaces, the bag code and the report's decoding import no rclpy."""

@@ -54,35 +54,22 @@ def test_messages_of_one_layout():
                                 "/effort_command": 6, "/controller/diagnostics": 6}
 
 
-def test_mixed_layouts_and_joint_order():
-    """A message naming the joints the other way round is read by name."""
+def test_other_joint_orders_are_not_the_loops():
+    """A message naming the joints the other way round, or a third joint, is
+    skipped and counted: this package writes JOINT_NAMES in order."""
     messages = rh.bag_messages()
     for i, m in enumerate(messages):
         if m.topic == "/joint_states" and m.log_time_ns == 2 * rh.T_S_NS:
             q, v, e = rh.q_at(2), rh.QDOT[2], rh.HELD[2]
             swapped = rh.joint_state(m.log_time_ns, q[::-1], v[::-1], e[::-1],
                                      names=("joint2", "joint1"))
-            messages[i] = m._replace(data=_serialize(swapped))
-        if m.topic == "/effort_command" and m.log_time_ns == 0:
-            extra = rh.joint_state(0, effort=(*rh.U[0], 123.0),
-                                   names=("joint1", "joint2", "gripper"))
-            messages[i] = m._replace(data=_serialize(extra))
-    _check_table(Recording.from_messages(messages))
-
-
-def test_joint_order_nodes_take_the_two_joints_report_also_more():
-    """Indices of joint1, joint2 in a message's names: the nodes' exact rule and
-    the report's, which also reads a message naming a third joint."""
-    from delayed_arm_sim.interface.topics import joint_order
-
-    assert joint_order(("joint1", "joint2")) == (0, 1)
-    assert joint_order(["joint2", "joint1"]) == (1, 0)
-    assert joint_order(()) == (0, 1)                     # unnamed: in order
-    assert joint_order(("joint1", "joint2", "gripper")) is None
-    assert joint_order(("gripper", "joint2", "joint1"), extra_joints=True) == (2, 1)
-    for names in (("joint1",), ("joint1", "elbow"), ("joint1", "joint1")):
-        assert joint_order(names) is None
-        assert joint_order(names, extra_joints=True) is None
+            messages.insert(i, m._replace(data=_serialize(swapped)))
+            break
+    extra = rh.joint_state(0, effort=(*rh.U[0], 123.0), names=("joint1", "joint2", "gripper"))
+    messages.insert(0, rh.Message("/effort_command", JS, 0, _serialize(extra)))
+    rec = Recording.from_messages(messages)
+    _check_table(rec)
+    assert rec.foreign_messages == {"/joint_states": 1, "/effort_command": 1}
 
 
 def test_many_messages_of_one_layout():
@@ -139,21 +126,27 @@ def test_reference_aligned_by_exact_nanoseconds():
     assert rec.y_r[:-1].tolist() == [list(v) for v in rh.Y_R]
 
 
-def test_diagnostics_as_labelled_float64_multi_array():
-    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+def test_diagnostics_of_another_type_are_refused_in_one_line():
+    """No node writes Float64MultiArray diagnostics: such a bag is refused, naming the topic."""
+    from std_msgs.msg import Float64MultiArray
 
     messages = [m for m in rh.bag_messages() if m.topic != "/controller/diagnostics"]
-    for k in range(2):
-        d = Float64MultiArray()
-        d.layout.dim = [MultiArrayDimension(label=label, size=1, stride=1)
-                        for label in ("W1_norm", "W2_norm")]
-        d.data = [k + 0.5, k + 0.75]
-        messages.append(rh.Message("/controller/diagnostics", "std_msgs/msg/Float64MultiArray",
-                                   7 + k, _serialize(d)))
-    rec = Recording.from_messages(messages)
-    assert rec.diagnostics["W1_norm"].tolist() == [0.5, 1.5]
-    assert rec.diagnostics["W2_norm"].tolist() == [0.75, 1.75]
-    assert rec.t_diag_ns.tolist() == [7, 8]            # no stamp: the log times
+    messages.append(rh.Message("/controller/diagnostics", "std_msgs/msg/Float64MultiArray",
+                               7, _serialize(Float64MultiArray(data=[0.5]))))
+    with pytest.raises(SeriesError, match="^/controller/diagnostics: recorded as "
+                                          "std_msgs/msg/Float64MultiArray, expected "
+                                          "sensor_msgs/msg/JointState$"):
+        Recording.from_messages(messages)
+
+
+def test_other_encapsulations_are_refused_in_one_line():
+    """A buffer in an encapsulation this package does not write (XCDR2 here)."""
+    messages = [m._replace(data=b"\x00\x07" + m.data[2:]) if m.topic == "/reference" else m
+                for m in rh.bag_messages()]
+    with pytest.raises(SeriesError, match="^/reference: message logged at 0 ns is not valid "
+                                          "CDR for trajectory_msgs/msg/JointTrajectory as "
+                                          "this package writes it$"):
+        Recording.from_messages(messages)
 
 
 @pytest.mark.parametrize("topic", ["/joint_states", "/effort_command", "/reference"])

@@ -31,11 +31,6 @@ from delayed_arm_sim.core.timebase import NS_PER_S
 CDR_LE = b"\x00\x01\x00\x00"
 #: Second byte of the encapsulation header -> byte order, for the encodings read here.
 PLAIN_CDR = {0x00: ">", 0x01: "<"}       # CDR_BE, CDR_LE
-ENCAPSULATION_NAMES = {
-    0x00: "CDR_BE", 0x01: "CDR_LE", 0x02: "PL_CDR_BE", 0x03: "PL_CDR_LE",
-    0x06: "CDR2_BE", 0x07: "CDR2_LE", 0x08: "D_CDR2_BE", 0x09: "D_CDR2_LE",
-    0x0A: "PL_CDR2_BE", 0x0B: "PL_CDR2_LE",
-}
 _CODES = {"i": "i4", "I": "u4", "d": "f8"}
 #: What the readers raise on a buffer that is short or malformed.
 DECODE_ERRORS = (struct.error, ValueError, IndexError, UnicodeDecodeError)
@@ -51,13 +46,6 @@ def frame_id_cdr(frame_id: str) -> bytes:
     every Header-carrying message): the constant a run's messages share."""
     body = frame_id.encode() + b"\x00"
     return struct.pack("<I", len(body)) + body
-
-
-def encapsulation(data) -> str:
-    """The name of a buffer's CDR encapsulation ('CDR_LE', 'PL_CDR2_LE', ...)."""
-    if len(data) < 4 or data[0] != 0:
-        return "unknown"
-    return ENCAPSULATION_NAMES.get(data[1], f"unknown (0x{data[1]:02x})")
 
 
 @dataclass(frozen=True)
@@ -410,20 +398,6 @@ def read_joint_trajectory(data: bytes, accelerations: bool = False, frame_id: st
         return None
     t, names, points = _joint_trajectory(r, frame_id)[1]
     return t, names, points if accelerations else [p[:3] for p in points]
-
-
-def read_float64_multi_array(data: bytes):
-    """std_msgs/Float64MultiArray: (dimension labels, data), or None if not plain CDR."""
-    r = _reader(data)
-    if r is None:
-        return None
-    labels = []
-    for _ in range(r.count()):
-        labels.append(r.string())
-        r.u32()                            # size
-        r.u32()                            # stride
-    r.u32()                                # data_offset
-    return tuple(labels), r.doubles()
 
 
 def header_frame_id(data: bytes) -> str | None:

@@ -65,19 +65,10 @@ LOOP_QOS = {
 }
 
 
-def joint_order(names, extra_joints: bool = False) -> tuple[int, int] | None:
+def joint_order(names) -> tuple[int, int] | None:
     """Where each of JOINT_NAMES stands in a message's ``names``: (0, 1) in
-    order or unnamed, (1, 0) reversed; None when a joint is missing or, unless
-    ``extra_joints`` (the report), ``names`` lists any other."""
-    names = tuple(names)
-    order = _JOINT_ORDERS.get(names)
-    if order is not None or not extra_joints:
-        return order
-    try:
-        first, second = (names.index(joint) for joint in JOINT_NAMES)
-    except ValueError:
-        return None
-    return first, second
+    order or unnamed, (1, 0) reversed; None for any other names."""
+    return _JOINT_ORDERS.get(tuple(names))
 
 
 def stamp_to_ns(stamp) -> int:

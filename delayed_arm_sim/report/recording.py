@@ -7,8 +7,8 @@ time_from_start, deduplicated by time (the smaller time_from_start wins), as
 joint-state times by exact nanoseconds as ``y_r``, ``y_r_dot``, ``y_r_ddot``
 (NaN where no point names that time); /controller/diagnostics ``t_diag`` and
 ``diagnostics`` (label -> array, NaN where a message lacks the label).  Times
-are kept as int64 ns (``*_ns``) and float s, joint values in ``JOINT_NAMES``
-order whatever order a message lists them in.
+are kept as int64 ns (``*_ns``) and float s.  A loop message names exactly
+``JOINT_NAMES``, in that order (others are skipped and counted).
 """
 
 from __future__ import annotations
@@ -25,15 +25,12 @@ from delayed_arm_sim.interface.topics import (
     DIAGNOSTICS,
     EFFORT_COMMAND,
     JOINT_STATES,
+    JOINT_NAMES,
     REFERENCE,
-    joint_order,
 )
 
 #: Topics a report cannot do without.
 REQUIRED_TOPICS = (JOINT_STATES, EFFORT_COMMAND, REFERENCE)
-
-
-NAN = float("nan")
 
 
 class SeriesError(ValueError):
@@ -198,24 +195,13 @@ def wall_time_from_metadata(metadata: dict) -> float | None:
 
 # ---------------------------------------------------------------- decoding
 #
-# Our own CDR readers (``interface/cdr.py``): a topic's messages of one layout as
-# numpy columns, the rest one at a time; a buffer in an encapsulation they do
-# not read goes to rclpy's deserializer where rclpy is installed, and is
-# refused in one line where it is not.
+# What this package writes: plain CDR (``interface/cdr.py``), a topic's messages
+# of one layout decoded as numpy columns at once.  Anything else is refused in
+# one line naming the topic.
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
-FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
 _ARRAYS = ("position", "velocity", "effort")
-#: Layouts tried as columns per topic before the rest is read one by one.
-_MAX_LAYOUTS = 4
-
-
-def _pick(values, order) -> tuple:
-    """Two joint values in JOINT_NAMES order (``joint_order``; NaN where the
-    message has none)."""
-    n = len(values)
-    return tuple(values[i] if i < n else NAN for i in order)
 
 
 class _Topic:
@@ -227,93 +213,33 @@ class _Topic:
         self.log_times = []
 
 
-def _joint_columns(values: np.ndarray, order) -> np.ndarray:
-    """(N, n) columns in a message's order -> (N, 2) in JOINT_NAMES order, NaN where absent."""
-    n = values.shape[1]
-    out = np.full((values.shape[0], 2), np.nan)
-    for j, i in enumerate(order):
-        if i < n:
-            out[:, j] = values[:, i]
-    return out
-
-
 def _field(column: np.ndarray, name: str) -> np.ndarray:
     """A decoded column's field as (N, count) float64."""
     values = column[name]
     return np.asarray(values, dtype=np.float64).reshape(len(column), -1)
 
 
-# one message at a time: the generic readers, then rclpy for other encodings
-
-def _from_rclpy(data: bytes, type_name: str, topic: str, at_ns: int, frame_id: str = ""):
-    """A buffer our readers do not read, through rclpy where it exists, as the
-    values our readers give; None if ``frame_id`` is given and the message's
-    header has another."""
-    try:
-        from delayed_arm_sim.ros import wire
-    except ImportError:
-        raise SeriesError(
-            f"{topic}: message logged at {at_ns} ns is in CDR encapsulation "
-            f"{cdr.encapsulation(data)}, which is read only with rclpy installed") from None
-    try:
-        if frame_id and wire.frame_id(data, type_name) != frame_id:
-            return None
-        return wire.values(data, type_name)
-    except wire.MalformedMessage:
-        raise SeriesError(f"{topic}: message logged at {at_ns} ns is not valid "
-                          f"CDR for {type_name}") from None
-
-
-_READERS = {
-    JOINT_STATE: cdr.read_joint_state,
-    JOINT_TRAJECTORY: lambda d, f: cdr.read_joint_trajectory(d, True, f),
-    FLOAT64_MULTI_ARRAY: lambda d, f: cdr.read_float64_multi_array(d),   # no header
-}
-
-
-def _read_one(raw, topic, i, frame_id: str | None = None):
-    """Message ``i``'s values; None if ``frame_id`` (the run id) is given and the
-    message's header has another."""
-    data, type_name = raw.datas[i], raw.type_name
-    reader = _READERS.get(type_name)
-    if reader is None:
-        raise SeriesError(f"{topic}: cannot read {type_name}")
-    frame_id = frame_id if type_name != FLOAT64_MULTI_ARRAY else None
-    try:
-        values = reader(data, frame_id or "")
-    except cdr.OtherRun:
-        return None
-    except cdr.DECODE_ERRORS:
-        values = False
-    if values is None:
-        return _from_rclpy(data, type_name, topic, raw.log_times[i], frame_id or "")
-    if values is False:
-        raise SeriesError(f"{topic}: message logged at {raw.log_times[i]} ns is not valid "
-                          f"CDR for {type_name}")
-    return values
-
-
 def _layouts(raw, topic, layout_of):
-    """Decode the topic's messages as columns of up to _MAX_LAYOUTS layouts:
-    [(encoder, column)], and the indices left for one-at-a-time reading."""
+    """Every message of the topic decoded as columns, one per layout:
+    [(layout, column, rows)]; ``SeriesError`` for a message not in plain CDR as
+    this package writes it."""
     left = np.arange(len(raw.datas))
     found = []
-    while len(left) and len(found) < _MAX_LAYOUTS:
-        first = raw.datas[int(left[0])]
+    while len(left):
+        first = int(left[0])
         try:
-            layout = layout_of(first)
+            layout = layout_of(raw.datas[first])
         except cdr.DECODE_ERRORS:
             layout = None
-        if layout is None:
-            break
-        subset = [raw.datas[i] for i in left.tolist()]
-        column = layout.decode_column(subset)
-        if len(column.rows) == 0:
-            break
+        column = None if layout is None else layout.decode_column(
+            [raw.datas[i] for i in left.tolist()])
+        if column is None or len(column.rows) == 0 or column.rows[0] != 0:
+            raise SeriesError(f"{topic}: message logged at {raw.log_times[first]} ns is not "
+                              f"valid CDR for {raw.type_name} as this package writes it")
         rows = left[column.rows]
         found.append((layout, column.values, rows))
         left = np.setdiff1d(left, rows, assume_unique=True)
-    return found, left
+    return found
 
 
 class _Decoder:
@@ -321,7 +247,7 @@ class _Decoder:
         JOINT_STATES: JOINT_STATE,
         EFFORT_COMMAND: JOINT_STATE,
         REFERENCE: JOINT_TRAJECTORY,
-        DIAGNOSTICS: None,
+        DIAGNOSTICS: JOINT_STATE,
     }
 
     def __init__(self, grid_ns: int | None = None, run_id: str | None = None):
@@ -332,6 +258,10 @@ class _Decoder:
     def _other_run(self, layout) -> bool:
         """Whether a layout's messages carry another run's header.frame_id."""
         return self.run_id is not None and layout.frame_id != self.run_id
+
+    def _loops(self, layout) -> bool:
+        """Whether a layout's messages are the loop's: its joints, its run."""
+        return layout.names == JOINT_NAMES and not self._other_run(layout)
 
     def run(self, messages, *, wall_time, metadata, required) -> Recording:
         counts: dict = {}
@@ -345,7 +275,7 @@ class _Decoder:
             raw = topics.get(topic)
             if raw is None:
                 want = expected[topic]
-                if want is not None and msg.type_name != want:
+                if msg.type_name != want:
                     raise SeriesError(f"{topic}: recorded as {msg.type_name}, expected {want}")
                 raw = topics[topic] = _Topic(msg.type_name)
             elif msg.type_name != raw.type_name:
@@ -386,32 +316,15 @@ class _Decoder:
         t_ns = np.zeros(n, dtype=np.int64)
         arrays = {name: np.full((n, 2), np.nan) for name in names}
         keep = np.ones(n, dtype=bool)
-        if n:
-            _read_one(raw, topic, 0)         # bad CDR: one clear error
-        found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
-        for layout, column, rows in found:
-            order = joint_order(layout.names, extra_joints=True)
-            if order is None or self._other_run(layout):   # not the loop's joints or run
+        for layout, column, rows in _layouts(raw, topic, cdr.layout_of_joint_state):
+            sizes = dict(zip(_ARRAYS, layout.sizes))
+            if not self._loops(layout) or any(sizes[name] not in (0, 2) for name in names):
                 keep[rows] = False
                 continue
             t_ns[rows] = cdr.stamps_ns(column)
             for name in names:
-                size = layout.sizes[_ARRAYS.index(name)]
-                if size:
-                    arrays[name][rows] = _joint_columns(_field(column, name), order)
-        for i in left.tolist():
-            values = _read_one(raw, topic, i, self.run_id)
-            if values is None:                     # another run's
-                keep[i] = False
-                continue
-            t, msg_names, *values = values
-            order = joint_order(msg_names, extra_joints=True)
-            if order is None:
-                keep[i] = False
-                continue
-            t_ns[i] = t
-            for name in names:
-                arrays[name][i] = _pick(values[_ARRAYS.index(name)], order)
+                if sizes[name]:
+                    arrays[name][rows] = _field(column, name)
         grid = self.grid_ns
         if grid:                                 # a stamp between two steps of the run
             keep &= t_ns % grid == 0
@@ -434,15 +347,10 @@ class _Decoder:
 
     def _reference(self, raw):
         topic = REFERENCE
-        n = len(raw.datas)
         times, tfss, pos, vel, acc, arrival = [], [], [], [], [], []
-        if n:
-            _read_one(raw, topic, 0)         # bad CDR: one clear error
-        found, left = _layouts(raw, topic, cdr.layout_of_joint_trajectory)
         skipped = 0
-        for layout, column, rows in found:
-            order = joint_order(layout.names, extra_joints=True)
-            if order is None or self._other_run(layout):
+        for layout, column, rows in _layouts(raw, topic, cdr.layout_of_joint_trajectory):
+            if not self._loops(layout):
                 skipped += len(rows)
                 continue
             t0 = cdr.stamps_ns(column)
@@ -451,22 +359,9 @@ class _Decoder:
                 times.append(t0 + tfs)
                 tfss.append(tfs)
                 arrival.append(rows * (1 << 20) + j)
-                pos.append(_joint_columns(_field(column, f"p{j}.positions"), order))
-                vel.append(_joint_columns(_field(column, f"p{j}.velocities"), order))
-                acc.append(_joint_columns(_field(column, f"p{j}.accelerations"), order))
-        for k in left.tolist():
-            values = _read_one(raw, topic, k, self.run_id)
-            order = None if values is None else joint_order(values[1], extra_joints=True)
-            if order is None:                      # another run's, or not the loop's joints
-                skipped += 1
-                continue
-            t0, _, points = values
-            tfs = np.asarray([p[0] for p in points], dtype=np.int64)
-            times.append(t0 + tfs)
-            tfss.append(tfs)
-            arrival.append(k * (1 << 20) + np.arange(len(points), dtype=np.int64))
-            for out, at in ((pos, 1), (vel, 2), (acc, 3)):
-                out.append(_pairs([_pick(p[at], order) for p in points]))
+                pos.append(_field(column, f"p{j}.positions"))
+                vel.append(_field(column, f"p{j}.velocities"))
+                acc.append(_field(column, f"p{j}.accelerations"))
         if skipped:
             self._skip(topic, skipped)
         if not times:
@@ -484,60 +379,26 @@ class _Decoder:
         return t[keep], [a[keep] for a in arrays]
 
     def _diagnostics(self, raw):
-        topic = DIAGNOSTICS
         n = len(raw.datas)
         if n == 0:
             return np.zeros(0, np.int64), {}
-        if raw.type_name not in (JOINT_STATE, FLOAT64_MULTI_ARRAY):
-            raise SeriesError(f"{topic}: cannot read signals from {raw.type_name}")
-        stamped = raw.type_name == JOINT_STATE
-        _read_one(raw, topic, 0)         # bad CDR: one clear error
-        log_ns = np.asarray(raw.log_times, dtype=np.int64)
-        t = log_ns.copy()
-        table: dict = {}
-
-        def put(labels, rows, matrix):
-            for c, label in enumerate(labels):
-                col = table.get(label)
-                if col is None:
-                    col = table[label] = np.full(n, np.nan)
-                if c < matrix.shape[1]:
-                    col[rows] = matrix[:, c]
-
-        left = np.arange(n)
+        t = np.zeros(n, dtype=np.int64)
         keep = np.ones(n, dtype=bool)
-        if stamped:
-            found, left = _layouts(raw, topic, cdr.layout_of_joint_state)
-            for layout, column, rows in found:
-                if self._other_run(layout):
-                    keep[rows] = False
-                    continue
-                t[rows] = cdr.stamps_ns(column)
-                values = (_field(column, "position") if layout.sizes[0]
-                          else np.zeros((len(rows), 0)))
-                put(layout.names, rows, values)
-        for i in left.tolist():
-            values = _read_one(raw, topic, i, self.run_id)
-            if values is None:
-                keep[i] = False
+        table: dict = {}
+        for layout, column, rows in _layouts(raw, DIAGNOSTICS, cdr.layout_of_joint_state):
+            if self._other_run(layout):
+                keep[rows] = False
                 continue
-            if stamped:
-                t[i], labels, position = values[0], values[1], values[2]
-            else:
-                labels, position = values
-                if len(labels) != len(position):
-                    labels = tuple(f"data[{j}]" for j in range(len(position)))
-            put(labels, np.array([i]), np.asarray([position], dtype=np.float64).reshape(1, -1))
+            t[rows] = cdr.stamps_ns(column)
+            values = _field(column, "position") if layout.sizes[0] else np.zeros((len(rows), 0))
+            for c, label in enumerate(layout.names):
+                col = table.setdefault(label, np.full(n, np.nan))
+                if c < values.shape[1]:
+                    col[rows] = values[:, c]
         if not keep.all():
-            self._skip(topic, int((~keep).sum()))
+            self._skip(DIAGNOSTICS, int((~keep).sum()))
         order = np.flatnonzero(keep)[np.argsort(t[keep], kind="stable")]
         return t[order], {label: col[order] for label, col in table.items()}
-
-
-def _pairs(rows) -> np.ndarray:
-    if not rows:
-        return np.zeros((0, 2))
-    return np.asarray(rows, dtype=float).reshape(len(rows), 2)
 
 
 def _sorted(t, arrays):

@@ -81,22 +81,6 @@ def message_class(type_name: str):
         raise MalformedMessage(f"{type_name}: message type not installed") from None
 
 
-_VALUES = {
-    "sensor_msgs/msg/JointState": _joint_state_values,
-    "trajectory_msgs/msg/JointTrajectory": _joint_trajectory_values,
-    "std_msgs/msg/Float64MultiArray": lambda m: (tuple(d.label for d in m.layout.dim),
-                                                 tuple(m.data)),
-    "rosgraph_msgs/msg/Clock": lambda m: stamp_to_ns(m.clock),
-}
-
-
-def values(data: bytes, type_name: str):
-    """A buffer in any encoding rclpy reads, as the values ``cdr``'s readers give
-    (``read_joint_state``, ``read_joint_trajectory(accelerations=True)``,
-    ``read_float64_multi_array``, ``read_clock``)."""
-    return _VALUES[type_name](_fallback(data, message_class(type_name)))
-
-
 def stamp_ns(data: bytes, type_name: str) -> int:
     """The stamp a Clock or a Header-carrying message opens with, ns, in any encoding."""
     stamp = cdr.stamp_ns(data)
@@ -133,4 +117,4 @@ def joint_trajectory(data: bytes, reader: cdr.JointTrajectoryReader):
 
 def clock(data: bytes) -> int:
     """The stamp of a Clock, ns."""
-    return _read(cdr.read_clock, data, Clock, _VALUES["rosgraph_msgs/msg/Clock"])
+    return _read(cdr.read_clock, data, Clock, lambda m: stamp_to_ns(m.clock))
