@@ -118,25 +118,6 @@ def filter_advance(a, omega, c, t, dt, s2, s2_0):
     return s2_0[0] + (s2[0] - s2_0[0]) * e, s2_0[1] + (s2[1] - s2_0[1]) * e
 
 
-class CommandFilter:
-    """F(t) ṡ2 + s2 = s2⁰, F(t) = a e^(−ωt) + c, eq. (76), exact for a held s2⁰."""
-
-    def __init__(self, a: float, omega: float, c: float):
-        self.a, self.omega, self.c = float(a), float(omega), float(c)
-
-    def F(self, t: float) -> float:
-        return filter_F(self.a, self.omega, self.c, t)
-
-    def decay(self, t: float, dt: float) -> float:
-        return filter_decay(self.a, self.omega, self.c, t, dt)
-
-    def rate(self, t: float, s2, s2_0):
-        return filter_rate(self.a, self.omega, self.c, t, tuple(s2), tuple(s2_0))
-
-    def advance(self, t: float, dt: float, s2, s2_0):
-        return filter_advance(self.a, self.omega, self.c, t, dt, tuple(s2), tuple(s2_0))
-
-
 # ---------------------------------------------------------------- the RBF network
 
 
@@ -167,23 +148,6 @@ def rbf_arrays(nodes: int, center_min: float, center_max: float, width: float, i
     centers = np.linspace(center_min, center_max, nodes)
     inv_b2 = 1.0 / (width * width)
     return centers, 2.0 * centers * inv_b2, -inputs * centers ** 2 * inv_b2, inv_b2
-
-
-class RBFNetwork:
-    """S_j(Z) = exp(−‖Z − c_j·1‖² / b²), c_j = linspace(c_min, c_max, l) (docs/MODEL.md NN)."""
-
-    def __init__(self, nodes: int, center_min: float, center_max: float, width: float,
-                 inputs: int = 8):
-        self.centers, self._two_c, self._minus_nc2, self._inv_b2 = rbf_arrays(
-            nodes, center_min, center_max, width, inputs)
-        self.inputs = inputs
-
-    def basis(self, Z) -> np.ndarray:
-        """S(Z) for the 8-component input Z; a fresh array (the caller keeps it)."""
-        out = np.empty(len(self.centers))
-        rbf_basis(self._two_c, self._minus_nc2, self._inv_b2,
-                  tuple(float(z) for z in Z), out)
-        return out
 
 
 # ---------------------------------------------------------------- one control period

@@ -17,12 +17,15 @@ from hypothesis import strategies as st
 
 from adaptive_nn_controller.law import (
     DIAGNOSTIC_LABELS,
-    CommandFilter,
-    RBFNetwork,
     actual_control,
     compensated_error,
     compensating_rates,
+    filter_advance,
+    filter_F,
+    filter_rate,
     nn_input,
+    rbf_arrays,
+    rbf_basis,
     singularity_switch,
     tracking_error,
     velocity_error,
@@ -30,7 +33,7 @@ from adaptive_nn_controller.law import (
 )
 from adaptive_nn_controller.law import BASIS
 from delayed_arm_sim.core.law_interface import Controller
-from delayed_arm_sim.core.params import controller_config, node_parameters, parameter_tree
+from delayed_arm_sim.core.params import CONFIGS, node_parameters, parameter_tree
 
 K1, K2, K3 = (19.0, 19.0), (37.0, 37.0), (37.0, 37.0)
 ETA, RHO = (0.01, 0.02), 0.02
@@ -40,7 +43,7 @@ approx = lambda x: pytest.approx(x, rel=1e-12, abs=1e-15)   # noqa: E731
 
 def controller(**params):
     tree = parameter_tree({"controller": {"ros__parameters": params}})
-    return Controller(controller_config(node_parameters(tree, "controller")))
+    return Controller(CONFIGS["controller"](node_parameters(tree, "controller")))
 
 
 def W(ctl):
@@ -51,6 +54,34 @@ def W(ctl):
 
 def diag(diagnostics):
     return dict(zip(DIAGNOSTIC_LABELS, diagnostics))
+
+
+class CommandFilter:
+    """F(t) ṡ2 + s2 = s2⁰, F(t) = a e^(−ωt) + c, eq. (76), through the law's functions."""
+
+    def __init__(self, a: float, omega: float, c: float):
+        self.a, self.omega, self.c = float(a), float(omega), float(c)
+
+    def F(self, t: float) -> float:
+        return filter_F(self.a, self.omega, self.c, t)
+
+    def rate(self, t: float, s2, s2_0):
+        return filter_rate(self.a, self.omega, self.c, t, tuple(s2), tuple(s2_0))
+
+    def advance(self, t: float, dt: float, s2, s2_0):
+        return filter_advance(self.a, self.omega, self.c, t, dt, tuple(s2), tuple(s2_0))
+
+
+class RBFNetwork:
+    """S_j(Z) = exp(−‖Z − c_j·1‖² / b²) through the law's ``rbf_arrays``, ``rbf_basis``."""
+
+    def __init__(self, nodes: int, center_min: float, center_max: float, width: float):
+        self.centers, *self._arrays = rbf_arrays(nodes, center_min, center_max, width)
+
+    def basis(self, Z) -> np.ndarray:
+        out = np.empty(len(self.centers))
+        rbf_basis(*self._arrays, tuple(float(z) for z in Z), out)
+        return out
 
 
 # ------------------------------------------------------------------ the signals, by hand
