@@ -6,7 +6,8 @@
 #
 # (a -p wins over the file.)  Everything below this header is generated from
 # the parameter table, delayed_arm_sim/core/parameters.yaml
-# (params.defaults_file_text(); test/test_config_paper.py keeps them equal).
+# (test/params_helpers.py defaults_file_text(); test/test_config_paper.py keeps
+# them equal).
 # Symbols and equation numbers are the paper's; docs/MODEL.md pins the
 # reading where the paper is silent or misprints (its "Readings" table, cited
 # as "reading N"); docs/INTERFACES.md lists every parameter with its bounds

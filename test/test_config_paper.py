@@ -7,10 +7,11 @@ import pytest
 
 from delayed_arm_sim.core.params import (
     DEFAULTS,
-    defaults_file_text,
     flatten,
     load_parameter_file,
 )
+
+from params_helpers import defaults_file_text
 
 PAPER_YAML = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
 

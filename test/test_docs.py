@@ -23,8 +23,9 @@ from pathlib import Path
 import pytest
 
 from delayed_arm_sim.cli import build_parser
-from delayed_arm_sim.core.params import SPECS, parameter_table
+from delayed_arm_sim.core.params import SPECS
 from delayed_arm_sim.interface.topics import DELAYED_TOPICS, LOOP_TOPICS
+from params_helpers import parameter_table
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = {"MODEL.md": REPO / "docs" / "MODEL.md", "INTERFACES.md": REPO / "docs" / "INTERFACES.md"}

@@ -27,7 +27,7 @@ from delayed_arm_sim.core.dynamics import (
     inertia_matrix,
     jacobian,
 )
-from delayed_arm_sim.core.params import node_parameters, parameter_tree, plant_config
+from delayed_arm_sim.core.params import node_parameters, parameter_tree, CONFIGS
 from dynamics_helpers import kinetic_energy, matrix_form
 
 ARM = ArmParameters()          # the paper's values (section 4)
@@ -40,7 +40,7 @@ def test_paper_parameters_are_the_defaults():
     assert (ARM.m_a, ARM.m_b, ARM.L_a, ARM.L_b) == (1.0, 0.7, 0.36, 0.32)
     assert (ARM.L_ca, ARM.L_cb) == (0.36 / 2, 0.32 / 2)
     assert (ARM.I_a, ARM.I_b, ARM.g) == (56.12e-3, 19.78e-3, 9.81)
-    cfg = plant_config(node_parameters(parameter_tree(), "plant"))
+    cfg = CONFIGS["plant"](node_parameters(parameter_tree(), "plant"))
     assert ArmParameters.from_config(cfg) == ARM
 
 
@@ -198,7 +198,7 @@ def test_paper_scenario_acceleration_at_t0():
     q̈1 = (0.0377 · (−7.69664) − 0.07802 · (−2.73872)) / det
     q̈2 = (0.29758 · (−2.73872) − 0.07802 · (−7.69664)) / det
     """
-    cfg = plant_config(node_parameters(parameter_tree(), "plant"))
+    cfg = CONFIGS["plant"](node_parameters(parameter_tree(), "plant"))
     model = DelayedArmModel.from_config(cfg)
     history = VariableDelayLine(2e-4, 1.5, (0.0, 0.0))
     assert model.delays.value(0.0) == (0.0, pytest.approx(0.7, rel=1e-15))

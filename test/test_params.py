@@ -22,10 +22,10 @@ from delayed_arm_sim.core.params import (
     load_parameter_file,
     load_table,
     node_parameters,
-    parameter_table,
     parameter_tree,
     transport_delay_configs,
 )
+from params_helpers import parameter_table
 
 PAPER_YAML = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
 

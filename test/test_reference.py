@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from delayed_arm_sim.core.params import node_parameters, parameter_tree, reference_config
+from delayed_arm_sim.core.params import node_parameters, parameter_tree, CONFIGS
 from delayed_arm_sim.core.signals import Sinusoid
 from reference_gen.reference import ReferenceTrajectory
 
@@ -21,7 +21,7 @@ def trajectory(control_period=None, **params):
     overrides = {"reference": {"ros__parameters": params}}
     if control_period is not None:
         overrides["/**"] = {"ros__parameters": {"control_period": control_period}}
-    return ReferenceTrajectory(reference_config(node_parameters(parameter_tree(overrides),
+    return ReferenceTrajectory(CONFIGS["reference"](node_parameters(parameter_tree(overrides),
                                                                 "reference")))
 
 

@@ -13,7 +13,7 @@ import math
 import pytest
 
 from delayed_arm_sim.core.dynamics import gravity_vector
-from delayed_arm_sim.core.params import node_parameters, parameter_tree, plant_config
+from delayed_arm_sim.core.params import node_parameters, parameter_tree, CONFIGS
 from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
 from dynamics_helpers import kinetic_energy
 
@@ -25,7 +25,7 @@ def plant(control_period=None, **params):
     overrides = {"plant": {"ros__parameters": params}}
     if control_period is not None:
         overrides["/**"] = {"ros__parameters": {"control_period": control_period}}
-    return PlantSimulator(plant_config(node_parameters(parameter_tree(overrides), "plant")))
+    return PlantSimulator(CONFIGS["plant"](node_parameters(parameter_tree(overrides), "plant")))
 
 
 # ------------------------------------------------------------------ exact solution

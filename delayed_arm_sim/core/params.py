@@ -6,10 +6,10 @@ named, typed, defaulted, bounded and described, one line each.  From it come
 of defaults), the checks (``check``), the configs (``config_of``: every
 parameter under its name with "_" for ".", plus the few values a node
 derives), the nodes' ``ParameterDescriptor``s (``delayed_arm_sim.ros.
-parameters``), the docs' tables (``parameter_table``) and config/paper.yaml
-(``defaults_file_text``).  A table of the same form, from YAML text or a
-mapping (``load_table``), can extend a section (``add_parameters``): a
-plug-in law's own parameters under ``controller.<law>.*``.  ``delayed-arm
+parameters``) and, in the tests, the docs' tables and config/paper.yaml.  A
+table of the same form, from YAML text or a mapping (``load_table``), can
+extend a section (``add_parameters``): a plug-in law's own parameters under
+``controller.<law>.*``.  ``delayed-arm
 run`` and the headless loop call the same functions on a parameter YAML;
 nothing here imports ROS.  A bad value raises ``ParameterError`` whose text
 is one line naming the parameter and what it must be.
@@ -24,9 +24,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import functools
-import json
 import math
-import os
 import re
 import reprlib
 from dataclasses import dataclass, field
@@ -415,9 +413,6 @@ _DERIVED = {"plant": _plant, "reference": _reference, "controller": _controller}
 _DERIVED.update(dict.fromkeys(DELAY_NODES, _relay))
 #: section -> its config from a node's nested parameters
 CONFIGS = {section: functools.partial(config_of, section) for section in SPECS}
-plant_config = CONFIGS["plant"]
-reference_config = CONFIGS["reference"]
-controller_config = CONFIGS["controller"]
 
 
 def _prefixed(tree: dict, section: str) -> Config:
@@ -452,55 +447,3 @@ def experiment_configs(tree: dict) -> tuple[Config, Config, Config]:
             f"got {ns_to_seconds(reference.lookahead_ns):g} s"
         )
     return plant, reference, controller
-
-
-# ---------------------------------------------------------------- documentation
-
-
-def _yaml_value(value) -> str:
-    if isinstance(value, list):
-        return "[" + ", ".join(_yaml_value(v) for v in value) + "]"
-    if isinstance(value, str) and re.fullmatch(r"[a-z_]+", value):
-        return value
-    return json.dumps(value)
-
-
-def _meaning(p: Param, unit: bool = False) -> str:
-    """Its text, with the unit if asked, and "(project)" if not the paper's."""
-    unit_text = f" [{p.unit}]" if unit and p.unit else ""
-    return p.text + unit_text + ("" if p.paper or p.ros else " (project)")
-
-
-def parameter_table(section: str) -> str:
-    """The Markdown table of one section, as README.md and docs/INTERFACES.md
-    carry it (a test keeps them equal to this)."""
-    rows = [
-        "| parameter | default | unit | allowed | at run time | meaning |",
-        "|---|---|---|---|---|---|",
-    ]
-    for p in SPECS[section].values():
-        allowed = p.bounds or " or ".join(p.choices) or p.pattern[1]
-        each = "each " if p.type == "pair" and p.bounds else ""
-        when = "rclpy's" if p.ros else "live" if p.live else "read-only"
-        rows.append(
-            f"| `{p.name}` | {_yaml_value(p.default)} | {p.unit} | {each}{allowed} | {when} | "
-            f"{_meaning(p).replace('|', '&#124;')} |"
-        )
-    return "\n".join(rows)
-
-
-def defaults_file_text() -> str:
-    """The defaults as a ROS 2 parameter file, every parameter commented with
-    its meaning and unit: config/paper.yaml after its opening comments."""
-    lines: list[str] = []
-    for section in TREE_SECTIONS:
-        lines += [""] * bool(lines) + [f"{section}:", "  ros__parameters:"]
-        opened: list[str] = []
-        for p in SPECS[section].values():
-            *groups, leaf = p.name.split(".")
-            same = len(os.path.commonprefix([opened, groups]))
-            lines += [f"    {'  ' * d}{group}:" for d, group in enumerate(groups[same:], same)]
-            opened = groups
-            entry = f"    {'  ' * len(groups)}{leaf}: {_yaml_value(p.default)}"
-            lines.append(f"{entry:<39} # {_meaning(p, unit=True)}")
-    return "\n".join(lines) + "\n"
