@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 
 from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
 from delayed_arm_sim.bag import open_bag
-from delayed_arm_sim.bag.headless_bag import bench_write, reference_chunks, write_headless_bag
+from delayed_arm_sim.bag.headless_bag import reference_chunks, write_headless_bag
 from delayed_arm_sim.core.params import experiment_configs, parameter_tree
 from reference_gen.reference import PreviewSchedule
 
@@ -177,10 +177,3 @@ def test_reference_chunks_follow_the_preview_schedule(n, clock_every, points, lo
     firsts, keys = reference_chunks(n, 200_000, clock_every, points, lookahead)
     assert firsts.tolist() == [f for f, _ in expected]
     assert keys.tolist() == [0 if k < 0 else k * 8 + 2 for _, k in expected]
-
-
-def test_bench_write_reports_messages_per_second():
-    figures = bench_write(duration=0.2)
-    # /reference: chunks of 100 up to the last /clock (995 T_s) + lookahead 250 T_s
-    assert figures["messages"] == 1000 + 1000 + 200 + 200 + 13
-    assert figures["messages_per_s"] == figures["messages"] / figures["seconds"]

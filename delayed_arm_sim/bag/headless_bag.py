@@ -19,15 +19,12 @@ No ROS import.
 from __future__ import annotations
 
 import math
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
 from delayed_arm_sim.bag.writer import BagWriter
-from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.interface.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
 from delayed_arm_sim.interface.topics import (
     CLOCK,
@@ -167,49 +164,3 @@ def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: st
     finally:
         writer.close()
     return writer
-
-
-class _Synthetic:
-    """Arrays shaped like a ``SimulationResult`` of ``steps`` samples (for the bench)."""
-
-    def __init__(self, steps: int, period_ns: int, diagnostics_every: int, labels: tuple):
-        self.t_ns = np.arange(steps, dtype=np.int64) * period_ns
-        t = ns_to_seconds(self.t_ns)
-        wave = np.stack([np.sin(t), np.cos(t)], axis=1)
-        self.q = self.qdot = self.effort_held = self.u = wave
-        self.y_r, self.y_r_dot, self.y_r_ddot = 1.5 * wave, -wave, -1.5 * wave
-        self.diagnostics_t_ns = self.t_ns[::diagnostics_every]
-        self.diagnostics = np.repeat(wave[::diagnostics_every, :1], len(labels), axis=1)
-        self.diagnostic_labels = labels
-        self.steps = steps
-        self.error = None
-        self.diverged_at = None
-        self.control_period_ns = period_ns
-
-
-def bench_write(duration: float = 20.0, tree=None, repeat: int = 1) -> dict:
-    """Time ``write_headless_bag`` for ``duration`` simulated s of the paper scenario
-    (synthetic values: the bytes' layout and count are what matter); best of ``repeat``.
-
-    Returns {"messages", "bytes", "seconds", "messages_per_s", "mb_per_s"}.
-    """
-    from delayed_arm_sim.core.law_interface import load_law
-    from delayed_arm_sim.core.params import experiment_configs, parameter_tree
-
-    plant_cfg, ref_cfg, ctl_cfg = experiment_configs(tree if tree is not None
-                                                     else parameter_tree())
-    period = plant_cfg.control_period_ns
-    result = _Synthetic(round(duration * 1e9 / period), period, ctl_cfg.diagnostics_every,
-                        load_law(ctl_cfg.law).labels)
-    best = None
-    with tempfile.TemporaryDirectory(prefix="delayed_arm_bench_bag_") as tmp:
-        for i in range(max(1, repeat)):
-            out = Path(tmp) / f"bag{i}"
-            started = time.perf_counter()
-            writer = write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, "", 0.0)
-            seconds = time.perf_counter() - started
-            size = writer.mcap_path.stat().st_size
-            best = seconds if best is None else min(best, seconds)
-    messages = writer.message_count
-    return {"messages": messages, "bytes": size, "seconds": best,
-            "messages_per_s": messages / best, "mb_per_s": size / best / 1e6}
