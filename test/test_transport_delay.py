@@ -41,7 +41,7 @@ def test_constant_delay_of_three_samples_holds_the_sample_three_back():
     held = [relay.sample(k * T_S, [float(k)])[0] for k in range(10)]
     # until t_3 the sample of t_0 (the initial value), then t_{k-3}
     assert held == [0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0]
-    assert relay.held_index == 6
+    assert int(relay.state[td.STATE_HELD]) == 6           # the sample of t_6 is held
 
 
 def test_initial_value_of_feedback_is_the_first_sample_of_commands_zero():

@@ -197,10 +197,6 @@ class TransportDelay:
                    self.state, t_ns, values, self.held)
         return self.held
 
-    @property
-    def held_index(self) -> int:
-        return int(self.state[STATE_HELD])
-
 
 def parameter_vector(config):
     """(p, jitter_seed, loss_seed) of a relay's ``params.Config``."""
