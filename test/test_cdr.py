@@ -76,7 +76,7 @@ def test_clock_both_ways():
     c = Clock()
     c.clock.sec, c.clock.nanosec = 3, 7
     assert deserialize_message(cdr.ClockEncoder().encode(3 * 10**9 + 7), Clock) == c
-    assert cdr.read_clock(serialize_message(c)) == 3 * 10**9 + 7
+    assert cdr.stamp_ns(serialize_message(c)) == 3 * 10**9 + 7
 
 
 def test_joint_trajectory_both_ways():
@@ -91,7 +91,7 @@ def test_joint_trajectory_both_ways():
         m.points.append(p)
     ours = cdr.JointTrajectoryEncoder(NAMES, offsets).encode(10**9, samples)
     assert deserialize_message(ours, JointTrajectory) == m
-    t, names, points = cdr.read_joint_trajectory(serialize_message(m), accelerations=True)
+    t, names, points = cdr.read_joint_trajectory(serialize_message(m))
     assert (t, names) == (10**9, NAMES)
     assert points == [(o, y, yd, ydd) for (y, yd, ydd), o in zip(samples, offsets)]
 
@@ -169,7 +169,7 @@ def test_encoded_column_rows_are_read_by_rclpy():
     assert [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec
             for p in m.points] == offsets
     clocks = cdr.ClockEncoder().encode_column(t)
-    assert [cdr.read_clock(r.tobytes()) for r in clocks] == t.tolist()
+    assert [cdr.stamp_ns(r.tobytes()) for r in clocks] == t.tolist()
 
 
 def test_decode_column_takes_rclpy_bytes_and_leaves_other_layouts():

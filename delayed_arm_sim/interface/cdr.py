@@ -389,27 +389,18 @@ def _joint_trajectory(r: _Reader, frame_id: str):
     return frame, (t, names, points)
 
 
-def read_joint_trajectory(data: bytes, accelerations: bool = False, frame_id: str = ""):
-    """(stamp_ns, joint_names, [(t_from_start_ns, positions, velocities)]) or None;
-    with ``accelerations`` each point also has its accelerations, last.  A
-    ``frame_id`` given: ``OtherRun`` for a message with another."""
+def read_joint_trajectory(data: bytes, frame_id: str = ""):
+    """(stamp_ns, joint_names, [(t_from_start_ns, positions, velocities,
+    accelerations)]) or None if not plain CDR.  A ``frame_id`` given:
+    ``OtherRun`` for a message with another."""
     r = _reader(data)
-    if r is None:
-        return None
-    t, names, points = _joint_trajectory(r, frame_id)[1]
-    return t, names, points if accelerations else [p[:3] for p in points]
+    return None if r is None else _joint_trajectory(r, frame_id)[1]
 
 
 def header_frame_id(data: bytes) -> str | None:
     """header.frame_id of a Header-carrying message, or None if not plain CDR."""
     r = _reader(data)
     return None if r is None else r.header()[1]
-
-
-def read_clock(data: bytes):
-    """Clock stamp in ns, or None."""
-    r = _reader(data)
-    return None if r is None else r.time_ns()
 
 
 _TIME = {"<": struct.Struct("<iI").unpack_from, ">": struct.Struct(">iI").unpack_from}
@@ -451,7 +442,7 @@ def layout_of_joint_trajectory(data: bytes) -> JointTrajectoryEncoder | None:
 
 
 class JointTrajectoryReader:
-    """``read_joint_trajectory(data, accelerations=True)`` with a fast path for a
+    """``read_joint_trajectory`` with a fast path for a
     layout seen before (the reference node sends one layout, 100 points a message).
 
     The first buffer is read by the generic reader and its fixed layout learnt
@@ -496,7 +487,7 @@ class JointTrajectoryReader:
                 return (v[1] * NS_PER_S + v[2], layout.names,
                         [(v[d] * NS_PER_S + v[d + 1], v[y], v[yd], v[ydd])
                          for d, y, yd, ydd in self._points])
-        values = read_joint_trajectory(data, accelerations=True, frame_id=self.frame_id)
+        values = read_joint_trajectory(data, self.frame_id)
         if values is not None:
             self._learn(data)
         return values

@@ -117,4 +117,4 @@ def joint_trajectory(data: bytes, reader: cdr.JointTrajectoryReader):
 
 def clock(data: bytes) -> int:
     """The stamp of a Clock, ns."""
-    return _read(cdr.read_clock, data, Clock, lambda m: stamp_to_ns(m.clock))
+    return _read(cdr.stamp_ns, data, Clock, lambda m: stamp_to_ns(m.clock))

@@ -145,7 +145,7 @@ class ViewState:
                 parsed = read_joint_trajectory(data)
                 if parsed is None:
                     return None
-                decoded = {stamp + off: y for off, y, _ in parsed[2]}
+                decoded = {stamp + off: y for off, y, *_ in parsed[2]}
                 cache = self._decoded_refs
                 cache[stamp] = decoded
                 if len(cache) > 2 * self.REFERENCE_KEEP:
