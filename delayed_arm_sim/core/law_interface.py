@@ -87,9 +87,6 @@ class Law:
         return (self._array("state", self.build_state, config),
                 self._array("params", self.build_params, config))
 
-    def params(self, config) -> np.ndarray:
-        return self._array("params", self.build_params, self.own(config))
-
     def _array(self, what, build, config) -> np.ndarray:
         try:
             value = build(config)
@@ -212,7 +209,7 @@ class Controller:
 
     def set_gains(self, config):
         """New parameters (the live ones), the state kept."""
-        self.params = self.law.params(config)
+        self.params = self.law.arrays(config)[1]
 
     def step(self, t: float, q, qdot, y_r, y_r_dot, diagnostics: bool = True,
              y_r_ddot=(0.0, 0.0)):
