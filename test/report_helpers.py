@@ -184,3 +184,22 @@ def recording(**overrides):
     )
     fields.update(overrides)
     return Recording(**fields)
+
+
+class Synthetic:
+    """Arrays shaped like a ``SimulationResult`` of ``steps`` samples (sines and
+    cosines), for ``write_headless_bag``."""
+
+    def __init__(self, steps: int, period_ns: int, diagnostics_every: int, labels: tuple):
+        self.t_ns = np.arange(steps, dtype=np.int64) * period_ns
+        t = self.t_ns / 1e9
+        wave = np.stack([np.sin(t), np.cos(t)], axis=1)
+        self.q = self.qdot = self.effort_held = self.u = wave
+        self.y_r, self.y_r_dot, self.y_r_ddot = 1.5 * wave, -wave, -1.5 * wave
+        self.diagnostics_t_ns = self.t_ns[::diagnostics_every]
+        self.diagnostics = np.repeat(wave[::diagnostics_every, :1], len(labels), axis=1)
+        self.diagnostic_labels = labels
+        self.steps = steps
+        self.error = None
+        self.diverged_at = None
+        self.control_period_ns = period_ns

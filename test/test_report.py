@@ -170,11 +170,11 @@ def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
     from mcap.records import MessageIndex
     from mcap.stream_reader import StreamReader
 
-    from delayed_arm_sim.bag.headless_bag import _Synthetic, write_headless_bag
+    from delayed_arm_sim.bag.headless_bag import write_headless_bag
     from delayed_arm_sim.core.params import experiment_configs, parameter_tree
 
     bag = tmp_path / "run"
-    write_headless_bag(bag, _Synthetic(5000, 200_000, 5, DIAGNOSTIC_LABELS),
+    write_headless_bag(bag, rh.Synthetic(5000, 200_000, 5, DIAGNOSTIC_LABELS),
                        *experiment_configs(parameter_tree()), "", 1.0)
     (path,) = bag.glob("*.mcap")
     with open(path, "rb") as stream:
