@@ -31,7 +31,8 @@ def _free_port() -> int:
 def _run(duration: float, out: Path, port: int | None) -> float:
     from delayed_arm_sim.run.command import RunOptions, run
     options = RunOptions(duration=duration, out=out, force=True, progress=False,
-                         foxglove_port=port, rate=0.0, serve_after=False)   # unpaced, then ends
+                         foxglove_port=port, serve_after=False,    # unpaced, then ends
+                         rate=None if port is None else 0.0)
     with contextlib.redirect_stdout(io.StringIO()):
         code = run(options)
     if code != 0:
