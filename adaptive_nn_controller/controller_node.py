@@ -10,7 +10,9 @@ the paper's, or a baseline of ``baselines``) and publishes u_k on
 ``position`` holds their values.  A sample whose reference has not arrived yet
 waits for it.  Bad samples are dropped, counted, and warned about; so are,
 with a ``run_id``, messages that do not carry it (header.frame_id), and what
-the controller publishes carries it.
+the controller publishes carries it.  It makes its publishers once a plant and
+a reference publish, answers once its commands have a reader, and ends with
+the plant's end (``LoopNode.follow_run_end``).
 """
 
 from __future__ import annotations
@@ -39,7 +41,6 @@ from delayed_arm_sim.interface.topics import (
     REFERENCE,
     joint_order,
 )
-from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
 
@@ -61,12 +62,16 @@ class ControllerNode(LoopNode):
         super().__init__(self.NODE_NAME, on_live=self.apply_gains, **kwargs)
         c = self.config
         self.law = make_law(c)              # controller.law (issue 11)
-        qos = loop_qos()
-        self._effort_pub = self.loop_publisher(JointState, EFFORT_COMMAND, qos)
-        self._diag_pub = self.loop_publisher(JointState, DIAGNOSTICS, qos)
-        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, qos, raw=True)
-        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos, raw=True)
-        self._gate = self.start_gate([(self._effort_pub, 1), (self._diag_pub, 0)])
+        states = self.loop_subscription(JointState, JOINT_STATES, self._on_joint_state)
+        references = self.loop_subscription(JointTrajectory, REFERENCE, self._on_reference)
+        self.answering = False              # once the plant (and recorders) read the commands
+        self.follow_run_end()
+        # the commands' writer only once a plant and a reference are there, so
+        # that the plant's first step waits for the whole loop
+        self.wait_for([self.publisher_of(states), self.publisher_of(references)],
+                      self._make_publishers,
+                      f"answering {JOINT_STATES} on {EFFORT_COMMAND}",
+                      f"a reader of {EFFORT_COMMAND}")
         self.reference = {}                 # t_ns -> (y_r, ẏ_r, ÿ_r)
         self.pending = deque()              # samples waiting for their reference / the gate
         self.last_stamp = None
@@ -81,6 +86,18 @@ class ControllerNode(LoopNode):
                                            frame_id=run_id)
         self._retry = steady_timer(self, 0.01, self._drain)
         self._stalled_since = None
+
+    def _make_publishers(self):
+        self._effort_pub = self.loop_publisher(JointState, EFFORT_COMMAND)
+        self._diag_pub = self.loop_publisher(JointState, DIAGNOSTICS)
+        self.wait_for([(f"a reader of {EFFORT_COMMAND}",
+                        lambda: self._effort_pub.get_subscription_count() >= 1),
+                       *self.recorders_of(self._effort_pub, self._diag_pub)],
+                      self._answer)
+
+    def _answer(self):
+        self.answering = True
+        self._drain()
 
     def apply_gains(self, config):
         """Live parameters (the gains the schema marks live: k1, k2, k3, eta,
@@ -135,7 +152,7 @@ class ControllerNode(LoopNode):
             return self._drop("non-finite position or velocity")
         if self.last_stamp is not None and stamp <= self.last_stamp:
             return self._drop(f"stamp {stamp} ns not after {self.last_stamp} ns")
-        if not self.pending and self._gate.is_open:
+        if not self.pending and self.answering:
             ref = self.reference.pop(stamp, None)
             if ref is not None:               # the lockstep case: answer at once
                 return self._control(stamp, q, qdot, ref)
@@ -167,7 +184,7 @@ class ControllerNode(LoopNode):
         if not self.pending:
             self._stalled_since = None
             return
-        if not self._gate.check():
+        if not self.answering:
             return
         while self.pending:
             stamp, q, qdot = self.pending[0]

@@ -1,7 +1,7 @@
 """``delayed-arm``: run, report, play and sweep the delayed-arm experiment.
 
     delayed-arm run [--config FILE] [--duration S] [--out DIR] [--processes | --headless [--no-bag]]
-    delayed-arm report BAG [--out DIR] [--recover]
+    delayed-arm report BAG [--out DIR] [--recover] [--allow-incomplete]
     delayed-arm play BAG [--rate R] [--topics T ...] [--loop] [--foxglove]
     delayed-arm sweep SPEC [--out DIR] [--workers N | --scheduler ADDRESS] [--resume | --force]
     delayed-arm urdf [--config FILE] [--out FILE]
@@ -88,6 +88,8 @@ def _add_report(sub):
                    help="where metrics.json and the figures go (default: the bag directory)")
     p.add_argument("--recover", action="store_true",
                    help="report a truncated or damaged bag from what its intact chunks hold")
+    p.add_argument("--allow-incomplete", action="store_true",
+                   help="report a bag with a gap anyway (metrics.json and the titles say what)")
     p.set_defaults(func=_report)
 
 

@@ -5,7 +5,10 @@ the control grid, T_s apart: points[0] at header.stamp and the rest as a
 preview (docs/INTERFACES.md).  The node keeps the published samples at least
 ``lookahead`` of simulated time ahead of ``/clock``, so in lockstep the
 controller finds the sample for every tick already there and the reference
-is off the loop's critical path.
+is off the loop's critical path.  It publishes its first ``lookahead`` at
+once (transient-local: a controller started later still gets it), and at
+the plant's end publishes what the plant's last /clock makes due, answers
+and ends (``LoopNode.follow_run_end``).
 
 One ``/clock`` message causes a bounded amount of work: the clock the node
 catches up to is held within ``CATCH_UP`` of what it has already published,
@@ -20,14 +23,14 @@ few messages.)  With a ``run_id`` its messages carry it (header.frame_id);
 
 from __future__ import annotations
 
-from delayed_arm_sim.ros.loop_node import LoopNode
 from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from delayed_arm_sim.ros import wire
+from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.interface.cdr import JointTrajectoryEncoder
-from delayed_arm_sim.interface.topics import CLOCK, JOINT_NAMES, REFERENCE
-from delayed_arm_sim.ros.qos import loop_qos
+from delayed_arm_sim.interface.topics import CLOCK, JOINT_NAMES, LAST_CLOCK, REFERENCE
+from delayed_arm_sim.ros import wire
+from delayed_arm_sim.ros.loop_node import LoopNode, end_counts
 from delayed_arm_sim.ros.main import run_node
 from reference_gen.reference import PreviewSchedule, ReferenceTrajectory
 
@@ -42,9 +45,8 @@ class ReferenceNode(LoopNode):
         super().__init__(self.NODE_NAME, **kwargs)
         c = self.config
         self.trajectory = ReferenceTrajectory(c)
-        qos = loop_qos()
-        self._pub = self.loop_publisher(JointTrajectory, REFERENCE, qos)
-        self.create_subscription(Clock, CLOCK, self._on_clock, qos, raw=True)
+        self._pub = self.loop_publisher(JointTrajectory, REFERENCE)
+        self.loop_subscription(Clock, CLOCK, self._on_clock)
         self.schedule = PreviewSchedule(c.control_period_ns, c.preview_points, c.lookahead_ns)
         self.clock_ns = 0
         self.clock_ahead = 0                # /clock messages beyond what was published + lookahead
@@ -52,7 +54,9 @@ class ReferenceNode(LoopNode):
         self._cdr = JointTrajectoryEncoder(
             JOINT_NAMES, [j * c.control_period_ns for j in range(c.preview_points)],
             frame_id=c.run_id)
-        self._gate = self.start_gate([(self._pub, 1)], self._start)
+        self.follow_run_end()
+        self.wait_for(self.recorders_of(self._pub), self._start,
+                      f"publishing {REFERENCE}, {ns_to_seconds(c.lookahead_ns):g} s ahead of {CLOCK}")
 
     def _start(self):
         self.started = True
@@ -63,6 +67,13 @@ class ReferenceNode(LoopNode):
             self.clock_ns = wire.clock(data)
         except wire.MalformedMessage as exc:
             return self.drop(CLOCK, str(exc))
+        if self.started:
+            self._publish_ahead()
+
+    def before_end(self, status):
+        """The samples due at the plant's last /clock, whether or not that
+        /clock has arrived yet: the run's /reference is the same every time."""
+        self.clock_ns = max(self.clock_ns, int(end_counts(status).get(LAST_CLOCK, 0)))
         if self.started:
             self._publish_ahead()
 

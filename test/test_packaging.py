@@ -179,7 +179,7 @@ def test_venv_resolves_every_executable(venv_prefix, monkeypatch):
     found = executables_found(str(venv_prefix), monkeypatch)
     for name, path in found.items():
         assert path.is_file() and os.access(path, os.X_OK), name
-    assert sorted(p.name for p in (venv_prefix / "lib" / PACKAGE).iterdir()) == sorted(EXECUTABLES)
+    assert sorted(p.name for p in (venv_prefix / "lib" / PACKAGE).iterdir()) == sorted([*EXECUTABLES, "delayed-arm"])
     # on PATH: the umbrella command only, not five generic node names
     assert (venv_prefix / "bin" / "delayed-arm").is_file()
     assert not any((venv_prefix / "bin" / name).exists() for name in EXECUTABLES)

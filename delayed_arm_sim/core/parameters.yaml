@@ -109,7 +109,7 @@ recorder:
   topics: {type: strings, default: [], text: "what to record; empty: the five loop topics"}
   config_file: {type: str, default: "", text: "a parameter YAML stored in the bag (MCAP metadata delayed_arm_sim/config)"}
   config_text: {type: str, default: "", text: "the parameter YAML itself, instead of config_file"}
-  stop_after_steps: {type: int, default: 0, bounds: ">= 0", text: "stop once /joint_states and /effort_command hold this many messages, and the rest of the run is in (0: on Ctrl-C / SIGTERM)"}
+  stop_after_steps: {type: int, default: 0, bounds: ">= 0", text: "stop once /joint_states and /effort_command hold this many messages, and the rest of the run is in (0: at the run's end on /run_end)"}
 
 player:
   bag: {type: str, default: "", text: "bag directory or .mcap file; required"}

@@ -27,6 +27,15 @@ LOOP_TOPICS = {
     DIAGNOSTICS: "sensor_msgs/msg/JointState",     # name: signal labels, position: values
 }
 
+#: The end of a run, latched: the plant's (diagnostic_msgs/DiagnosticStatus:
+#: name = node, hardware_id = run id, level OK or ERROR, message = why, values
+#: = messages it published per topic, and ``LAST_CLOCK``), then each other
+#: node's answer with its own counts.  docs/INTERFACES.md "Start and end".
+RUN_END = "/run_end"
+RUN_END_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
+#: The key of the plant's end that holds the stamp of its last /clock, ns.
+LAST_CLOCK = "last_clock_ns"
+
 #: The run id (parameter ``run_id``) rides in ``header.frame_id`` of every
 #: loop message that has a header (all but /clock): a node given a run id
 #: takes only messages that carry it, and counts the others under this reason.
@@ -65,7 +74,7 @@ LOOP_QOS = {
     "history": "keep_last",
     "depth": LOOP_QUEUE_DEPTH,
     "reliability": "reliable",
-    "durability": "volatile",
+    "durability": "transient_local",
     "liveliness": "system_default",
 }
 

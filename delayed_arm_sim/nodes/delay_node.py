@@ -30,7 +30,6 @@ from delayed_arm_sim.interface.topics import DELAY_ROUTES, JOINT_NAMES, joint_or
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.loop_node import LoopNode
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.qos import loop_qos
 
 
 class DelayNode(LoopNode):
@@ -41,17 +40,19 @@ class DelayNode(LoopNode):
         c = self.config
         self.input, self.output = DELAY_ROUTES[self.get_name()]
         self.relay = TransportDelay(c, c.control_period_ns, width=6)
-        qos = loop_qos()
-        self._pub = self.loop_publisher(JointState, self.output, qos)
-        self.create_subscription(JointState, self.input, self._on_message, qos, raw=True)
+        self._pub = None                    # made once the input has a publisher
+        source = self.loop_subscription(JointState, self.input, self._on_message)
         self._reader = JointStateReader(JOINT_NAMES, frame_id=c.run_id)
         self._present = None                # which of position/velocity/effort the topic has
         self._encoder = None
         self._waiting = deque()             # output held until the gate opens
         self.last_stamp = None
         self.relayed = 0
-        self._gate = self.start_gate([(self._pub, 1)], self._flush)
-        self.get_logger().info(f"relay {self.input} -> {self.output}: model {c.model}")
+        self._open = False
+        self.follow_run_end()
+        self.wait_for([self.publisher_of(source)], self._make_publisher,
+                      f"relaying {self.input} -> {self.output} (model {c.model})",
+                      f"a reader of {self.output}")
 
     def parameter_section(self) -> str:
         """The relay's section is its name, one of ``DELAY_ROUTES``."""
@@ -93,13 +94,20 @@ class DelayNode(LoopNode):
         out = self._encoder.encode(
             stamp, *((held[2 * f], held[2 * f + 1]) if has else None
                      for f, has in enumerate(self._present)))
-        if self._waiting or not self._gate.is_open:
+        if self._waiting or not self._open:
             self._waiting.append(out)       # the gate's own poll flushes it
         else:
             self._pub.publish(out)
             self.relayed += 1
 
+    def _make_publisher(self):
+        self._pub = self.loop_publisher(JointState, self.output)
+        self.wait_for([(f"a reader of {self.output}",
+                        lambda: self._pub.get_subscription_count() >= 1),
+                       *self.recorders_of(self._pub)], self._flush)
+
     def _flush(self):
+        self._open = True
         while self._waiting:
             self._pub.publish(self._waiting.popleft())
             self.relayed += 1

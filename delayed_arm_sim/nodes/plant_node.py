@@ -4,7 +4,9 @@ Publishes ``/clock`` and ``/joint_states`` stamped t_k = k · T_s and integrates
 with the effort held from ``/effort_command``.  In lockstep (the default) it
 advances from t_k to t_{k+1} only on the command stamped t_k; free-running, it
 steps on a wall-clock timer and holds the latest command.  The physics is
-``delayed_arm_sim.core.simulator``; this file only moves messages.  With a
+``delayed_arm_sim.core.simulator``; this file only moves messages.  At its
+end (the duration, a divergence, the command timeout) it publishes the run's
+end on ``/run_end`` (``LoopNode.announce_end``).  With a
 ``run_id`` its /joint_states carry it (header.frame_id) and a command without
 it is refused.
 """
@@ -21,12 +23,11 @@ from delayed_arm_sim.core.simulator import DivergenceError, PlantSimulator
 from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.interface.cdr import ClockEncoder, JointStateEncoder, JointStateReader
 from delayed_arm_sim.interface.topics import CLOCK, EFFORT_COMMAND, JOINT_NAMES, JOINT_STATES
-from delayed_arm_sim.interface.topics import joint_order
+from delayed_arm_sim.interface.topics import LAST_CLOCK, RUN_END, joint_order
 from delayed_arm_sim.ros import wire
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.loop_node import LoopNode
 from delayed_arm_sim.ros.main import run_node
-from delayed_arm_sim.ros.qos import loop_qos
 
 
 class PlantNode(LoopNode):
@@ -36,10 +37,9 @@ class PlantNode(LoopNode):
         super().__init__(self.NODE_NAME, **kwargs)
         c = self.config
         self.sim = PlantSimulator(c)
-        qos = loop_qos()
-        self._clock_pub = self.loop_publisher(Clock, CLOCK, qos)
-        self._state_pub = self.loop_publisher(JointState, JOINT_STATES, qos)
-        self.create_subscription(JointState, EFFORT_COMMAND, self._on_command, qos, raw=True)
+        self._clock_pub = self.loop_publisher(Clock, CLOCK)
+        self._state_pub = self.loop_publisher(JointState, JOINT_STATES)
+        commands = self.loop_subscription(JointState, EFFORT_COMMAND, self._on_command)
         self._clock_every = c.clock_every
         self.total_steps = c.steps
         self.error = None
@@ -52,15 +52,19 @@ class PlantNode(LoopNode):
         self._state_cdr = JointStateEncoder(JOINT_NAMES, frame_id=c.run_id)
         self._command_cdr = JointStateReader(JOINT_NAMES, position=False, velocity=False,
                                              frame_id=c.run_id)
-        # in lockstep the reference follows /clock and the controller waits for the
-        # reference: a /clock sent before the reference is matched would stall the loop
-        self._gate = self.start_gate(
-            [(self._state_pub, 1), (self._clock_pub, c.clock_readers if c.lockstep else 0)],
-            self._start)
-        self.get_logger().info(
-            f"plant ready: T_s = {ns_to_seconds(c.control_period_ns)} s, "
-            f"{'lockstep' if c.lockstep else 'free-running'}, "
-            f"duration {c.duration or 'unbounded'} s")
+        # lockstep: the first step once a controller (or the relay before it)
+        # publishes commands, and the readers asked for (a recorder, the reference)
+        needs = self.recorders_of(self._state_pub, self._clock_pub)
+        if c.lockstep:
+            needs.insert(0, self.publisher_of(commands))
+            if c.clock_readers:
+                n = c.clock_readers
+                needs.append((f"{n} reader{'s' * (n > 1)} of {CLOCK}",
+                              lambda: self._clock_pub.get_subscription_count() >= n))
+        self.wait_for(needs, self._start,
+                      f"T_s = {ns_to_seconds(c.control_period_ns)} s, "
+                      f"{'lockstep' if c.lockstep else 'free-running'}, "
+                      f"duration {c.duration or 'unbounded'} s; first step")
 
     # -- start, stop ------------------------------------------------------------
 
@@ -76,13 +80,19 @@ class PlantNode(LoopNode):
         self._publish_sample()
 
     def _finish(self, code: int, error: str | None = None):
+        sim = self.sim
+        text = error or f"finished: {sim.k} steps, t = {sim.t:.4f} s"
         if error:
             self.get_logger().error(error)
         self.error = error
         self.finished_at = time.monotonic()
+        self._awaiting = False
+        last_clock = (self._clock_pub.count - 1) * self._clock_every * self.config.control_period_ns
+        self.announce_end(code == 0, text, {LAST_CLOCK: max(last_clock, 0)})
+        if not error:
+            self.get_logger().info(f"{text}; end published on {RUN_END}")
         self.done = True
         self.exit_code = code
-        self._awaiting = False
 
     # -- one step ---------------------------------------------------------------
 
@@ -103,9 +113,7 @@ class PlantNode(LoopNode):
             self._finish(1, str(exc))
             return
         if self.total_steps is not None and self.sim.k >= self.total_steps:
-            self._finish(0)
-            self.get_logger().info(f"finished: {self.sim.k} steps, t = {self.sim.t:.4f} s")
-            return
+            return self._finish(0)
         self._publish_sample()
 
     def _free_step(self):

@@ -8,7 +8,12 @@ topic carries one).
 Parameters (the table's ``recorder`` section, README "Parameters"):
 ``output`` (bag directory, required), ``topics`` (default: all loop topics),
 ``config_file`` or ``config_text`` (the run's parameter YAML, stored as MCAP
-metadata ``delayed_arm_sim/config``), ``stop_after_steps``.  ``close()`` (also on
+metadata ``delayed_arm_sim/config``), ``stop_after_steps``.  Without
+``stop_after_steps`` it stops by itself at the run's end: once the plant has
+published its end on ``/run_end`` and it holds every message the run's nodes
+announce there (``...; complete``); a recorder that joined too late to get
+them all (the writers' histories hold the last 20,000 of each topic) says
+``missed N of M /topic`` and exits 1.  ``close()`` (also on
 SIGINT/SIGTERM) finishes the bag and adds ``delayed_arm_sim/run``: wall time
 between first and last message and per-topic counts.  Once subscribed it logs
 ``recording ...`` at INFO.
@@ -36,6 +41,7 @@ import threading
 import time
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -58,8 +64,10 @@ from delayed_arm_sim.interface.topics import (
     JOINT_STATES,
     LOOP_TOPICS,
     NOT_THIS_RUN,
+    RUN_END,
 )
-from delayed_arm_sim.ros.qos import loop_qos
+from delayed_arm_sim.ros.loop_node import PLANT
+from delayed_arm_sim.ros.qos import loop_qos, run_end_qos
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
 
@@ -80,6 +88,9 @@ STAMPED_TYPES = frozenset({
 #: that the rest (/clock, /reference, the last diagnostics) is in too.
 STOP_POLL = 0.05
 STOP_GRACE = 0.25
+#: Wall seconds without a message or an announcement, after the plant's end,
+#: that mean that what is still missing will not come (a recorder started late).
+END_GRACE = 3.0
 
 #: Why a /clock is refused when the recorder has a run id.
 OFF_THE_CLOCK = "not the next tick of this run's /clock"
@@ -183,11 +194,19 @@ class Recorder(Node):
                                          qos, raw=True)
         self._stop_after = stop_after
         self._stop_counts = self._lockstep_counts(plant, controller, stop_after)
+        self._announced: dict[str, int] = {}    # topic -> messages its node says it sent
+        self._plant_end = None                  # the plant's /run_end message
+        self._news_at = time.monotonic()        # last announcement
+        until = f"the run's end on {RUN_END}"
         if stop_after:
             self._stop_timer = steady_timer(self, STOP_POLL, self._check_stop)
+            until = f"{stop_after} steps"
+        elif not self._intra_process:
+            self.create_subscription(DiagnosticStatus, RUN_END, self._on_run_end, run_end_qos())
+            self._stop_timer = steady_timer(self, STOP_POLL, self._check_end)
         self.get_logger().info(
-            f"recording {len(self._callbacks)} topics to {self.output}"
-            f"{' (intra-process)' if self._intra_process else ''}")
+            f"ready; recording {len(self._callbacks)} topics to {self.output}"
+            f"{' (intra-process)' if self._intra_process else f' until {until}'}")
 
     def _run_configs(self, tree: dict, source: str, config_text: str):
         """The plant's, the reference's and the controller's configs of the run
@@ -255,9 +274,40 @@ class Recorder(Node):
         counts = self.counts()
         if (all(counts.get(topic, 0) >= n for topic, n in self._stop_counts.items())
                 and self.idle_for(STOP_GRACE)):
-            self.close()
+            self.close("; complete")
             self.exit_code = 0
             self.done = True
+
+    def _on_run_end(self, status) -> None:
+        """An end on /run_end of this run: the counts its node announces."""
+        if status.hardware_id != self.run_id:
+            return
+        for kv in status.values:
+            if kv.key in self._callbacks:
+                self._announced[kv.key] = int(kv.value)
+        if status.name == PLANT:
+            self._plant_end = status
+        self._news_at = time.monotonic()
+
+    def _check_end(self) -> None:
+        """After the plant's end: close once every recorded topic holds what its
+        node announced; or, when nothing more has come for ``END_GRACE``, close
+        and say what is missing (exit 1)."""
+        if self.done or self._plant_end is None:
+            return
+        counts, announced = self.counts(), self._announced
+        missing = [(counts.get(t, 0), announced.get(t), t) for t in self._callbacks
+                   if announced.get(t) is None or counts.get(t, 0) < announced[t]]
+        if missing and not (self.idle_for(END_GRACE)
+                            and time.monotonic() - self._news_at >= END_GRACE):
+            return
+        self.close("; complete" if not missing else "")
+        if missing:
+            self.get_logger().error("missed " + ", ".join(
+                f"{n - got} of {n} {t}" if n is not None else f"{t} (no end announced for it)"
+                for got, n, t in missing))
+        self.exit_code = 1 if missing else 0
+        self.done = True
 
     def _lockstep_counts(self, plant, controller, steps: int) -> dict[str, int]:
         """What a lockstep loop of ``steps`` steps sends on each recorded topic
@@ -343,8 +393,9 @@ class Recorder(Node):
             return 0.0
         return self._last_wall - self._first_wall
 
-    def close(self) -> None:
+    def close(self, note: str = "") -> None:
         """Finish the bag (MCAP summary, run metadata, metadata.yaml); idempotent.
+        ``note`` ends the line it logs.
 
         Raises ``BagWriteError`` (an OSError, one line) if the file cannot be finished.
         """
@@ -357,9 +408,11 @@ class Recorder(Node):
             run = {"wall_time": repr(self.wall_time()), "counts": json.dumps(counts)}
             if self.run_id:
                 run["refused"] = json.dumps(dict(sorted(self._refused.items())))
+            if getattr(self, "_announced", None):
+                run["announced"] = json.dumps(self._announced)
             writer.add_metadata(RUN_METADATA, run)
             writer.close()
-        text = f"recorded {sum(counts.values())} messages to {self.output}"
+        text = f"recorded {sum(counts.values())} messages to {self.output}{note}"
         if self.context.ok():
             self.get_logger().info(text)
         else:                                  # after a signal: no /rosout to log to

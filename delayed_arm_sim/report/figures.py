@@ -175,7 +175,8 @@ def fig3_control(rec) -> Figure:
         _plot(zoom, t[start], u[start], color=f"C{j}", lw=1.0, drawstyle="steps-post",
               marker="." if few else None)
         zoom.set_xlabel("t (s)")
-        zoom.set_title(f"first {SPIKE_WINDOW:g} s, full scale", fontsize=9, loc="left")
+        zoom.set_title(f"t = {t0:.2f}–{t0 + SPIKE_WINDOW:.2f} s, full scale", fontsize=9,
+                       loc="left")
         zoom.grid(True, alpha=0.3)
         if start.any():
             zoom.set_xlim(t0, t0 + SPIKE_WINDOW)
@@ -209,11 +210,19 @@ def fig4_tracking_error(rec) -> Figure:
     return fig
 
 
-def write_figures(rec, out_dir) -> dict:
-    """All four figures into out_dir; {'fig1': path, ...}."""
+def write_figures(rec, out_dir, gap: str | None = None) -> dict:
+    """All four figures into out_dir; {'fig1': path, ...}.  ``gap``: an
+    incomplete recording's first gap, which every title names with the span
+    the figure shows."""
     makers = {"fig1": fig1_tracking, "fig2": fig2_states, "fig3": fig3_control,
               "fig4": fig4_tracking_error}
     paths = {key: Path(out_dir) / FILES[key] for key in makers}
     for key, make in makers.items():
-        make(rec).savefig(paths[key], dpi=DPI)
+        fig = make(rec)
+        if gap:
+            span = f"t = {rec.t[0]:.4f}–{rec.t[-1]:.4f} s" if len(rec.t) else "no samples"
+            title = fig.get_suptitle()
+            fig.suptitle(f"{title}{chr(10) if title else ''}incomplete recording: {span} "
+                         f"shown; {gap}", fontsize=10)
+        fig.savefig(paths[key], dpi=DPI)
     return paths

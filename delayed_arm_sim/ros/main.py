@@ -15,8 +15,11 @@ are one line ``name: error: ...`` and exit status 2 too.
 
 from __future__ import annotations
 
+import ctypes
+import os
 import sys
 import tempfile
+import threading
 import time
 
 import rclpy
@@ -36,6 +39,8 @@ RCLPY_PARAMETER_ERRORS = (InvalidParameterTypeException, InvalidParameterValueEx
 #: published (Fast DDS repairs a lost sample on its next heartbeat, ~3 s).
 FLUSH_TIMEOUT = 15.0
 UnknownROSArgsError = _rclpy.UnknownROSArgsError
+#: Wall seconds a finished node's teardown may take before the process just ends.
+SHUTDOWN_TIMEOUT = 10.0
 
 
 def init(name: str, args=None):
@@ -86,7 +91,8 @@ def spin(node) -> None:
 
 
 def run_node(node_class, args=None, run=spin) -> int:
-    """Make the node, ``run(node)``, shut down; the exit status."""
+    """Make the node, ``run(node)``, shut down and end the process with its
+    exit status."""
     name = getattr(node_class, "NODE_NAME", node_class.__name__)
     overrides = init(name, args)
     if overrides is None:
@@ -108,8 +114,27 @@ def run_node(node_class, args=None, run=spin) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
+        # a finished node must end: whatever of rclpy's or DDS's teardown hangs
+        # (seen after a run's end), the process goes after SHUTDOWN_TIMEOUT
+        guard = threading.Timer(SHUTDOWN_TIMEOUT, exit_process,
+                                (code or getattr(node, "exit_code", None) or 0,))
+        guard.daemon = True
+        guard.start()
         if node is not None:
             node.destroy_node()  # may still fail (a recorder finishing its file)
             code = code or node.exit_code or 0
         rclpy.try_shutdown()
-    return code
+    exit_process(code)
+
+
+def exit_process(code: int):
+    """End the process now with ``code``, output flushed: no interpreter
+    teardown (DDS threads, rclpy's finalizers), which is where a finished node
+    was seen to hang."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    ctypes.CDLL(None).fflush(None)       # C stdio: rcutils' log lines
+    os._exit(code)

@@ -197,7 +197,7 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
             return code
         from delayed_arm_sim.report.report import report
         try:
-            metrics = report(options.out)
+            metrics = report(options.out, allow_incomplete=True)   # its gap said above
         except (ValueError, OSError) as exc:
             return _fail(f"report: {exc}", code or 1)
     print(summary_table(metrics, options.out))

@@ -4,8 +4,10 @@ The children are the executables ``ros2 run delayed_arm_sim NAME`` starts,
 found through the ament index, each given the run's parameter file.  They
 start in a session of their own, so a Ctrl-C at the terminal reaches only this
 process, which then stops them in order: the loop first, the recorder last,
-so the bag is always finalised.  The recorder stops by itself once it holds
-every step (``stop_after_steps``).
+so the bag is always finalised.  The run ends as a run started by hand
+does: the plant publishes its end on ``/run_end``, the other nodes answer
+and end, and the recorder ends once it holds every message they announced
+(``ros.loop_node``).
 
 Children die with this process: each asks the kernel for a signal when its
 parent dies (``PR_SET_PDEATHSIG``: SIGKILL for the loop nodes, SIGTERM for
@@ -33,9 +35,9 @@ from delayed_arm_sim.run.loop import INTERRUPTED, LoopOutcome, RunError, recorde
 from delayed_arm_sim.run.progress import Progress
 
 PACKAGE = "delayed_arm_sim"
-#: Wall seconds the recorder may take to catch up once the plant has finished
-#: (it holds every message by then unless one was lost, which the completeness
-#: check then names).
+#: Wall seconds the other nodes may take to end once the plant has (the
+#: recorder to catch up: it holds every message by then unless one was lost,
+#: which it and the completeness check then name).
 DRAIN_TIMEOUT = 10.0
 #: Wall seconds a child gets to end after SIGINT before it is killed.
 STOP_TIMEOUT = 10.0
@@ -145,7 +147,7 @@ def run_processes(tree, out, params_path, env, progress, stop, view=None,
             recorder_params = Path(logs) / "recorder.yaml"
             recorder_params.write_text(yaml.safe_dump({"recorder": {"ros__parameters": {
                 "output": str(out), "config_file": str(params_path),
-                "topics": recorded_topics(relays), "stop_after_steps": steps}}}))
+                "topics": recorded_topics(relays)}}}))
             for name in ("recorder", "controller", "reference", *relays, "plant"):
                 if name in relays:      # a relay: the node ``delay`` under its name
                     argv = [executables["delay"], *ros_args, "-r", f"__node:={name}"]
@@ -167,7 +169,9 @@ def run_processes(tree, out, params_path, env, progress, stop, view=None,
 
 
 def _supervise(children, stop, bar, watch, steps) -> LoopOutcome:
-    plant, recorder = children["plant"], children["recorder"]
+    """Until every child has ended by itself: the plant at its end, the others
+    on its /run_end (the recorder once it holds every announced message)."""
+    plant = children["plant"]
     drain_deadline = None
     while True:
         if stop:
@@ -176,38 +180,24 @@ def _supervise(children, stop, bar, watch, steps) -> LoopOutcome:
             bar.update(watch.spin())
         else:
             time.sleep(0.05)
-        code = plant.proc.poll()
-        for name, child in children.items():
-            other = child.proc.poll()
-            if name not in ("plant", "recorder") and other is not None:
-                return LoopOutcome(1, child.exit_text(other))
-        rec = recorder.proc.poll()
-        if code is None and rec == 0:
-            # the recorder holds every step (stop_after_steps): the plant has
-            # finished and is waiting for its last messages' acknowledgements
-            try:
-                code = plant.proc.wait(STOP_TIMEOUT)
-            except subprocess.TimeoutExpired:
-                return LoopOutcome(1, f"plant did not end {STOP_TIMEOUT:g} s after the "
-                                      f"recorder had every step", steps)
-        if code is None:
-            if rec is not None:
-                return LoopOutcome(1, recorder.exit_text(rec))
+        codes = {name: child.proc.poll() for name, child in children.items()}
+        for name, code in codes.items():
+            if code not in (None, 0) and name != "plant":
+                return LoopOutcome(1, children[name].exit_text(code),
+                                   steps if codes["plant"] == 0 else None)
+        if codes["plant"] is None:
             continue
-        if code != 0:
+        if codes["plant"] != 0:
+            code = codes["plant"]
             return LoopOutcome(1, (plant.last_error() if code > 0 else "")
                                or plant.exit_text(code))
-        # the plant finished: let the recorder take the last messages and stop
-        if rec is not None:
-            if rec != 0:
-                return LoopOutcome(1, recorder.exit_text(rec), steps)
+        if all(code == 0 for code in codes.values()):
             return LoopOutcome(0, None, steps)
         drain_deadline = drain_deadline or time.monotonic() + DRAIN_TIMEOUT
         if time.monotonic() > drain_deadline:
-            # stopped (and its bag finished) by the caller; the completeness
-            # check then names what it lacks
-            return LoopOutcome(1, f"the recorder had not received every step "
-                                  f"{DRAIN_TIMEOUT:g} s after the plant finished", steps)
+            late = ", ".join(name for name, code in codes.items() if code is None)
+            return LoopOutcome(1, f"{late}: not ended {DRAIN_TIMEOUT:g} s after the plant's "
+                                  f"end", steps)
 
 
 class _Watch:
