@@ -245,10 +245,15 @@ def test_nn_disabled_is_the_law_without_the_network(h):
 
 def test_published_types_are_the_ones_loop_topics_declares(h):
     loop = Loop(h)
+
+    def infos(topic):
+        return [i for i in h.probe.get_publishers_info_by_topic(topic)
+                if i.node_name == "controller"]
+
+    # made once /joint_states and /reference have a publisher (the probe's)
+    h.spin_until(lambda: infos(EFFORT_COMMAND) and infos(DIAGNOSTICS), "the publishers")
     for topic in (EFFORT_COMMAND, DIAGNOSTICS):
-        infos = [i for i in h.probe.get_publishers_info_by_topic(topic)
-                 if i.node_name == "controller"]
-        assert [i.topic_type for i in infos] == [LOOP_TOPICS[topic]], topic
+        assert [i.topic_type for i in infos(topic)] == [LOOP_TOPICS[topic]], topic
     assert loop.ctrl.NODE_NAME == "controller"
 
 

@@ -251,6 +251,7 @@ ROS_PACKAGES = {
     "sensor_msgs",
     "std_msgs",
     "trajectory_msgs",
+    "diagnostic_msgs",
     "rcl_interfaces",
 }
 

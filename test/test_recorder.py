@@ -255,3 +255,46 @@ def test_the_recorder_reads_2e_4_in_its_config_file_as_rcl_does(h, tmp_path):
     publish(CLOCK, 1_000_000)
     h.spin_until(lambda: recorder.done, "the recorder to stop")
     assert recorder.counts() == {JOINT_STATES: 2, EFFORT_COMMAND: 2, CLOCK: 2}
+
+
+def _end(name, counts, level=0, run_id=""):
+    from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+    return DiagnosticStatus(level=level, name=name, hardware_id=run_id, message="finished",
+                            values=[KeyValue(key=k, value=str(v)) for k, v in counts.items()])
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("sent, code", [(3, 0), (1, 1)], ids=["complete", "joined late"])
+def test_the_recorder_ends_on_the_runs_end_once_it_holds_what_was_announced(
+        h, tmp_path, capfd, sent, code):
+    """The plant announces 3 /joint_states, the controller (answering later) 3
+    commands; a recorder that got them all closes with '; complete', one that
+    got 1 of each says 'missed 2 of 3 ...' and exits 1 (after END_GRACE)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from delayed_arm_sim.interface.topics import RUN_END
+    from delayed_arm_sim.ros.qos import run_end_qos
+
+    topics = [JOINT_STATES, EFFORT_COMMAND]
+    recorder = h.add(Recorder(output=str(tmp_path / "bag"), topics=topics, context=h.context))
+    publishers = {t: h.publisher(JointState, t) for t in topics}
+    ends = h.probe.create_publisher(DiagnosticStatus, RUN_END, run_end_qos())
+    for pub in (*publishers.values(), ends):
+        h.wait_matched(pub)
+    for k in range(sent):
+        for pub in publishers.values():
+            pub.publish(joint_state(k * T_S, k))
+    ends.publish(_end("plant", {JOINT_STATES: 3, "/clock": 1}))
+    h.executor.spin_once(timeout_sec=0.3)
+    assert not recorder.done                # /effort_command's count is still to come
+    ends.publish(_end("controller", {EFFORT_COMMAND: 3}))
+    h.spin_until(lambda: recorder.done, "the recorder to end", timeout=20)
+    assert recorder.exit_code == code
+    err = capfd.readouterr().err
+    if code == 0:
+        assert "recorded 6 messages to" in err and "; complete" in err
+    else:
+        assert "missed 2 of 3 /joint_states, 2 of 3 /effort_command" in err
+    run = open_bag(tmp_path / "bag").metadata[RUN_METADATA]
+    assert json.loads(run["announced"]) == {JOINT_STATES: 3, EFFORT_COMMAND: 3}

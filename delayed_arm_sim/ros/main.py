@@ -116,8 +116,9 @@ def run_node(node_class, args=None, run=spin) -> int:
     finally:
         # a finished node must end: whatever of rclpy's or DDS's teardown hangs
         # (seen after a run's end), the process goes after SHUTDOWN_TIMEOUT
-        guard = threading.Timer(SHUTDOWN_TIMEOUT, exit_process,
-                                (code or getattr(node, "exit_code", None) or 0,))
+        guard = threading.Timer(
+            SHUTDOWN_TIMEOUT, exit_process, (code or getattr(node, "exit_code", None) or 0,)
+        )
         guard.daemon = True
         guard.start()
         if node is not None:
@@ -136,5 +137,5 @@ def exit_process(code: int):
             stream.flush()
         except (OSError, ValueError):
             pass
-    ctypes.CDLL(None).fflush(None)       # C stdio: rcutils' log lines
+    ctypes.CDLL(None).fflush(None)  # C stdio: rcutils' log lines
     os._exit(code)
