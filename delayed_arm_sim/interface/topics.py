@@ -32,7 +32,6 @@ LOOP_TOPICS = {
 #: = messages it published per topic, and ``LAST_CLOCK``), then each other
 #: node's answer with its own counts.  docs/INTERFACES.md "Start and end".
 RUN_END = "/run_end"
-RUN_END_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
 #: The key of the plant's end that holds the stamp of its last /clock, ns.
 LAST_CLOCK = "last_clock_ns"
 

@@ -283,7 +283,7 @@ class Recorder(Node):
         if status.hardware_id != self.run_id:
             return
         for kv in status.values:
-            if kv.key in self._callbacks:
+            if kv.key in self._callbacks and kv.value.isdigit():
                 self._announced[kv.key] = int(kv.value)
         if status.name == PLANT:
             self._plant_end = status

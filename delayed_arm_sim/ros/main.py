@@ -87,7 +87,7 @@ def spin(node) -> None:
     executor = make_executor([node])
     spin_until(executor, lambda: node.done)
     flush_publishers(node)
-    executor.shutdown()
+    executor.shutdown(timeout_sec=SHUTDOWN_TIMEOUT)
 
 
 def run_node(node_class, args=None, run=spin) -> int:
@@ -114,16 +114,14 @@ def run_node(node_class, args=None, run=spin) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 0
     finally:
-        # a finished node must end: whatever of rclpy's or DDS's teardown hangs
-        # (seen after a run's end), the process goes after SHUTDOWN_TIMEOUT
-        guard = threading.Timer(
-            SHUTDOWN_TIMEOUT, exit_process, (code or getattr(node, "exit_code", None) or 0,)
-        )
-        guard.daemon = True
-        guard.start()
         if node is not None:
             node.destroy_node()  # may still fail (a recorder finishing its file)
             code = code or node.exit_code or 0
+        # a finished node must end: whatever of rclpy's or DDS's teardown hangs
+        # (seen after a run's end), the process goes after SHUTDOWN_TIMEOUT
+        guard = threading.Timer(SHUTDOWN_TIMEOUT, exit_process, (code,))
+        guard.daemon = True
+        guard.start()
         rclpy.try_shutdown()
     exit_process(code)
 

@@ -181,21 +181,21 @@ def _supervise(children, stop, bar, watch, steps) -> LoopOutcome:
         else:
             time.sleep(0.05)
         codes = {name: child.proc.poll() for name, child in children.items()}
-        for name, code in codes.items():
-            if code not in (None, 0) and name != "plant":
-                return LoopOutcome(1, children[name].exit_text(code),
-                                   steps if codes["plant"] == 0 else None)
-        if codes["plant"] is None:
-            continue
-        if codes["plant"] != 0:
-            code = codes["plant"]
+        code = codes["plant"]
+        if code not in (None, 0):       # its error first: the others end with it
             return LoopOutcome(1, (plant.last_error() if code > 0 else "")
                                or plant.exit_text(code))
-        if all(code == 0 for code in codes.values()):
+        for name, other in codes.items():
+            if other not in (None, 0):          # the plant's own error, if it failed
+                return LoopOutcome(1, plant.last_error() or children[name].exit_text(other),
+                                   steps if code == 0 else None)
+        if code is None:
+            continue
+        if all(other == 0 for other in codes.values()):
             return LoopOutcome(0, None, steps)
         drain_deadline = drain_deadline or time.monotonic() + DRAIN_TIMEOUT
         if time.monotonic() > drain_deadline:
-            late = ", ".join(name for name, code in codes.items() if code is None)
+            late = ", ".join(name for name, other in codes.items() if other is None)
             return LoopOutcome(1, f"{late}: not ended {DRAIN_TIMEOUT:g} s after the plant's "
                                   f"end", steps)
 
