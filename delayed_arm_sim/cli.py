@@ -2,7 +2,7 @@
 
     delayed-arm run [--config FILE] [--duration S] [--out DIR] [--processes | --headless [--no-bag]]
                     [--foxglove [--rate R] [--wait-for-subscribers N]]
-    delayed-arm report BAG [--out DIR] [--recover]
+    delayed-arm report BAG [--out DIR] [--recover] [--allow-incomplete]
     delayed-arm play BAG [--rate R] [--topics T ...] [--loop] [--foxglove]
     delayed-arm sweep SPEC [--out DIR] [--set KEY=VALUE ...] [--duration S]
                       [--workers N | --scheduler ADDRESS] [--resume | --force]
@@ -104,6 +104,8 @@ def _add_report(sub):
                    help="where metrics.json and the figures go (default: the bag directory)")
     p.add_argument("--recover", action="store_true",
                    help="report a truncated or damaged bag from what its intact chunks hold")
+    p.add_argument("--allow-incomplete", action="store_true",
+                   help="report a bag with a gap anyway (metrics.json and the titles say what)")
     p.set_defaults(func=_main_of("delayed_arm_sim.report.report"))
 
 
