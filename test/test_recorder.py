@@ -121,7 +121,7 @@ def test_closing_twice_and_counts_after_close(h, tmp_path):
 @pytest.mark.parametrize("kwargs, message", [
     ({}, "parameter 'output' (bag directory) is required"),
     ({"topics": ["/nope"]}, "parameter 'topics': /nope is not a loop topic"),
-    ({"config_file": "/no/such/file.yaml"}, "parameter 'config_file': cannot read"),
+    ({"config_file": "/no/such/file.yaml"}, "cannot read config_file"),
 ])
 def test_bad_parameters_are_one_line(h, tmp_path, kwargs, message):
     if kwargs:

@@ -26,7 +26,6 @@ import struct
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
 
-import yaml
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
@@ -34,6 +33,7 @@ from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
 from mcap.data_stream import ReadDataStream
 from mcap.stream_reader import StreamReader, get_chunk_data_stream
 
+from delayed_arm_sim.core.param_yaml import ParameterError, load_yaml, read_text
 from delayed_arm_sim.core.timebase import ns_to_seconds
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -217,12 +217,11 @@ def _find_mcap(path: Path) -> Path:
     info_file = path / "metadata.yaml"
     if info_file.is_file():
         try:
-            info = yaml.safe_load(info_file.read_text(encoding="utf-8"))
+            info = load_yaml(read_text(info_file, "rosbag2 metadata file"), str(info_file))
             info = info["rosbag2_bagfile_information"]
             storage = info.get("storage_identifier", "")
             files = list(info["relative_file_paths"])
-        except (yaml.YAMLError, OSError, UnicodeDecodeError, KeyError, TypeError,
-                AttributeError) as err:
+        except (ParameterError, KeyError, TypeError, AttributeError) as err:
             reason = type(err).__name__ if not str(err) else str(err).splitlines()[0]
             raise BagError(f"{info_file}: not a rosbag2 metadata file ({reason})") from None
         if storage != "mcap":

@@ -46,6 +46,7 @@ from delayed_arm_sim.core.params import (
     experiment_configs,
     parameter_text_tree,
     parameter_tree,
+    read_text,
 )
 from delayed_arm_sim.interface import cdr
 from delayed_arm_sim.ros import wire
@@ -148,11 +149,7 @@ class Recorder(Node):
         if config_file and config_text:
             raise ParameterError("parameters 'config_file' and 'config_text' exclude each other")
         if config_file:
-            try:
-                config_text = Path(config_file).read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError) as err:
-                raise ParameterError(f"parameter 'config_file': cannot read {config_file}: "
-                                     f"{getattr(err, 'strerror', None) or err}") from None
+            config_text = read_text(config_file, "config_file")
         self._refused: dict[str, int] = {}
         source = "config_file" if config_file else "config_text"
         # the run's parameters, when the run id or the stop count needs them

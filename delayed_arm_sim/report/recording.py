@@ -146,12 +146,12 @@ def load_recording(bag_dir, *, required=REQUIRED_TOPICS, recover: bool = False) 
 def _config(metadata: dict):
     """The parameter YAML the bag holds ('delayed_arm_sim/config'), parsed; None if
     absent or not YAML."""
-    import yaml
+    from delayed_arm_sim.core.param_yaml import ParameterError, load_yaml
 
     text = metadata.get(CONFIG_METADATA, {}).get("text")
     try:
-        return yaml.safe_load(text) if text else None
-    except yaml.YAMLError:
+        return load_yaml(text, CONFIG_METADATA) if text else None
+    except ParameterError:
         return None
 
 

@@ -154,8 +154,9 @@ def _add_viewer_topics(bag_dir: Path) -> None:
 
 
 def _run(options: RunOptions, tree, plan, view, stop) -> int:
-    """The loop into ``plan.write_dir``; params.yaml beside the bag, the run put
-    in place, then the report."""
+    """The loop into ``plan.write_dir``; params.yaml beside the bag, then the
+    run put in place if it succeeded (else an old run stays, see ``_keep_old``),
+    then the report."""
     progress = sys.stderr.isatty() if options.progress is None else options.progress
     bag_dir = plan.write_dir
     with tempfile.TemporaryDirectory(prefix="delayed_arm_run-") as tmp:
@@ -166,8 +167,9 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
             if options.viewer_topics and (bag_dir / "metadata.yaml").exists():
                 _add_viewer_topics(bag_dir)
         except (RunError, OutputError) as exc:
-            plan.abort()
-            return _fail(str(exc), 1)
+            _fail(str(exc), 1)
+            _keep_old(options, plan)
+            return 1
         except BaseException:
             if not has_bag(bag_dir):
                 plan.abort()
@@ -183,25 +185,40 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
             install_file(params_path, bag_dir / PARAMS_FILE)
         except OutputError as exc:
             errors.append(str(exc))
-        try:
-            plan.commit()
-        except OutputError as exc:
-            errors.append(str(exc))
-    errors = [error for error in errors if error]
+        errors = [error for error in errors if error]
+        if not (outcome.exit_code or errors):
+            try:
+                plan.commit()
+            except OutputError as exc:
+                errors.append(str(exc))
     code = outcome.exit_code or (1 if errors else 0)
     for error in errors:
         print(f"delayed-arm run: {error}", file=sys.stderr)
+    _keep_old(options, plan)
     metrics = outcome.metrics
     if metrics is None:
-        if not options.report or code == 130 or not (options.out / "metadata.yaml").exists():
+        if not options.report or code == 130 or not (plan.write_dir / "metadata.yaml").exists():
             return code
         from delayed_arm_sim.report.report import report
         try:
-            metrics = report(options.out)
+            metrics = report(plan.write_dir)
         except (ValueError, OSError) as exc:
             return _fail(f"report: {exc}", code or 1)
-    print(summary_table(metrics, options.out))
+    print(summary_table(metrics, plan.write_dir))
     return code
+
+
+def _keep_old(options: RunOptions, plan) -> None:
+    """A ``--force`` run that failed (an error, a divergence, a gap, a signal,
+    a full disk) replaces nothing: the old run stays, and the new one, if it
+    recorded anything, stays beside it, named in one line."""
+    if not plan.replacing:
+        return
+    if has_bag(plan.write_dir):
+        print(f"delayed-arm run: {options.out}: the old run is kept; this run is in "
+              f"{plan.write_dir}", file=sys.stderr)
+    else:
+        plan.abort()
 
 
 def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | None:

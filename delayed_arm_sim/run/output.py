@@ -45,6 +45,11 @@ class OutputPlan:
         self.write_dir = write_dir
         self._staging = staging           # the directory holding write_dir, if replacing
 
+    @property
+    def replacing(self) -> bool:
+        """Whether the run is written beside an old one, not yet put in its place."""
+        return self._staging is not None
+
     def commit(self) -> None:
         """Put the new run in place of the old one (a no-op when written in place)."""
         if self._staging is None:

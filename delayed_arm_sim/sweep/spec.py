@@ -39,6 +39,7 @@ from delayed_arm_sim.core.params import (
     load_parameter_file,
     Param,
     load_yaml,
+    read_text,
     parameter_tree,
     transport_delay_configs,
 )
@@ -172,11 +173,7 @@ def set_value(tree: dict, key: str, value) -> None:
 
 def _read_yaml(path: Path):
     try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read sweep spec ({exc.strerror})") from None
-    try:
-        return load_yaml(text, str(path))
+        return load_yaml(read_text(path, "sweep spec"), str(path))
     except ParameterError as exc:
         raise SpecError(str(exc)) from None
 
