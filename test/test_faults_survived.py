@@ -7,9 +7,9 @@ a FIFO from os.mkfifo, real signals to the installed command.
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -107,3 +107,118 @@ def test_force_keeps_the_old_run_on_ctrl_c(tmp_path):
     assert proc.returncode == 130
     assert lines_of(stderr)[-1].endswith(f"the old run is kept; this run is in {staged(out)}")
     assert files_of(out) == before
+
+
+# ------------------------------------------------------------------- sweeps
+
+
+def a_sweep(tmp_path, doc: str, name="s.yaml") -> Path:
+    spec = tmp_path / name
+    spec.write_text(doc)
+    return spec
+
+
+@pytest.mark.processes
+def test_sweep_force_deletes_nothing_before_the_new_sweep_has_a_row(tmp_path, capsys):
+    from delayed_arm_sim.sweep import execute
+    from delayed_arm_sim.sweep.runner import SweepOptions, sweep
+    spec = a_sweep(tmp_path, "duration: 0.01\ngrid:\n  controller.beta: [5.0, 10.0]\n")
+    out = tmp_path / "out"
+    done = eh.run_cli("sweep", spec, "--out", out, "--workers", 1, timeout=300)
+    assert done.returncode == 0, done.stderr
+    before = files_of(out)
+    assert "sweep_line.png" in before and len(before["results.csv"].splitlines()) == 3
+    with socket.socket() as free:
+        free.bind(("127.0.0.1", 0))
+        port = free.getsockname()[1]
+    previous, execute.CONNECT_TIMEOUT = execute.CONNECT_TIMEOUT, 2.0
+    try:
+        code = sweep(SweepOptions(spec=spec, out=out, force=True, progress=False,
+                                  scheduler=f"tcp://127.0.0.1:{port}"))
+    finally:
+        execute.CONNECT_TIMEOUT = previous
+    assert code == 1 and "cannot connect" in capsys.readouterr().err
+    assert files_of(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.yaml"]    # nothing beside
+
+
+def _kill_the_worker(proc) -> None:
+    """SIGKILL the sweep's Dask worker process once it runs a point (numba loaded)."""
+    def worker():
+        return [c for c in eh.descendants(proc.pid) if c.alive() and eh.has_loaded(c.pid, "numba")]
+    eh.wait_for(worker, "a Dask worker running a point", proc, timeout=120)
+    time.sleep(0.5)
+    os.kill(worker()[0].pid, signal.SIGKILL)
+
+
+@pytest.mark.processes
+def test_a_point_lost_with_its_worker_is_run_again_by_resume(tmp_path):
+    spec = a_sweep(tmp_path, "duration: 300.0\ngrid:\n  controller.beta: [5.0, 10.0]\n")
+    out = tmp_path / "out"
+    env = {**eh.cli_env(), "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"}
+    proc = subprocess.Popen([str(eh.DELAYED_ARM), "sweep", str(spec), "--out", str(out),
+                             "--workers", "1", "--no-progress"], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        _kill_the_worker(proc)
+        _, stderr = proc.communicate(timeout=300)
+    finally:
+        eh.kill_all(proc)
+    assert proc.returncode == 1
+    (line,) = lines_of(stderr)
+    assert "to run again with --resume" in line and "its worker died" in line, line
+    lost = sum(r.split(",")[2] == "lost" for r in (out / "results.csv").read_text().splitlines())
+    assert lost >= 1
+    again = eh.run_cli("sweep", spec, "--out", out, "--workers", 1, "--resume", timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert f"{lost} to run" in again.stderr
+    rows = (out / "results.csv").read_text().splitlines()[1:]
+    assert [r.split(",")[2] for r in rows] == ["ok", "ok"]
+
+
+@pytest.fixture(scope="module")
+def two_point_sweep(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("sweep2")
+    spec = a_sweep(tmp, "duration: 0.01\ngrid:\n  controller.beta: [5.0, 10.0]\n")
+    done = eh.run_cli("sweep", spec, "--out", tmp / "out", "--workers", 1, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return spec, tmp / "out"
+
+
+def _damaged(two_point_sweep, tmp_path, damage):
+    spec, finished = two_point_sweep
+    out = tmp_path / "out"
+    subprocess.run(["cp", "-r", str(finished), str(out)], check=True)
+    results = out / "results.csv"
+    lines = results.read_text().splitlines(keepends=True)
+    damage(results, lines)
+    return spec, out
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("damage", [
+    lambda f, lines: f.write_text(lines[0] + lines[1].replace(",50,", ",1.5,") + lines[2]),
+    lambda f, lines: f.write_text(lines[0] + lines[1].replace(",ok,,", ",ok,,abc") + lines[2]),
+], ids=["steps 1.5", "a metric not a number"])
+def test_resume_runs_again_a_row_that_does_not_parse(two_point_sweep, tmp_path, damage):
+    spec, out = _damaged(two_point_sweep, tmp_path, damage)
+    again = eh.run_cli("sweep", spec, "--out", out, "--workers", 1, "--resume", timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert "1 of 2 points already" in again.stderr and "1 to run" in again.stderr
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("damage, needle", [
+    (lambda f, lines: f.write_bytes(lines[0].encode() + b"0,\xff\xfe,ok\n"), "not UTF-8 text"),
+    (lambda f, lines: f.write_bytes(os.urandom(4096)), "results.csv: "),
+    (lambda f, lines: f.write_text(lines[0] + "0," + "x" * 200_000 + ",ok\n"),
+     "not a results table"),
+    (lambda f, lines: (f.unlink(), f.mkdir()), "not a regular file"),
+], ids=["not utf-8", "random bytes", "a 200 kB cell", "a directory"])
+def test_resume_over_a_damaged_results_table_is_one_line(two_point_sweep, tmp_path, damage,
+                                                          needle):
+    spec, out = _damaged(two_point_sweep, tmp_path, damage)
+    again = eh.run_cli("sweep", spec, "--out", out, "--workers", 1, "--resume", timeout=300)
+    assert again.returncode == 2
+    (line,) = lines_of(again.stderr)
+    assert needle in line, line

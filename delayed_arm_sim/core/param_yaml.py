@@ -97,15 +97,13 @@ def read_text(path, what: str = "parameter file", max_bytes: int = MAX_FILE_BYTE
     not UTF-8.  Never blocks: a FIFO is opened non-blocking and refused."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise ParameterError(f"{path}: not a regular file; not a {what}")
+        with os.fdopen(fd, "rb") as handle:
+            raw = handle.read(max_bytes + 1)
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read {what} ({exc.strerror})") from None
-    with os.fdopen(fd, "rb") as handle:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise ParameterError(f"{path}: not a regular file; not a {what}")
-        try:
-            raw = handle.read(max_bytes + 1)
-        except OSError as exc:
-            raise ParameterError(f"{path}: cannot read {what} ({exc.strerror})") from None
     if len(raw) > max_bytes:
         raise ParameterError(f"{path}: larger than {max_bytes} bytes; not a {what}")
     try:

@@ -34,7 +34,6 @@ import struct
 import sys
 import threading
 import time
-from pathlib import Path
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter

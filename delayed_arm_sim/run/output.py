@@ -123,7 +123,7 @@ def prepare_output(out: Path, replace: bool) -> OutputPlan:
     if own_files(out, RUN_FILES, "run"):
         if not replace:
             raise OutputError(f"{out}: already holds a run; pass --force to replace it")
-        return _staged(out)
+        return staged(out)
     if out.is_dir():
         _probe(out, out)                  # empty: written in place, mode kept
         return OutputPlan(out, out)
@@ -145,13 +145,14 @@ def _probe(out: Path, directory: Path) -> None:
         raise OutputError(f"{out}: not writable ({exc.strerror})") from None
 
 
-def _staged(out: Path) -> OutputPlan:
+def staged(out: Path) -> OutputPlan:
+    """A plan that writes beside the existing ``out`` and swaps on ``commit()``."""
     target = out.resolve()
     try:
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.new-", dir=target.parent))
     except OSError as exc:
         raise OutputError(f"{out}: cannot be replaced: nothing can be written beside it in "
-                          f"{target.parent} ({exc.strerror}); the old run is kept") from None
+                          f"{target.parent} ({exc.strerror}); it is kept") from None
     # the bag names its file after its directory: the new one gets the same name
     return OutputPlan(out, staging / target.name, staging)
 

@@ -118,12 +118,15 @@ def open_client(workers: int | None = None, scheduler: str | None = None):
         # no dashboard; the scheduler's own HTTP routes (health, metrics) on a
         # free loopback port rather than its default 8787, which parallel
         # sweeps would fight over
-        cluster = LocalCluster(n_workers=workers or len(os.sched_getaffinity(0)),
-                               threads_per_worker=1,
-                               processes=True, host="127.0.0.1", dashboard_address=None,
-                               scheduler_kwargs={"dashboard": False,
-                                                 "dashboard_address": "127.0.0.1:0"},
-                               silence_logs=logging.CRITICAL)
+        try:
+            cluster = LocalCluster(n_workers=workers or len(os.sched_getaffinity(0)),
+                                   threads_per_worker=1,
+                                   processes=True, host="127.0.0.1", dashboard_address=None,
+                                   scheduler_kwargs={"dashboard": False,
+                                                     "dashboard_address": "127.0.0.1:0"},
+                                   silence_logs=logging.CRITICAL)
+        except (OSError, RuntimeError) as exc:    # a worker died at start, no port free
+            raise ClusterError(f"cannot start the Dask workers ({one_line(exc)})") from None
         with cluster, Client(cluster) as client:
             yield client
 
@@ -158,12 +161,15 @@ def run_points(client, jobs, on_result, progress=None, batch: int = 1, stop=None
     like ``run.loop.StopRequest``) raises ``Interrupted`` between results:
     signals set a flag rather than raise inside Dask's own calls.
 
-    A point whose task fails (its worker died, say) gets ``status: error``
-    with the reason; the others go on.  Losing the scheduler ends the sweep
-    with ``ClusterError`` (the rows written so far stay).
+    A point whose task fails or whose result is lost (only the cluster can
+    fail a task: ``run_point`` never raises) gets ``status: lost`` with the
+    reason, which ``--resume`` runs again; the others go on.  Losing the
+    scheduler ends the sweep with ``ClusterError`` (the rows written so far
+    stay).
     """
     from distributed import as_completed
     from distributed.client import FutureCancelledError
+    from distributed.scheduler import KilledWorker
 
     jobs = list(jobs)
     futures = {}
@@ -193,7 +199,9 @@ def run_points(client, jobs, on_result, progress=None, batch: int = 1, stop=None
                 except FutureCancelledError:
                     raise ClusterError("the Dask scheduler was lost; rerun with --resume") \
                         from None
-                failed = {"status": "error", "error": f"worker: {one_line(exc)}"}
+                died = exc is None or isinstance(exc, KilledWorker)
+                failed = {"status": "lost", "error": "lost to the Dask cluster: " +
+                          ("its worker died" if died else one_line(exc))}
                 results = [(index, dict(failed)) for index in indices]
             future.release()
             for index, result in results:

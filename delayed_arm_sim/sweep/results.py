@@ -18,11 +18,15 @@ import math
 import os
 from pathlib import Path
 
+from delayed_arm_sim.core.param_yaml import ParameterError, read_text
+
 RESULTS_FILE = "results.csv"
 #: The metric columns, as metrics.json names them.
 METRIC_KEYS = ("rms_tracking_error", "max_tracking_error", "max_abs_effort",
                "max_abs_effort_after_1s", "steps", "sim_duration", "wall_time")
 STATUSES = ("ok", "diverged", "error")
+#: A point the cluster lost (its worker died): not a result; --resume runs it again.
+LOST = "lost"
 
 
 class ResultsError(ValueError):
@@ -71,9 +75,13 @@ def read_rows(path: Path, keys) -> dict[int, dict]:
     """The complete rows of an existing results.csv, by point index (text cells).
 
     A last line without its newline (the writer was killed mid-row) and rows
-    that do not parse are left out: their points run again.
+    that do not parse are left out: their points run again.  A file that is
+    not a CSV table of UTF-8 text is one line (ResultsError).
     """
-    text = Path(path).read_text(encoding="utf-8")
+    try:
+        text = read_text(path, "results table", max_bytes=1 << 30)
+    except ParameterError as exc:
+        raise ResultsError(str(exc)) from None
     if text and not text.endswith("\n"):
         text = text[:text.rfind("\n") + 1]
     reader = csv.DictReader(io.StringIO(text, newline=""))
@@ -82,13 +90,16 @@ def read_rows(path: Path, keys) -> dict[int, dict]:
         raise ResultsError(f"{path}: its columns are not this spec's "
                            f"({', '.join(reader.fieldnames or [])})")
     rows = {}
-    for row in reader:
-        try:
-            index = int(row["point"])
-        except (TypeError, ValueError):
-            continue
-        if row.get("status") in STATUSES and None not in row.values():
-            rows.setdefault(index, row)
+    try:
+        for row in reader:
+            try:
+                index = parse_row(row)["point"]
+            except (TypeError, ValueError):
+                continue
+            if row.get("status") in (*STATUSES, LOST) and None not in row.values():
+                rows.setdefault(index, row)
+    except csv.Error as exc:
+        raise ResultsError(f"{path}: not a results table ({exc})") from None
     return rows
 
 

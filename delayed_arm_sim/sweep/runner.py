@@ -10,7 +10,6 @@ only when its spec.yaml is this spec).
 
 from __future__ import annotations
 
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -18,9 +17,12 @@ from pathlib import Path
 
 import yaml
 
-from delayed_arm_sim.run.output import OutputError, own_files, parameter_file_text
+from delayed_arm_sim.run.output import OutputError, OutputPlan, own_files
+from delayed_arm_sim.run.output import parameter_file_text, staged
 from delayed_arm_sim.sweep.results import (
+    LOST,
     RESULTS_FILE,
+    STATUSES,
     ResultsError,
     append_row,
     read_rows,
@@ -60,8 +62,10 @@ def spec_as_run_text(spec) -> str:
             + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
 
 
-def prepare_dir(out: Path, spec, resume: bool, force: bool) -> dict[int, dict]:
-    """Make DIR ready; the rows kept from an earlier run of this sweep (resume)."""
+def prepare_dir(out: Path, spec, resume: bool, force: bool) -> tuple[dict[int, dict], OutputPlan]:
+    """Make DIR ready: the rows kept from an earlier run of this sweep (resume),
+    and where to write.  ``--force`` writes beside the old sweep, which goes
+    only once the new one has a row (``_settle``)."""
     if resume and out.is_dir() and any(out.iterdir()):
         if not (out / SPEC_FILE).is_file():
             raise SweepError(f"{out}: holds no {SPEC_FILE}, so there is no sweep to resume")
@@ -74,20 +78,27 @@ def prepare_dir(out: Path, spec, resume: bool, force: bool) -> dict[int, dict]:
                              f"{spec.path}); pass --force to replace it")
         results = out / RESULTS_FILE
         try:
-            return read_rows(results, spec.keys) if results.exists() else {}
+            return (read_rows(results, spec.keys) if results.exists() else {}), OutputPlan(out, out)
         except ResultsError as exc:
             raise SweepError(str(exc)) from None
-    ours = own_files(out, SWEEP_FILES, "sweep")
-    if ours and not force:
-        raise SweepError(f"{out}: already holds a sweep; pass --resume to complete it "
-                         f"or --force to replace it")
-    for p in ours:
-        shutil.rmtree(p) if p.is_dir() else p.unlink()
+    if own_files(out, SWEEP_FILES, "sweep"):
+        if not force:
+            raise SweepError(f"{out}: already holds a sweep; pass --resume to complete it "
+                             f"or --force to replace it")
+        plan = staged(out)
+        plan.write_dir.mkdir()
+        return {}, plan
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SweepError(f"{out}: cannot create ({exc.strerror})") from None
-    return {}
+    return {}, OutputPlan(out, out)
+
+
+def _settle(plan: OutputPlan, rows) -> None:
+    """A replacing sweep takes the old one's place once it has a row; with none
+    (the cluster unreachable, an early Ctrl-C) the old sweep stays as it was."""
+    plan.commit() if any(r["status"] in STATUSES for r in rows.values()) else plan.abort()
 
 
 class _Bar:
@@ -115,25 +126,38 @@ class _Bar:
 def sweep(options: SweepOptions) -> int:
     """Carry out a sweep; the exit status (0: every point has its row and none
     is ``error``; diverged points are results, not failures)."""
-    from delayed_arm_sim.run.loop import StopRequest
-    from delayed_arm_sim.sweep.execute import ClusterError, Interrupted
     try:
         spec = load_spec(options.spec)
         out = Path(options.out or Path("runs", "sweeps", Path(options.spec).stem))
-        kept = prepare_dir(out, spec, options.resume, options.force)
+        kept, plan = prepare_dir(out, spec, options.resume, options.force)
     except (SpecError, SweepError, OutputError) as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 2
-    (out / BASE_FILE).write_text(parameter_file_text(spec.base_tree))
-    (out / SPEC_FILE).write_text(spec_as_run_text(spec))
+    try:
+        return _sweep(spec, out, plan, kept, options)
+    except OSError as exc:                       # a full disk, a read-only or vanished DIR
+        plan.abort()                             # replacing: the old sweep stays whole
+        print(f"{PROG}: cannot write into {out} ({exc.strerror or exc}); "
+              f"what was written stays", file=sys.stderr)
+        return 1
+
+
+def _sweep(spec, out: Path, plan: OutputPlan, kept: dict, options: SweepOptions) -> int:
+    from delayed_arm_sim.run.loop import StopRequest
+    from delayed_arm_sim.sweep.execute import ClusterError, Interrupted
+    work = plan.write_dir
+    (work / BASE_FILE).write_text(parameter_file_text(spec.base_tree))
+    (work / SPEC_FILE).write_text(spec_as_run_text(spec))
     points = spec.points()
     keys = spec.keys
-    rows = {i: r for i, r in kept.items() if i < len(points)}
-    write_sorted(out / RESULTS_FILE, keys, rows)      # drops a row cut short by a kill
+    rows = {i: r for i, r in kept.items() if i < len(points) and r["status"] != LOST}
+    write_sorted(work / RESULTS_FILE, keys, rows)     # drops a row cut short by a kill
     todo = [p for p in points if p.index not in rows]
-    if options.resume and rows:
+    if options.resume and kept:
+        lost = len(kept) - len(rows)
         print(f"{PROG}: resuming: {len(rows)} of {len(points)} points already in "
-              f"{out / RESULTS_FILE}, {len(todo)} to run", file=sys.stderr)
+              f"{out / RESULTS_FILE}, {len(todo)} to run"
+              + (f" ({lost} of them lost to the cluster before)" if lost else ""), file=sys.stderr)
     progress = sys.stderr.isatty() if options.progress is None else options.progress
     started = time.monotonic()
     try:
@@ -141,27 +165,31 @@ def sweep(options: SweepOptions) -> int:
         # then torn down in order (raising inside Dask's calls would not be)
         with StopRequest() as stop:
             if todo:
-                _run(spec, out, todo, rows, keys, options, progress, stop)
+                _run(spec, work, todo, rows, keys, options, progress, stop)
     except ClusterError as exc:
+        _settle(plan, rows)
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
     except (Interrupted, KeyboardInterrupt):
+        _settle(plan, rows)
         print(f"{PROG}: interrupted; {len(rows)} of {len(points)} points are in "
               f"{out / RESULTS_FILE} (--resume runs the rest)", file=sys.stderr)
         return 130
+    _settle(plan, rows)
     write_sorted(out / RESULTS_FILE, keys, rows)
     from delayed_arm_sim.sweep.figures import write_figures
     figures = write_figures(spec, points, rows, out)
-    counts = {s: sum(r["status"] == s for r in rows.values()) for s in ("ok", "diverged", "error")}
+    counts = {s: sum(r["status"] == s for r in rows.values()) for s in (*STATUSES, LOST)}
     print(f"sweep of {len(points)} points ({counts['ok']} ok, {counts['diverged']} diverged, "
-          f"{counts['error']} error) in {time.monotonic() - started:.1f} s -> "
+          f"{counts['error']} error" + (f", {counts[LOST]} lost" if counts[LOST] else "")
+          + f") in {time.monotonic() - started:.1f} s -> "
           f"{out / RESULTS_FILE}" + "".join(f", {f.name}" for f in figures))
-    if counts["error"]:
-        first = next(r for r in rows.values() if r["status"] == "error")
-        print(f"{PROG}: {counts['error']} points failed; point {first['point']}: "
-              f"{first['error']}", file=sys.stderr)
-        return 1
-    return 0
+    for status, what in (("error", "failed"), (LOST, "to run again with --resume")):
+        if counts[status]:
+            first = next(r for r in rows.values() if r["status"] == status)
+            print(f"{PROG}: {counts[status]} points {what}; point {first['point']}: "
+                  f"{first['error']}", file=sys.stderr)
+    return 1 if counts["error"] or counts[LOST] else 0
 
 
 def _run(spec, out, todo, rows, keys, options, progress, stop) -> None:
