@@ -7,6 +7,7 @@ a FIFO from os.mkfifo, real signals to the installed command.
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import socket
@@ -222,3 +223,67 @@ def test_resume_over_a_damaged_results_table_is_one_line(two_point_sweep, tmp_pa
     assert again.returncode == 2
     (line,) = lines_of(again.stderr)
     assert needle in line, line
+
+
+def _fill(disk: Path) -> None:
+    """Fill the filesystem at ``disk`` to the last block."""
+    with contextlib.suppress(OSError), open(disk / "filler", "wb") as f:
+        while True:
+            f.write(b"\0" * 4096)
+            f.flush()
+
+
+@pytest.mark.processes
+def test_sweep_onto_a_full_disk_is_one_line(tmp_path):
+    spec = a_sweep(tmp_path, "duration: 0.01\ngrid:\n  controller.beta: [5.0, 10.0]\n")
+    with small_disk(tmp_path / "disk", "256k") as disk:
+        (disk / "out").mkdir()
+        _fill(disk)
+        done = eh.run_cli("sweep", spec, "--out", disk / "out", "--workers", 1, timeout=300)
+    assert done.returncode == 1
+    (line,) = lines_of(done.stderr)
+    assert "No space left on device" in line, line
+
+
+# ------------------------------------------------------------------- report
+
+
+@pytest.fixture(scope="module")
+def two_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("runs")
+    a_run(tmp / "A")
+    eh.run_cli("run", "--headless", "--duration", "0.4", "--out", tmp / "B", "--no-progress")
+    return tmp / "A", tmp / "B"
+
+
+@pytest.mark.processes
+def test_report_into_another_run_is_refused(two_runs):
+    a, b = two_runs
+    before = files_of(b)
+    done = eh.run_cli("report", a, "--out", b)
+    assert done.returncode == 1
+    assert eh.one_line(done.stderr, "delayed-arm report: ") == (
+        f"delayed-arm report: {b}: holds another run; its report is not replaced "
+        f"(choose another --out)")
+    assert files_of(b) == before
+
+
+@pytest.mark.processes
+def test_report_on_a_full_disk_leaves_each_file_whole(two_runs, tmp_path):
+    """A's figures are larger than B's: written over B's in place on a full disk,
+    a figure would be cut short; written beside and renamed, each stays whole."""
+    a, b = two_runs
+    with small_disk(tmp_path / "disk", "1m") as disk:
+        report_dir = disk / "r"
+        done = eh.run_cli("report", b, "--out", report_dir)
+        assert done.returncode == 0, done.stderr
+        _fill(disk)
+        again = eh.run_cli("report", a, "--out", report_dir)
+        assert again.returncode == 1
+        assert "No space left on device" in eh.one_line(again.stderr, "delayed-arm report: ")
+        after = files_of(report_dir)
+    assert sorted(after) == sorted(n for n in files_of(b) if n.startswith(("fig", "metrics")))
+    for name, data in after.items():
+        if name.endswith(".png"):
+            assert data.endswith(b"IEND\xaeB`\x82"), f"{name} is cut short"
+    json.loads(after["metrics.json"])

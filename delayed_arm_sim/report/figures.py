@@ -23,7 +23,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from delayed_arm_sim.core.timebase import seconds_to_ns
-from delayed_arm_sim.report.metrics import second_half, tracking_error
+from delayed_arm_sim.report.metrics import second_half, tracking_error, written_beside
 
 #: Points drawn per line at most (besides the first and last sample).
 MAX_POINTS = 5000
@@ -215,5 +215,6 @@ def write_figures(rec, out_dir) -> dict:
               "fig4": fig4_tracking_error}
     paths = {key: Path(out_dir) / FILES[key] for key in makers}
     for key, make in makers.items():
-        make(rec).savefig(paths[key], dpi=DPI)
+        with written_beside(paths[key]) as part:
+            make(rec).savefig(part, dpi=DPI, format="png")
     return paths

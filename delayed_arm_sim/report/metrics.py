@@ -27,8 +27,10 @@ A number that is not finite (a diverged run) is written as null.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -152,9 +154,22 @@ def compute_metrics(recording) -> dict:
     return m
 
 
+@contextlib.contextmanager
+def written_beside(path):
+    """A file beside ``path`` to write, renamed onto ``path`` once written: a
+    full disk leaves ``path`` as it was, never truncated."""
+    path = Path(path)
+    part = path.with_name(f".{path.name}.part-{os.getpid()}")
+    try:
+        yield part
+        os.replace(part, path)
+    finally:
+        part.unlink(missing_ok=True)
+
+
 def write_metrics(path, metrics: dict) -> Path:
     """Write metrics as JSON (sorted keys, indent 2, non-finite numbers as null)."""
-    path = Path(path)
     text = json.dumps(metrics, sort_keys=True, indent=2, allow_nan=False)
-    path.write_text(text + "\n", encoding="utf-8")
-    return path
+    with written_beside(path) as part:
+        part.write_text(text + "\n", encoding="utf-8")
+    return Path(path)

@@ -16,6 +16,7 @@ from delayed_arm_sim.bag.reader import BagError
 from delayed_arm_sim.report.figures import write_figures
 from delayed_arm_sim.report.metrics import METRICS_FILE, compute_metrics, write_metrics
 from delayed_arm_sim.report.recording import SeriesError, load_recording
+from delayed_arm_sim.run.output import has_bag
 
 PROG = "delayed-arm report"
 
@@ -37,9 +38,13 @@ def report(bag_dir, out_dir=None, *, recover: bool = False) -> dict:
     not fit, e.g. a missing topic) or ``ReportError`` (output not writable),
     each with a one-line text.  With ``recover`` a truncated bag is reported
     from the messages its complete chunks hold (metrics: ``truncated`` true).
+    An ``out_dir`` that holds another run's bag is refused, as ``run`` does.
     """
-    recording = load_recording(bag_dir, recover=recover)
     out = Path(default_out_dir(bag_dir) if out_dir is None else out_dir)
+    if out.resolve() != default_out_dir(bag_dir).resolve() and has_bag(out):
+        raise ReportError(f"{out}: holds another run; its report is not replaced "
+                          f"(choose another --out)")
+    recording = load_recording(bag_dir, recover=recover)
     try:
         out.mkdir(parents=True, exist_ok=True)
         metrics = compute_metrics(recording)

@@ -18,11 +18,11 @@ from pathlib import Path
 import yaml
 
 from delayed_arm_sim.core.params import SHARED
-from delayed_arm_sim.report.metrics import METRICS_FILE
+from delayed_arm_sim.report.metrics import METRICS_FILE, written_beside
 
 PARAMS_FILE = "params.yaml"
 #: What a run writes; only these are removed when a run replaces another.
-RUN_FILES = ("metadata.yaml", "*.mcap", PARAMS_FILE, METRICS_FILE, "fig*.png")
+RUN_FILES = ("metadata.yaml", "*.mcap", PARAMS_FILE, METRICS_FILE, "fig*.png", ".*.part-*")
 
 
 class OutputError(OSError):
@@ -169,11 +169,9 @@ def parameter_file_text(tree: dict) -> str:
 def install_file(src: Path, dst: Path) -> None:
     """Copy ``src`` to ``dst`` through a file beside it and a rename: ``dst`` is
     either whole or absent, never empty (a full disk)."""
-    part = dst.with_name(f".{dst.name}.part-{os.getpid()}")
     try:
-        shutil.copyfile(src, part)
-        os.replace(part, dst)
+        with written_beside(dst) as part:
+            shutil.copyfile(src, part)
     except OSError as exc:
-        part.unlink(missing_ok=True)
         raise OutputError(f"{dst}: cannot write ({exc.strerror})") from None
 

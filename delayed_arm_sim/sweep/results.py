@@ -15,10 +15,10 @@ import csv
 import io
 import json
 import math
-import os
 from pathlib import Path
 
 from delayed_arm_sim.core.param_yaml import ParameterError, read_text
+from delayed_arm_sim.report.metrics import written_beside
 
 RESULTS_FILE = "results.csv"
 #: The metric columns, as metrics.json names them.
@@ -112,11 +112,8 @@ def append_row(file, keys, row: dict) -> None:
 
 def write_sorted(path: Path, keys, rows: dict[int, dict]) -> None:
     """Rewrite results.csv with these rows in point order (atomically)."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="", encoding="utf-8") as f:
+    with written_beside(path) as part, open(part, "w", newline="", encoding="utf-8") as f:
         writer = csv.DictWriter(f, fieldnames=columns(keys), lineterminator="\n")
         writer.writeheader()
         for index in sorted(rows):
             writer.writerow(rows[index])
-    os.replace(tmp, path)

@@ -36,7 +36,7 @@ SPEC_FILE = "spec.yaml"
 BASE_FILE = "base.yaml"
 BAGS_DIR = "bags"
 #: What a sweep writes into DIR; --force removes only these.
-SWEEP_FILES = (SPEC_FILE, BASE_FILE, RESULTS_FILE, f".{RESULTS_FILE}.tmp", "sweep_*.png",
+SWEEP_FILES = (SPEC_FILE, BASE_FILE, RESULTS_FILE, f".{RESULTS_FILE}.part-*", "sweep_*.png",
                BAGS_DIR)
 
 
