@@ -21,6 +21,16 @@ def positive_float(text: str) -> float:
     return _checked(text, float, lambda v: 0 < v < math.inf, "a number > 0")
 
 
+def play_rate(text: str) -> float:
+    """argparse type: a playback rate, 0.001 to 1000 (the player's bounds)."""
+    return _checked(text, float, lambda v: 1e-3 <= v <= 1e3, "a number from 0.001 to 1000")
+
+
+def subscriber_count(text: str) -> int:
+    """argparse type: a number of subscribers to wait for, 0 to 1000."""
+    return _checked(text, int, lambda v: 0 <= v <= 1000, "a whole number from 0 to 1000")
+
+
 def positive_int(text: str) -> int:
     """argparse type: a whole number > 0."""
     return _checked(text, int, lambda v: v >= 1, "a whole number > 0")

@@ -29,7 +29,8 @@ if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
 import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from delayed_arm_sim.arguments import port_number, positive_float, positive_int  # noqa: E402
+from delayed_arm_sim.arguments import play_rate, port_number, positive_float  # noqa: E402
+from delayed_arm_sim.arguments import positive_int, subscriber_count  # noqa: E402
 from delayed_arm_sim.viewer import DEFAULT_PORT  # noqa: E402
 
 
@@ -99,12 +100,12 @@ def _report(args) -> int:
 def _add_play(sub):
     p = sub.add_parser("play", help="republish a bag with its timing and /clock")
     p.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or .mcap file")
-    p.add_argument("--rate", type=positive_float, default=1.0,
+    p.add_argument("--rate", type=play_rate, default=1.0,
                    help="playback speed factor (default 1.0)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
                    help="topics to play (default: all in the bag)")
     p.add_argument("--loop", action="store_true", help="start over when done")
-    p.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+    p.add_argument("--wait-for-subscribers", type=subscriber_count, default=0, metavar="N",
                    help="before the first message, wait for N subscribers on every topic")
     _add_foxglove(p)                      # --foxglove: served to Foxglove instead of DDS
     p.set_defaults(func=_play)

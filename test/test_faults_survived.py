@@ -287,3 +287,73 @@ def test_report_on_a_full_disk_leaves_each_file_whole(two_runs, tmp_path):
         if name.endswith(".png"):
             assert data.endswith(b"IEND\xaeB`\x82"), f"{name} is cut short"
     json.loads(after["metrics.json"])
+
+
+# ---------------------------------------- files that are not files, YAML too deep or too big
+
+
+@pytest.fixture(params=["fifo", "/dev/zero", "/dev/urandom", "directory"])
+def not_a_file(request, tmp_path):
+    if request.param == "fifo":
+        os.mkfifo(tmp_path / "fifo")
+        return tmp_path / "fifo"
+    if request.param == "directory":
+        (tmp_path / "d").mkdir()
+        return tmp_path / "d"
+    return Path(request.param)
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("command", [
+    lambda f, tmp: [eh.DELAYED_ARM, "run", "--headless", "--config", f, "--out", tmp / "o"],
+    lambda f, tmp: [eh.DELAYED_ARM, "sweep", f, "--out", tmp / "o"],
+    lambda f, tmp: [eh.EXECUTABLES_DIR / "plant", "--ros-args", "--params-file", f],
+    lambda f, tmp: [eh.EXECUTABLES_DIR / "recorder", "--ros-args", "-p", f"output:={tmp}/o",
+                    "-p", f"config_file:={f}"],
+], ids=["run --config", "sweep SPEC", "a node's --params-file", "the recorder's config_file"])
+def test_a_file_that_is_not_a_regular_file_is_refused_at_once(tmp_path, not_a_file, command):
+    done = subprocess.run(list(map(str, command(not_a_file, tmp_path))), env=eh.cli_env(),
+                          capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert f"{not_a_file}: not a regular file" in done.stderr.strip().splitlines()[-1]
+
+
+DEEP = "[" * 500 + "]" * 500
+HUGE = "9" * 5000
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("where, text, needle", [
+    ("config", f"controller:\n  ros__parameters:\n    beta: {DEEP}\n", "nested deeper than 64"),
+    ("config", f"controller:\n  ros__parameters:\n    beta: {HUGE}\n", "integer beyond 64 bits"),
+    ("config", "controller:\n  ros__parameters:\n    beta: 99999999999999999999\n",
+     "integer beyond 64 bits"),
+    ("spec", f"duration: 0.01\ngrid:\n  controller.beta: {DEEP}\n", "nested deeper than 64"),
+    ("spec", f"duration: {HUGE}\ngrid:\n  controller.beta: [1.0]\n", "integer beyond 64 bits"),
+    ("-p", "stop_after_steps:=99999999999999999999", "integer beyond 64 bits"),
+    ("-p", f"topics:={DEEP}", "nested deeper than 64"),
+])
+def test_yaml_too_deep_or_integers_too_big_are_one_line(tmp_path, where, text, needle):
+    if where == "-p":
+        command = [eh.EXECUTABLES_DIR / "recorder", "--ros-args", "-p", f"output:={tmp_path}/o",
+                   "-p", text]
+    else:
+        (tmp_path / "f.yaml").write_text(text)
+        command = ([eh.DELAYED_ARM, "run", "--headless", "--config"] if where == "config"
+                   else [eh.DELAYED_ARM, "sweep"]) + [tmp_path / "f.yaml", "--out", tmp_path / "o"]
+    done = subprocess.run(list(map(str, command)), env=eh.cli_env(), capture_output=True,
+                          text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr
+    assert needle in done.stderr.strip().splitlines()[-1], done.stderr
+
+
+@pytest.mark.processes
+def test_a_bag_whose_metadata_nests_too_deep_is_one_line(two_runs, tmp_path):
+    a, _ = two_runs
+    subprocess.run(["cp", "-r", str(a), str(tmp_path / "bag")], check=True)
+    (tmp_path / "bag" / "metadata.yaml").write_text("rosbag2_bagfile_information: " + DEEP + "\n")
+    done = eh.run_cli("report", tmp_path / "bag")
+    assert done.returncode == 1
+    assert "nested deeper than 64" in eh.one_line(done.stderr, "delayed-arm report: ")

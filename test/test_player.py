@@ -126,10 +126,12 @@ def test_topic_selection_and_loop_until_shutdown(bag):
 
 @pytest.mark.ros
 @pytest.mark.parametrize("kwargs, message", [
-    ({"rate": 0.0}, "rate: must be > 0"),
-    ({"rate": -2.0}, "rate: must be > 0"),
+    ({"rate": 0.0}, "rate: must be >= 0.001 and <= 1000"),
+    ({"rate": 1e-300}, "rate: must be >= 0.001 and <= 1000"),
+    ({"rate": 1e4}, "rate: must be >= 0.001 and <= 1000"),
     ({"topics": ["/nope"]}, "parameter 'topics': /nope is not in bag"),
-    ({"wait_for_subscribers": -1}, "wait_for_subscribers: must be an integer >= 0"),
+    ({"wait_for_subscribers": -1}, "wait_for_subscribers: must be an integer >= 0 and <= 1000"),
+    ({"wait_for_subscribers": 2**70}, "wait_for_subscribers: must be an integer >= 0 and <= 1000"),
 ])
 def test_bad_parameters_are_one_line(h, bag, kwargs, message):
     with pytest.raises(ParameterError) as err:
@@ -185,3 +187,31 @@ def test_empty_bag_ends_at_once_even_looping(h, tmp_path):
     player = h.add(Player(bag=str(tmp_path / "empty"), loop=True, wait_for_subscribers=5,
                           context=h.context))
     assert player.run() == 0
+
+
+@pytest.mark.ros
+def test_a_gap_of_a_century_between_two_messages_is_cut_to_max_gap(h, tmp_path, monkeypatch):
+    from delayed_arm_sim.nodes import player_node
+    monkeypatch.setattr(player_node, "MAX_GAP_S", 0.3)
+    writer = BagWriter(tmp_path / "centuries")
+    writer.add_topic(CLOCK, "rosgraph_msgs/msg/Clock")
+    for t in (1_000_000_000, 1_000_000_000 + 100 * 365 * 86_400 * 10**9):
+        clock = Clock()
+        set_stamp(clock.clock, t % 2**31)
+        writer.write(CLOCK, serialize_message(clock), t)
+    writer.close()
+    player = h.add(Player(bag=str(tmp_path / "centuries"), context=h.context))
+    started = time.monotonic()
+    assert player.run() == 2
+    assert 0.3 <= time.monotonic() - started < 5
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("flag", ["--rate=1e-300", "--rate=1e9", "--wait-for-subscribers=" + "9" * 23])
+def test_play_bounds_are_one_line(bag, flag):
+    done = subprocess.run([str(REPO / ".venv" / "bin" / "delayed-arm"), "play", str(bag), flag],
+                          capture_output=True, text=True, timeout=30)
+    assert done.returncode == 2
+    (line,) = done.stderr.strip().splitlines()[-1:]
+    assert "from 0.001 to 1000" in line or "from 0 to 1000" in line, done.stderr
+    assert "Traceback" not in done.stderr

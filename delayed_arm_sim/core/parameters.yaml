@@ -113,7 +113,7 @@ recorder:
 
 player:
   bag: {type: str, default: "", text: "bag directory or .mcap file; required"}
-  rate: {type: float, default: 1.0, bounds: "> 0", text: "playback speed factor"}
+  rate: {type: float, default: 1.0, bounds: ">= 0.001 and <= 1000", text: "playback speed factor"}
   topics: {type: strings, default: [], text: "what to republish; empty: every topic of the bag"}
   loop: {type: bool, default: false, text: "start over at the end"}
-  wait_for_subscribers: {type: int, default: 0, bounds: ">= 0", text: "before the first message, wait until every topic has this many subscribers"}
+  wait_for_subscribers: {type: int, default: 0, bounds: ">= 0 and <= 1000", text: "before the first message, wait until every topic has this many subscribers"}

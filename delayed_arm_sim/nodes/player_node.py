@@ -7,9 +7,11 @@ until the next message is due and publishes every message already due in one
 go, so a 25 kHz stream costs no busy core.
 
 Parameters (the table's ``player`` section, README "Parameters"): ``bag``
-(path), ``rate`` (> 0, default 1.0), ``topics`` (default: all in the bag),
+(path), ``rate`` (0.001 to 1000, default 1.0), ``topics`` (default: all in the bag),
 ``loop`` (start over when done), ``wait_for_subscribers`` (before the first
-message, wait until every topic has this many subscribers).
+message, wait until every topic has this many subscribers).  No wait between
+two messages is longer than ``MAX_GAP_S`` (a bag whose log times jump by
+years): a longer gap is cut to it, with a warning.
 The node exits when done: ``main`` is ``run_node`` with ``Player.run`` in place
 of the spin (the player paces itself; it ends without waiting for its readers'
 acknowledgements, as ``delayed-arm play`` does).  Publishers use the loop QoS.
@@ -23,7 +25,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from delayed_arm_sim.bag import BagError, open_bag
-from delayed_arm_sim.core.params import ParameterError
+from delayed_arm_sim.core.params import SPECS, ParameterError, check
 from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.main import run_node
 from delayed_arm_sim.ros.parameters import declare_and_check
@@ -33,6 +35,8 @@ from delayed_arm_sim.ros.wire import MalformedMessage, message_class
 MAX_SLEEP = 0.1
 #: Messages due within this much are published now rather than slept for.
 SLEEP_THRESHOLD = 0.0005
+#: The longest wait between two messages, in wall seconds.
+MAX_GAP_S = 10.0
 
 
 class Player(Node):
@@ -48,7 +52,9 @@ class Player(Node):
         given = {"bag": None if bag is None else str(bag), "rate": rate,
                  "topics": None if topics is None else list(topics), "loop": loop,
                  "wait_for_subscribers": wait_for_subscribers}
-        overrides += [Parameter(k, value=v) for k, v in given.items() if v is not None]
+        # checked before rclpy sees them (an int beyond 64 bits is a SystemError there)
+        overrides += [Parameter(k, value=check(SPECS[self.NODE_NAME][k], v))
+                      for k, v in given.items() if v is not None]
         super().__init__(self.NODE_NAME, parameter_overrides=overrides,
                          automatically_declare_parameters_from_overrides=True, **kwargs)
         self.done = False               # set once run() returns
@@ -115,11 +121,17 @@ class Player(Node):
         publishers = self._publishers_by_topic
         scale = 1.0 / (self.rate * 1e9)
         first_log = None
-        start = 0.0
+        start = last_due = 0.0
         for message in self.bag.messages(self.topics):
             if first_log is None:
                 first_log, start = message.log_time_ns, time.monotonic()
             due = start + (message.log_time_ns - first_log) * scale
+            cut = due - max(time.monotonic(), last_due) - MAX_GAP_S
+            if cut > 0:                      # the bag's log times jump: wait MAX_GAP_S
+                self.get_logger().warning(f"{message.topic}: the next message is "
+                                          f"{cut + MAX_GAP_S:.3g} s away; waiting {MAX_GAP_S:g} s")
+                start, due = start - cut, due - cut
+            last_due = due
             if due - time.monotonic() > SLEEP_THRESHOLD and not self._sleep_until(due):
                 return False
             try:
