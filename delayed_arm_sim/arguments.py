@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+from pathlib import Path
 
 
 def _checked(text: str, parse, ok, wanted: str):
@@ -39,3 +41,22 @@ def positive_int(text: str) -> int:
 def port_number(text: str) -> int:
     """argparse type: a TCP port 0–65535 (0: any free port, printed)."""
     return _checked(text, int, lambda v: 0 <= v <= 65535, "a port number 0-65535")
+
+
+def out_directory(text: str) -> Path:
+    """argparse type: an output directory that is not empty text, resolves (no
+    symlink loop, no name too long) and is not inside an earlier run."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("must name a directory, got ''")
+    try:
+        resolved = Path(text).resolve()
+        os.lstat(resolved)
+    except FileNotFoundError:
+        pass
+    except (OSError, RuntimeError) as exc:        # RuntimeError: a symlink loop
+        raise argparse.ArgumentTypeError(f"{text[:80]}: {getattr(exc, 'strerror', None) or exc}")
+    run = next((p for p in resolved.parents if (p / "metadata.yaml").is_file()), None)
+    if run is not None:
+        raise argparse.ArgumentTypeError(f"{text} is inside the run in {run}; choose a "
+                                         f"directory outside it")
+    return Path(text)

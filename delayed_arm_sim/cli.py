@@ -30,14 +30,14 @@ import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from delayed_arm_sim.arguments import play_rate, port_number, positive_float  # noqa: E402
-from delayed_arm_sim.arguments import positive_int, subscriber_count  # noqa: E402
+from delayed_arm_sim.arguments import out_directory, positive_int, subscriber_count  # noqa: E402
 from delayed_arm_sim.viewer import DEFAULT_PORT  # noqa: E402
 
 
 def _add_foxglove(p) -> None:
     p.add_argument("--foxglove", action="store_true",
                    help="serve the topics live to Foxglove (WebSocket on 127.0.0.1)")
-    p.add_argument("--foxglove-port", type=port_number, default=DEFAULT_PORT, metavar="PORT",
+    p.add_argument("--foxglove-port", type=port_number, metavar="PORT",
                    help=f"the Foxglove server's port (default {DEFAULT_PORT}; 0: any free)")
 
 
@@ -47,7 +47,7 @@ def _add_run(sub):
                    help="ROS 2 parameter YAML (missing keys take the paper's values)")
     p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="simulated seconds (default: the config's plant.duration, else 20)")
-    p.add_argument("--out", type=Path, default=Path("runs/latest"), metavar="DIR",
+    p.add_argument("--out", type=out_directory, default=Path("runs/latest"), metavar="DIR",
                    help="output directory: the bag, metrics.json, figures (default runs/latest)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--processes", action="store_true",
@@ -85,7 +85,7 @@ def _add_report(sub):
     p = sub.add_parser("report", help="metrics.json and figures from a bag alone")
     p.add_argument("bag", metavar="BAG",
                    help="bag directory (metadata.yaml + one .mcap) or .mcap file")
-    p.add_argument("--out", metavar="DIR", default=None,
+    p.add_argument("--out", type=out_directory, metavar="DIR", default=None,
                    help="where metrics.json and the figures go (default: the bag directory)")
     p.add_argument("--recover", action="store_true",
                    help="report a truncated or damaged bag from what its intact chunks hold")
@@ -119,7 +119,7 @@ def _play(args) -> int:
 def _add_sweep(sub):
     p = sub.add_parser("sweep", help="many headless runs from a sweep spec, on Dask workers")
     p.add_argument("spec", type=Path, metavar="SPEC", help="sweep spec (YAML)")
-    p.add_argument("--out", type=Path, metavar="DIR",
+    p.add_argument("--out", type=out_directory, metavar="DIR",
                    help="output directory (default runs/sweeps/<SPEC name>)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=positive_int, metavar="N",
@@ -176,7 +176,12 @@ def main(argv=None) -> int:
     if signal.getsignal(signal.SIGINT) is _interrupted_at_start:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if getattr(args, "foxglove_port", None) is not None and not args.foxglove:
+            parser.error("--foxglove-port: only with --foxglove")
+        if getattr(args, "foxglove", False) and args.foxglove_port is None:
+            args.foxglove_port = DEFAULT_PORT
         return args.func(args)
     except KeyboardInterrupt:
         print("delayed-arm: interrupted", file=sys.stderr)

@@ -357,3 +357,57 @@ def test_a_bag_whose_metadata_nests_too_deep_is_one_line(two_runs, tmp_path):
     done = eh.run_cli("report", tmp_path / "bag")
     assert done.returncode == 1
     assert "nested deeper than 64" in eh.one_line(done.stderr, "delayed-arm report: ")
+
+
+# ------------------------------------------------- accepted where it should be refused
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("section, key, value", [
+    *[("plant", "duration", v) for v in ("abc", ".nan", ".inf", "[]", "null", "-1", "true")],
+    *[("/**", "use_sim_time", v) for v in ("abc", "1", "null")],
+])
+@pytest.mark.parametrize("duration", [[], ["--duration", "0.01"]], ids=["", "--duration"])
+def test_every_value_of_the_config_is_checked_also_those_the_run_sets(tmp_path, section, key,
+                                                                      value, duration):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(f"{section}:\n  ros__parameters:\n    {key}: {value}\n")
+    done = eh.run_cli("run", "--headless", "--no-bag", "--config", cfg, *duration,
+                      "--out", tmp_path / "o", "--no-progress")
+    assert done.returncode == 2
+    assert f".{key}: must be" in eh.one_line(done.stderr)
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("out, needle", [
+    ("", "must name a directory"),
+    ("loop/x", "Symlink loop"),
+    ("n" * 300, "File name too long"),
+    ("/".join(["d" * 200] * 30), "File name too long"),
+    ("earlier/inside", "is inside the run in"),
+])
+@pytest.mark.parametrize("force", [[], ["--force"]], ids=["", "--force"])
+def test_an_out_that_cannot_be_a_run_directory_is_one_line(tmp_path, out, needle, force):
+    (tmp_path / "loop").symlink_to("loop")
+    (tmp_path / "earlier").mkdir()
+    (tmp_path / "earlier" / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    done = eh.run_cli("run", "--headless", "--duration", "0.01", "--out", out, *force,
+                      "--no-progress", cwd=tmp_path)
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert needle in done.stderr.strip().splitlines()[-1], done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["earlier", "loop"]
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("args, needle", [
+    (["--headless", "--no-bag", "--viewer-topics"], "--viewer-topics: needs the bag"),
+    (["--headless", "--foxglove-port", "8765"], "--foxglove-port: only with --foxglove"),
+])
+def test_flags_that_would_do_nothing_are_refused(tmp_path, args, needle):
+    done = eh.run_cli("run", *args, "--duration", "0.01", "--out", tmp_path / "o",
+                      "--no-progress")
+    assert done.returncode == 2
+    assert needle in done.stderr.strip().splitlines()[-1], done.stderr
+    assert not (tmp_path / "o").exists()

@@ -69,6 +69,7 @@ def experiment_tree(options: RunOptions) -> dict:
     a run's own ``params.yaml`` runs again.
     """
     tree = load_parameter_file(options.config) if options.config else parameter_tree()
+    experiment_configs(tree)                     # every value as given, also those the run sets
     duration = options.duration
     if duration is None:
         duration = tree["plant"]["duration"] or DEFAULT_DURATION_S
@@ -111,6 +112,8 @@ def run(options: RunOptions) -> int:
             tree = experiment_tree(options)
             if options.no_bag and not options.headless:
                 raise ParameterError("--no-bag: only with --headless")
+            if options.no_bag and options.viewer_topics:
+                raise ParameterError("--viewer-topics: needs the bag; not with --no-bag")
             # a port in use ends the command before anything is written
             view = _open_view(options, tree)
         except (ParameterError, ViewerError) as exc:
