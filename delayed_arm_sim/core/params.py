@@ -313,7 +313,7 @@ def config_of(section: str, params: dict) -> Config:
     the table's order, then what ties them together (docs/MODEL.md)."""
     flat = flatten(params)
     specs = [s for s in node_specs(section).values() if not s.ros]
-    for spec in node_specs(section).values():     # rclpy's own, when given: checked, not kept
+    for spec in node_specs(section).values():  # rclpy's own, when given: checked, not kept
         if spec.ros and spec.name in flat:
             check(spec, flat[spec.name])
     config = Config(**{s.name.replace(".", "_"): check(s, flat[s.name]) for s in specs})
