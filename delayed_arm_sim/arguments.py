@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 from pathlib import Path
 
 
@@ -31,6 +32,13 @@ def play_rate(text: str) -> float:
 def subscriber_count(text: str) -> int:
     """argparse type: a number of subscribers to wait for, 0 to 1000."""
     return _checked(text, int, lambda v: 0 <= v <= 1000, "a whole number from 0 to 1000")
+
+
+def scheduler_address(text: str) -> str:
+    """argparse type: a Dask scheduler's [tcp:// or tls://]HOST:PORT."""
+    host = r"(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9.-]+)"
+    return _checked(text, lambda t: t if re.fullmatch(rf"((tcp|tls)://)?{host}:\d{{1,5}}", t)
+                    else None, bool, "tcp://HOST:PORT or tls://HOST:PORT")
 
 
 def positive_int(text: str) -> int:

@@ -30,7 +30,8 @@ import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from delayed_arm_sim.arguments import play_rate, port_number, positive_float  # noqa: E402
-from delayed_arm_sim.arguments import out_directory, positive_int, subscriber_count  # noqa: E402
+from delayed_arm_sim.arguments import out_directory, positive_int, scheduler_address  # noqa: E402
+from delayed_arm_sim.arguments import subscriber_count  # noqa: E402
 from delayed_arm_sim.viewer import DEFAULT_PORT  # noqa: E402
 
 
@@ -124,7 +125,7 @@ def _add_sweep(sub):
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=positive_int, metavar="N",
                        help="worker processes of the embedded Dask cluster (default: one per core)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
+    where.add_argument("--scheduler", type=scheduler_address, metavar="ADDRESS",
                        help="use a running Dask scheduler, e.g. tcp://HOST:8786")
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",

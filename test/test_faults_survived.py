@@ -411,3 +411,50 @@ def test_flags_that_would_do_nothing_are_refused(tmp_path, args, needle):
     assert done.returncode == 2
     assert needle in done.stderr.strip().splitlines()[-1], done.stderr
     assert not (tmp_path / "o").exists()
+
+
+# -------------------------------------------------------------------- bags
+
+
+@pytest.mark.processes
+def test_a_chunk_declaring_a_huge_length_is_one_damaged_chunk(two_runs, tmp_path):
+    import struct
+    a, _ = two_runs
+    bag = tmp_path / "A"
+    subprocess.run(["cp", "-r", str(a), str(bag)], check=True)
+    mcap = bag / "A_0.mcap"
+    data = bytearray(mcap.read_bytes())
+    offset = 8                                      # after the magic: walk to the first chunk
+    while data[offset] != 0x06:
+        offset += 9 + struct.unpack_from("<Q", data, offset + 1)[0]
+    struct.pack_into("<Q", data, offset + 1, 2**62)
+    mcap.write_bytes(bytes(data))
+    refused = eh.run_cli("report", bag, "--out", tmp_path / "r1")
+    assert refused.returncode == 1
+    assert f"damaged chunk at byte {offset}" in eh.one_line(refused.stderr, "delayed-arm report: ")
+    recovered = eh.run_cli("report", bag, "--recover", "--out", tmp_path / "r2")
+    assert recovered.returncode == 0, recovered.stderr
+    assert json.loads((tmp_path / "r2" / "metrics.json").read_text())["damaged_chunks"] == 1
+    played = eh.run_cli("play", bag, timeout=60)
+    assert played.returncode == 0 and "Traceback" not in played.stderr, played.stderr
+
+
+@pytest.mark.processes
+def test_an_output_directory_removed_while_recording_is_one_line(tmp_path):
+    out = tmp_path / "o"
+    with eh.recording_run(out) as (proc, _):
+        subprocess.run(["rm", "-rf", str(out)], check=True)
+        _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1
+    (line,) = lines_of(stderr, "delayed-arm run:")
+    assert "its directory was removed or renamed" in line, line
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("address", ["garbage", "tcp://[::1", "inproc://x"])
+def test_a_scheduler_that_is_not_an_address_is_refused_when_parsed(tmp_path, address):
+    spec = a_sweep(tmp_path, "duration: 0.01\ngrid:\n  controller.beta: [5.0]\n")
+    done = eh.run_cli("sweep", spec, "--out", tmp_path / "o", "--scheduler", address)
+    assert done.returncode == 2
+    assert "must be tcp://HOST:PORT" in done.stderr.strip().splitlines()[-1], done.stderr
+    assert not (tmp_path / "o").exists()

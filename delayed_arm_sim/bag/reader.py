@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import heapq
 import io
+import os
 import struct
 from pathlib import Path
 from typing import Iterable, Iterator, NamedTuple
@@ -205,6 +206,8 @@ def _read_chunk(stream, offset: int) -> _ChunkContent:
     opcode, length = _RECORD_HEAD.unpack(stream.read(9))
     if opcode != Opcode.CHUNK:
         raise McapError(f"no chunk record at byte {offset}")
+    if length > os.fstat(stream.fileno()).st_size - offset:   # never allocate what is not there
+        raise McapError(f"the chunk at byte {offset} declares {length} bytes, past the file's end")
     return _parse_records(_decompress(_record(Chunk, stream.read(length))))
 
 

@@ -573,7 +573,9 @@ class BagWriter:
             (self.path / "metadata.yaml").write_text(
                 _dump({"rosbag2_bagfile_information": info}), encoding="utf-8")
         except OSError as err:
-            raise BagWriteError(f"cannot finish bag {self.path}: {err.strerror or err}") from None
+            gone = "" if self.path.is_dir() else " (its directory was removed or renamed)"
+            raise BagWriteError(f"cannot finish bag {self.path}: {err.strerror or err}{gone}"
+                                ) from None
         finally:
             if self._pool is not None:
                 self._pool.shutdown(wait=True, cancel_futures=True)

@@ -103,6 +103,8 @@ class Recorder(Node):
     """Records the loop topics into a bag; ``close()`` finishes it."""
 
     NODE_NAME = "recorder"
+    #: What `run_node` reports in one line: a bag that cannot be written or finished.
+    ERRORS = (BagWriteError,)
 
     def __init__(self, output: str | None = None, topics=None, config_text: str | None = None,
                  config_file: str | None = None, tap=None, intra_process: bool = False,

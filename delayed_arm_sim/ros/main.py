@@ -109,7 +109,11 @@ def run_node(node_class, args=None, run=spin) -> int:
         code = 0
     finally:
         if node is not None:
-            node.destroy_node()  # may still fail (a recorder finishing its file)
+            try:
+                node.destroy_node()  # may still fail (a recorder finishing its file)
+            except getattr(node_class, "ERRORS", ()) as exc:
+                print(f"{name}: error: {exc}", file=sys.stderr)
+                code = code or 1
             code = code or node.exit_code or 0
         rclpy.try_shutdown()
     return code

@@ -169,7 +169,7 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
             outcome = _drive(options, tree, params_path, progress, bag_dir, stop, view)
             if options.viewer_topics and (bag_dir / "metadata.yaml").exists():
                 _add_viewer_topics(bag_dir)
-        except (RunError, OutputError) as exc:
+        except (RunError, OSError) as exc:        # OSError: the bag's own (BagWriteError)
             _fail(str(exc), 1)
             _keep_old(options, plan)
             return 1
