@@ -18,13 +18,18 @@ import sys
 
 
 def _interrupted_at_start(signum, frame):
-    """Ctrl-C while this module is still being imported: nothing is open yet."""
-    os.write(2, b"delayed-arm: interrupted\n")
-    os._exit(130)
+    """Ctrl-C or SIGTERM before the command has a handler of its own (``run``'s
+    and ``sweep``'s StopRequest, ``play``'s rclpy): nothing is open yet, and no
+    KeyboardInterrupt may land inside an extension's import."""
+    os.write(2, b"delayed-arm: interrupted\n" if signum == signal.SIGINT
+             else b"delayed-arm: terminated\n")
+    os._exit(128 + signum)
 
 
-if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-    signal.signal(signal.SIGINT, _interrupted_at_start)
+for _signum, _default in ((signal.SIGINT, signal.default_int_handler),
+                          (signal.SIGTERM, signal.SIG_DFL)):
+    if signal.getsignal(_signum) is _default:
+        signal.signal(_signum, _interrupted_at_start)
 
 import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -172,13 +177,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    # from here on Ctrl-C is a KeyboardInterrupt again (the run installs its own
-    # handler)
-    if signal.getsignal(signal.SIGINT) is _interrupted_at_start:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
+        # play's Foxglove server ends on a KeyboardInterrupt
+        if args.command == "play" and signal.getsignal(signal.SIGINT) is _interrupted_at_start:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         if getattr(args, "foxglove_port", None) is not None and not args.foxglove:
             parser.error("--foxglove-port: only with --foxglove")
         if getattr(args, "foxglove", False) and args.foxglove_port is None:

@@ -458,3 +458,42 @@ def test_a_scheduler_that_is_not_an_address_is_refused_when_parsed(tmp_path, add
     assert done.returncode == 2
     assert "must be tcp://HOST:PORT" in done.stderr.strip().splitlines()[-1], done.stderr
     assert not (tmp_path / "o").exists()
+
+
+# ------------------------------------------------------------- signals at start-up
+
+
+@pytest.mark.processes
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"),
+                                             (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_while_the_command_starts_is_one_line(tmp_path, sig, code, word):
+    """Sent once the package is imported (its first module is open), before the
+    run has a handler of its own."""
+    proc = eh.start_cli("run", "--duration", "0.1", "--out", tmp_path / "o", "--no-progress")
+    try:
+        eh.wait_for(lambda: any("delayed_arm_sim" in str(p) for p in eh.open_files(proc.pid))
+                    or eh.has_loaded(proc.pid, "yaml"), "the package's import", proc)
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        eh.kill_all(proc)
+    assert proc.returncode == code
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert lines[-1].startswith("delayed-arm") and word in lines[-1], stderr
+    assert "Traceback" not in stderr and "Fatal Python error" not in stderr
+
+
+@pytest.mark.processes
+def test_ctrl_c_in_the_report_phase_is_130_and_keeps_the_run(tmp_path):
+    out = tmp_path / "o"
+    proc = eh.start_cli("run", "--duration", "4", "--out", out, "--no-progress")
+    try:
+        eh.wait_for(lambda: (out / "metadata.yaml").exists(), "the finished bag", proc, 120)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=120)
+    finally:
+        eh.kill_all(proc)
+    assert proc.returncode == 130, stderr
+    (line,) = lines_of(stderr, "delayed-arm run:")
+    assert line.startswith(f"delayed-arm run: interrupted; the run is in {out}"), line
+    assert eh.run_cli("report", out).returncode == 0          # the bag is whole

@@ -207,6 +207,9 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
             metrics = report(plan.write_dir)
         except (ValueError, OSError) as exc:
             return _fail(f"report: {exc}", code or 1)
+    if stop and not code:                        # a signal in the report phase: the run is whole
+        return _fail(f"interrupted; the run is in {plan.write_dir}, its report may be "
+                     f"incomplete (delayed-arm report makes it again)", 128 + stop.signum)
     print(summary_table(metrics, plan.write_dir))
     return code
 
