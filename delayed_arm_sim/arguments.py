@@ -59,7 +59,7 @@ def out_directory(text: str) -> Path:
     try:
         resolved = Path(text).resolve()
         os.lstat(resolved)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):    # prepare_output says what is in the way
         pass
     except (OSError, RuntimeError) as exc:        # RuntimeError: a symlink loop
         raise argparse.ArgumentTypeError(f"{text[:80]}: {getattr(exc, 'strerror', None) or exc}")

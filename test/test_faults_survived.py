@@ -488,7 +488,8 @@ def test_ctrl_c_in_the_report_phase_is_130_and_keeps_the_run(tmp_path):
     out = tmp_path / "o"
     proc = eh.start_cli("run", "--duration", "4", "--out", out, "--no-progress")
     try:
-        eh.wait_for(lambda: (out / "metadata.yaml").exists(), "the finished bag", proc, 120)
+        # params.yaml goes in beside the bag once the loop has ended: then the report starts
+        eh.wait_for(lambda: (out / "params.yaml").exists(), "the finished run", proc, 120)
         proc.send_signal(signal.SIGINT)
         _, stderr = proc.communicate(timeout=120)
     finally:

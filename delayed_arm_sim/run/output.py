@@ -152,7 +152,7 @@ def staged(out: Path) -> OutputPlan:
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.new-", dir=target.parent))
     except OSError as exc:
         raise OutputError(f"{out}: cannot be replaced: nothing can be written beside it in "
-                          f"{target.parent} ({exc.strerror}); it is kept") from None
+                          f"{target.parent} ({exc.strerror}); the old run is kept") from None
     # the bag names its file after its directory: the new one gets the same name
     return OutputPlan(out, staging / target.name, staging)
 
