@@ -18,25 +18,32 @@ import sys
 
 
 def _interrupted_at_start(signum, frame):
-    """Ctrl-C while this module is still being imported: nothing is open yet."""
-    os.write(2, b"delayed-arm: interrupted\n")
-    os._exit(130)
+    """Ctrl-C or SIGTERM before the command has a handler of its own (``run``'s
+    and ``sweep``'s StopRequest, ``play``'s rclpy): nothing is open yet, and no
+    KeyboardInterrupt may land inside an extension's import."""
+    os.write(2, b"delayed-arm: interrupted\n" if signum == signal.SIGINT
+             else b"delayed-arm: terminated\n")
+    os._exit(128 + signum)
 
 
-if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-    signal.signal(signal.SIGINT, _interrupted_at_start)
+for _signum, _default in ((signal.SIGINT, signal.default_int_handler),
+                          (signal.SIGTERM, signal.SIG_DFL)):
+    if signal.getsignal(_signum) is _default:
+        signal.signal(_signum, _interrupted_at_start)
 
 import argparse  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from delayed_arm_sim.arguments import port_number, positive_float, positive_int  # noqa: E402
+from delayed_arm_sim.arguments import play_rate, port_number, positive_float  # noqa: E402
+from delayed_arm_sim.arguments import out_directory, positive_int, scheduler_address  # noqa: E402
+from delayed_arm_sim.arguments import subscriber_count  # noqa: E402
 from delayed_arm_sim.viewer import DEFAULT_PORT  # noqa: E402
 
 
 def _add_foxglove(p) -> None:
     p.add_argument("--foxglove", action="store_true",
                    help="serve the topics live to Foxglove (WebSocket on 127.0.0.1)")
-    p.add_argument("--foxglove-port", type=port_number, default=DEFAULT_PORT, metavar="PORT",
+    p.add_argument("--foxglove-port", type=port_number, metavar="PORT",
                    help=f"the Foxglove server's port (default {DEFAULT_PORT}; 0: any free)")
 
 
@@ -46,7 +53,7 @@ def _add_run(sub):
                    help="ROS 2 parameter YAML (missing keys take the paper's values)")
     p.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                    help="simulated seconds (default: the config's plant.duration, else 20)")
-    p.add_argument("--out", type=Path, default=Path("runs/latest"), metavar="DIR",
+    p.add_argument("--out", type=out_directory, default=Path("runs/latest"), metavar="DIR",
                    help="output directory: the bag, metrics.json, figures (default runs/latest)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--processes", action="store_true",
@@ -84,7 +91,7 @@ def _add_report(sub):
     p = sub.add_parser("report", help="metrics.json and figures from a bag alone")
     p.add_argument("bag", metavar="BAG",
                    help="bag directory (metadata.yaml + one .mcap) or .mcap file")
-    p.add_argument("--out", metavar="DIR", default=None,
+    p.add_argument("--out", type=out_directory, metavar="DIR", default=None,
                    help="where metrics.json and the figures go (default: the bag directory)")
     p.add_argument("--recover", action="store_true",
                    help="report a truncated or damaged bag from what its intact chunks hold")
@@ -101,12 +108,12 @@ def _report(args) -> int:
 def _add_play(sub):
     p = sub.add_parser("play", help="republish a bag with its timing and /clock")
     p.add_argument("bag", help="bag directory (metadata.yaml + .mcap) or .mcap file")
-    p.add_argument("--rate", type=positive_float, default=1.0,
+    p.add_argument("--rate", type=play_rate, default=1.0,
                    help="playback speed factor (default 1.0)")
     p.add_argument("--topics", nargs="+", metavar="TOPIC", default=None,
                    help="topics to play (default: all in the bag)")
     p.add_argument("--loop", action="store_true", help="start over when done")
-    p.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+    p.add_argument("--wait-for-subscribers", type=subscriber_count, default=0, metavar="N",
                    help="before the first message, wait for N subscribers on every topic")
     _add_foxglove(p)                      # --foxglove: served to Foxglove instead of DDS
     p.set_defaults(func=_play)
@@ -120,12 +127,12 @@ def _play(args) -> int:
 def _add_sweep(sub):
     p = sub.add_parser("sweep", help="many headless runs from a sweep spec, on Dask workers")
     p.add_argument("spec", type=Path, metavar="SPEC", help="sweep spec (YAML)")
-    p.add_argument("--out", type=Path, metavar="DIR",
+    p.add_argument("--out", type=out_directory, metavar="DIR",
                    help="output directory (default runs/sweeps/<SPEC name>)")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=positive_int, metavar="N",
                        help="worker processes of the embedded Dask cluster (default: one per core)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
+    where.add_argument("--scheduler", type=scheduler_address, metavar="ADDRESS",
                        help="use a running Dask scheduler, e.g. tcp://HOST:8786")
     again = p.add_mutually_exclusive_group()
     again.add_argument("--resume", action="store_true",
@@ -172,12 +179,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    # from here on Ctrl-C is a KeyboardInterrupt again (the run installs its own
-    # handler)
-    if signal.getsignal(signal.SIGINT) is _interrupted_at_start:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        args = build_parser().parse_args(argv)
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        # play's Foxglove server ends on a KeyboardInterrupt
+        if args.command == "play" and signal.getsignal(signal.SIGINT) is _interrupted_at_start:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        if getattr(args, "foxglove_port", None) is not None and not args.foxglove:
+            parser.error("--foxglove-port: only with --foxglove")
+        if getattr(args, "foxglove", False) and args.foxglove_port is None:
+            args.foxglove_port = DEFAULT_PORT
         return args.func(args)
     except KeyboardInterrupt:
         print("delayed-arm: interrupted", file=sys.stderr)

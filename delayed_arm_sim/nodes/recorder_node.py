@@ -39,7 +39,6 @@ import struct
 import sys
 import threading
 import time
-from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
@@ -52,6 +51,7 @@ from delayed_arm_sim.core.params import (
     experiment_configs,
     parameter_text_tree,
     parameter_tree,
+    read_text,
 )
 from delayed_arm_sim.interface import cdr
 from delayed_arm_sim.ros import wire
@@ -114,6 +114,8 @@ class Recorder(Node):
     """Records the loop topics into a bag; ``close()`` finishes it."""
 
     NODE_NAME = "recorder"
+    #: What `run_node` reports in one line: a bag that cannot be written or finished.
+    ERRORS = (BagWriteError,)
 
     def __init__(self, output: str | None = None, topics=None, config_text: str | None = None,
                  config_file: str | None = None, tap=None, intra_process: bool = False,
@@ -159,11 +161,7 @@ class Recorder(Node):
         if config_file and config_text:
             raise ParameterError("parameters 'config_file' and 'config_text' exclude each other")
         if config_file:
-            try:
-                config_text = Path(config_file).read_text(encoding="utf-8")
-            except (OSError, UnicodeDecodeError) as err:
-                raise ParameterError(f"parameter 'config_file': cannot read {config_file}: "
-                                     f"{getattr(err, 'strerror', None) or err}") from None
+            config_text = read_text(config_file, "config_file")
         self._refused: dict[str, int] = {}
         source = "config_file" if config_file else "config_text"
         # the run's parameters, when the run id or the stop count needs them

@@ -25,7 +25,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from delayed_arm_sim.core.timebase import seconds_to_ns
-from delayed_arm_sim.report.metrics import second_half, tracking_error
+from delayed_arm_sim.report.metrics import second_half, tracking_error, written_beside
 
 #: Points drawn per line at most (besides the first and last sample).
 MAX_POINTS = 5000
@@ -252,5 +252,6 @@ def write_figures(rec, out_dir, gap: str | None = None) -> dict:
             title = fig.get_suptitle()
             fig.suptitle(f"{title}{chr(10) if title else ''}incomplete recording: {span} "
                          f"shown; {gap}", fontsize=10)
-        fig.savefig(paths[key], dpi=DPI)
+        with written_beside(paths[key]) as part:
+            fig.savefig(part, dpi=DPI, format="png")
     return paths

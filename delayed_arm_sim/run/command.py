@@ -62,6 +62,7 @@ def experiment_tree(options: RunOptions) -> dict:
     a run's own ``params.yaml`` runs again.
     """
     tree = load_parameter_file(options.config) if options.config else parameter_tree()
+    experiment_configs(tree)                     # every value as given, also those the run sets
     duration = options.duration
     if duration is None:
         duration = tree["plant"]["duration"] or DEFAULT_DURATION_S
@@ -104,6 +105,8 @@ def run(options: RunOptions) -> int:
             tree = experiment_tree(options)
             if options.no_bag and not options.headless:
                 raise ParameterError("--no-bag: only with --headless")
+            if options.no_bag and options.viewer_topics:
+                raise ParameterError("--viewer-topics: needs the bag; not with --no-bag")
             # a port in use ends the command before anything is written
             view = _open_view(options, tree)
         except (ParameterError, ViewerError) as exc:
@@ -147,8 +150,9 @@ def _add_viewer_topics(bag_dir: Path) -> None:
 
 
 def _run(options: RunOptions, tree, plan, view, stop) -> int:
-    """The loop into ``plan.write_dir``; params.yaml beside the bag, the run put
-    in place, then the report."""
+    """The loop into ``plan.write_dir``; params.yaml beside the bag, then the
+    run put in place if it succeeded (else an old run stays, see ``_keep_old``),
+    then the report."""
     progress = sys.stderr.isatty() if options.progress is None else options.progress
     bag_dir = plan.write_dir
     with tempfile.TemporaryDirectory(prefix="delayed_arm_run-") as tmp:
@@ -158,9 +162,10 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
             outcome = _drive(options, tree, params_path, progress, bag_dir, stop, view)
             if options.viewer_topics and (bag_dir / "metadata.yaml").exists():
                 _add_viewer_topics(bag_dir)
-        except (RunError, OutputError) as exc:
-            plan.abort()
-            return _fail(str(exc), 1)
+        except (RunError, OSError) as exc:        # OSError: the bag's own (BagWriteError)
+            _fail(str(exc), 1)
+            _keep_old(options, plan)
+            return 1
         except BaseException:
             if not has_bag(bag_dir):
                 plan.abort()
@@ -176,25 +181,43 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
             install_file(params_path, bag_dir / PARAMS_FILE)
         except OutputError as exc:
             errors.append(str(exc))
-        try:
-            plan.commit()
-        except OutputError as exc:
-            errors.append(str(exc))
-    errors = [error for error in errors if error]
+        errors = [error for error in errors if error]
+        if not (outcome.exit_code or errors):
+            try:
+                plan.commit()
+            except OutputError as exc:
+                errors.append(str(exc))
     code = outcome.exit_code or (1 if errors else 0)
     for error in errors:
         print(f"delayed-arm run: {error}", file=sys.stderr)
+    _keep_old(options, plan)
     metrics = outcome.metrics
     if metrics is None:
-        if not options.report or code == 130 or not (options.out / "metadata.yaml").exists():
+        if not options.report or code == 130 or not (plan.write_dir / "metadata.yaml").exists():
             return code
         from delayed_arm_sim.report.report import report
         try:
-            metrics = report(options.out, allow_incomplete=True)   # its gap said above
+            metrics = report(plan.write_dir, allow_incomplete=True)   # its gap said above
         except (ValueError, OSError) as exc:
             return _fail(f"report: {exc}", code or 1)
-    print(summary_table(metrics, options.out))
+    if stop and not code:                        # a signal in the report phase: the run is whole
+        return _fail(f"interrupted; the run is in {plan.write_dir}, its report may be "
+                     f"incomplete (delayed-arm report makes it again)", 128 + stop.signum)
+    print(summary_table(metrics, plan.write_dir))
     return code
+
+
+def _keep_old(options: RunOptions, plan) -> None:
+    """A ``--force`` run that failed (an error, a divergence, a gap, a signal,
+    a full disk) replaces nothing: the old run stays, and the new one, if it
+    recorded anything, stays beside it, named in one line."""
+    if not plan.replacing:
+        return
+    if has_bag(plan.write_dir):
+        print(f"delayed-arm run: {options.out}: the old run is kept; this run is in "
+              f"{plan.write_dir}", file=sys.stderr)
+    else:
+        plan.abort()
 
 
 def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | None:

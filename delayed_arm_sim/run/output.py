@@ -18,11 +18,11 @@ from pathlib import Path
 import yaml
 
 from delayed_arm_sim.core.params import SHARED
-from delayed_arm_sim.report.metrics import METRICS_FILE
+from delayed_arm_sim.report.metrics import METRICS_FILE, written_beside
 
 PARAMS_FILE = "params.yaml"
 #: What a run writes; only these are removed when a run replaces another.
-RUN_FILES = ("metadata.yaml", "*.mcap", PARAMS_FILE, METRICS_FILE, "fig*.png")
+RUN_FILES = ("metadata.yaml", "*.mcap", PARAMS_FILE, METRICS_FILE, "fig*.png", ".*.part-*")
 
 
 class OutputError(OSError):
@@ -44,6 +44,11 @@ class OutputPlan:
         self.out = out
         self.write_dir = write_dir
         self._staging = staging           # the directory holding write_dir, if replacing
+
+    @property
+    def replacing(self) -> bool:
+        """Whether the run is written beside an old one, not yet put in its place."""
+        return self._staging is not None
 
     def commit(self) -> None:
         """Put the new run in place of the old one (a no-op when written in place)."""
@@ -118,7 +123,7 @@ def prepare_output(out: Path, replace: bool) -> OutputPlan:
     if own_files(out, RUN_FILES, "run"):
         if not replace:
             raise OutputError(f"{out}: already holds a run; pass --force to replace it")
-        return _staged(out)
+        return staged(out)
     if out.is_dir():
         _probe(out, out)                  # empty: written in place, mode kept
         return OutputPlan(out, out)
@@ -140,7 +145,8 @@ def _probe(out: Path, directory: Path) -> None:
         raise OutputError(f"{out}: not writable ({exc.strerror})") from None
 
 
-def _staged(out: Path) -> OutputPlan:
+def staged(out: Path) -> OutputPlan:
+    """A plan that writes beside the existing ``out`` and swaps on ``commit()``."""
     target = out.resolve()
     try:
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.new-", dir=target.parent))
@@ -163,11 +169,9 @@ def parameter_file_text(tree: dict) -> str:
 def install_file(src: Path, dst: Path) -> None:
     """Copy ``src`` to ``dst`` through a file beside it and a rename: ``dst`` is
     either whole or absent, never empty (a full disk)."""
-    part = dst.with_name(f".{dst.name}.part-{os.getpid()}")
     try:
-        shutil.copyfile(src, part)
-        os.replace(part, dst)
+        with written_beside(dst) as part:
+            shutil.copyfile(src, part)
     except OSError as exc:
-        part.unlink(missing_ok=True)
         raise OutputError(f"{dst}: cannot write ({exc.strerror})") from None
 
