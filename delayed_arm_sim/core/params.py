@@ -336,6 +336,9 @@ def config_of(section: str, params: dict) -> Config:
     flat = flatten(params)
     law_parameters(section, flat)
     specs = [s for s in node_specs(section).values() if not s.ros]
+    for spec in node_specs(section).values():  # rclpy's own, when given: checked, not kept
+        if spec.ros and spec.name in flat:
+            check(spec, flat[spec.name])
     config = Config(
         **{s.name.replace(".", "_"): check(s, flat.get(s.name, s.default)) for s in specs}
     )

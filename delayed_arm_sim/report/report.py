@@ -17,6 +17,7 @@ from delayed_arm_sim.report.completeness import first_gap
 from delayed_arm_sim.report.figures import write_figures
 from delayed_arm_sim.report.metrics import METRICS_FILE, compute_metrics, write_metrics
 from delayed_arm_sim.report.recording import SeriesError, load_recording
+from delayed_arm_sim.run.output import has_bag
 
 PROG = "delayed-arm report"
 
@@ -41,14 +42,18 @@ def report(bag_dir, out_dir=None, *, recover: bool = False,
     from the messages its complete chunks hold (metrics: ``truncated`` true).
     A bag with a gap (``completeness.first_gap``) is refused (``ReportError``)
     unless ``allow_incomplete`` or ``recover``: then metrics.json names the gap
-    (``incomplete``) and every figure's title the span it shows.
+    (``incomplete``) and every figure's title the span it shows.  An
+    ``out_dir`` that holds another run's bag is refused, as ``run`` does.
     """
+    out = Path(default_out_dir(bag_dir) if out_dir is None else out_dir)
+    if out.resolve() != default_out_dir(bag_dir).resolve() and has_bag(out):
+        raise ReportError(f"{out}: holds another run; its report is not replaced "
+                          f"(choose another --out)")
     recording = load_recording(bag_dir, recover=recover)
     gap = first_gap(recording)
     if gap and not (allow_incomplete or recover):
         raise ReportError(f"{bag_dir}: the recording is incomplete: {gap} "
                           f"(--allow-incomplete reports it anyway)")
-    out = Path(default_out_dir(bag_dir) if out_dir is None else out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
         metrics = compute_metrics(recording)
