@@ -24,6 +24,10 @@ def positive_float(text: str) -> float:
     return _checked(text, float, lambda v: 0 < v < math.inf, "a number > 0")
 
 
+def rate(text: str) -> float:
+    """argparse type: a pace, a finite number >= 0 (1: real time, 0: as fast as possible)."""
+    return _checked(text, float, lambda v: 0 <= v < math.inf, "a number >= 0")
+
 def play_rate(text: str) -> float:
     """argparse type: a playback rate, 0.001 to 1000 (the player's bounds)."""
     return _checked(text, float, lambda v: 1e-3 <= v <= 1e3, "a number from 0.001 to 1000")
@@ -50,6 +54,13 @@ def port_number(text: str) -> int:
     """argparse type: a TCP port 0–65535 (0: any free port, printed)."""
     return _checked(text, int, lambda v: 0 <= v <= 65535, "a port number 0-65535")
 
+
+def setting(text: str) -> tuple[str, str]:
+    """argparse type: ``KEY=VALUE`` (the value's YAML is read by the command)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"must be KEY=VALUE, got {text!r}")
+    return key, value
 
 def out_directory(text: str) -> Path:
     """argparse type: an output directory that is not empty text, resolves (no

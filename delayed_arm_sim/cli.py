@@ -1,9 +1,12 @@
 """``delayed-arm``: run, report, play and sweep the delayed-arm experiment.
 
     delayed-arm run [--config FILE] [--duration S] [--out DIR] [--processes | --headless [--no-bag]]
+                    [--foxglove [--rate R] [--wait-for-subscribers N]]
     delayed-arm report BAG [--out DIR] [--recover] [--allow-incomplete]
     delayed-arm play BAG [--rate R] [--topics T ...] [--loop] [--foxglove]
-    delayed-arm sweep SPEC [--out DIR] [--workers N | --scheduler ADDRESS] [--resume | --force]
+    delayed-arm sweep SPEC [--out DIR] [--set KEY=VALUE ...] [--duration S]
+                      [--workers N | --scheduler ADDRESS] [--resume | --force]
+    delayed-arm delay-map RESULTS_CSV [--out DIR]
     delayed-arm urdf [--config FILE] [--out FILE]
 
 Every subcommand's arguments are here; its module is imported only when it
@@ -32,12 +35,18 @@ for _signum, _default in ((signal.SIGINT, signal.default_int_handler),
         signal.signal(_signum, _interrupted_at_start)
 
 import argparse  # noqa: E402
+import importlib  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 from delayed_arm_sim.arguments import play_rate, port_number, positive_float  # noqa: E402
 from delayed_arm_sim.arguments import out_directory, positive_int, scheduler_address  # noqa: E402
-from delayed_arm_sim.arguments import subscriber_count  # noqa: E402
+from delayed_arm_sim.arguments import rate, setting, subscriber_count  # noqa: E402
 from delayed_arm_sim.viewer import DEFAULT_PORT  # noqa: E402
+
+
+def _main_of(module: str):
+    """A subcommand's ``main_from_args(args)``, its module imported only when it runs."""
+    return lambda args: importlib.import_module(module).main_from_args(args)
 
 
 def _add_foxglove(p) -> None:
@@ -69,6 +78,11 @@ def _add_run(sub):
     p.add_argument("--no-report", action="store_true",
                    help="only the bag and params.yaml (`delayed-arm report DIR` makes the rest)")
     _add_foxglove(p)
+    p.add_argument("--rate", type=rate, default=None, metavar="R",
+                   help="with --foxglove: the run's pace (default 1: real time; 0: as fast "
+                        "as possible; not with --processes)")
+    p.add_argument("--wait-for-subscribers", type=subscriber_count, default=0, metavar="N",
+                   help="with --foxglove: start once N clients have subscribed")
     p.add_argument("--viewer-topics", action="store_true",
                    help="also write the viewing topics (/viewer/...) to "
                         "DIR/viewer/viewer.mcap, for Foxglove to open")
@@ -84,6 +98,7 @@ def _run(args) -> int:
                           progress=False if args.no_progress else None,
                           report=not args.no_report,
                           foxglove_port=args.foxglove_port if args.foxglove else None,
+                          rate=args.rate, wait_for_subscribers=args.wait_for_subscribers,
                           viewer_topics=args.viewer_topics))
 
 
@@ -97,12 +112,7 @@ def _add_report(sub):
                    help="report a truncated or damaged bag from what its intact chunks hold")
     p.add_argument("--allow-incomplete", action="store_true",
                    help="report a bag with a gap anyway (metrics.json and the titles say what)")
-    p.set_defaults(func=_report)
-
-
-def _report(args) -> int:
-    from delayed_arm_sim.report.report import main_from_args
-    return main_from_args(args)
+    p.set_defaults(func=_main_of("delayed_arm_sim.report.report"))
 
 
 def _add_play(sub):
@@ -114,14 +124,10 @@ def _add_play(sub):
                    help="topics to play (default: all in the bag)")
     p.add_argument("--loop", action="store_true", help="start over when done")
     p.add_argument("--wait-for-subscribers", type=subscriber_count, default=0, metavar="N",
-                   help="before the first message, wait for N subscribers on every topic")
+                   help="before the first message, wait for N subscribers on every topic "
+                        "(with --foxglove: N clients)")
     _add_foxglove(p)                      # --foxglove: served to Foxglove instead of DDS
-    p.set_defaults(func=_play)
-
-
-def _play(args) -> int:
-    from delayed_arm_sim.play import main_from_args
-    return main_from_args(args)
+    p.set_defaults(func=_main_of("delayed_arm_sim.play"))
 
 
 def _add_sweep(sub):
@@ -129,6 +135,11 @@ def _add_sweep(sub):
     p.add_argument("spec", type=Path, metavar="SPEC", help="sweep spec (YAML)")
     p.add_argument("--out", type=out_directory, metavar="DIR",
                    help="output directory (default runs/sweeps/<SPEC name>)")
+    p.add_argument("--set", type=setting, action="append", default=[], metavar="KEY=VALUE",
+                   help="a grid key swept over this one value, any other key set in the "
+                        "base (repeatable; VALUE is YAML)")
+    p.add_argument("--duration", type=positive_float, metavar="SECONDS",
+                   help="simulated seconds per point instead of the spec's")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=positive_int, metavar="N",
                        help="worker processes of the embedded Dask cluster (default: one per core)")
@@ -150,7 +161,15 @@ def _sweep(args) -> int:
     return sweep(SweepOptions(spec=args.spec, out=args.out, workers=args.workers,
                               scheduler=args.scheduler, resume=args.resume, force=args.force,
                               progress=False if args.no_progress else None,
-                              batch=args.batch))
+                              batch=args.batch, sets=dict(args.set), duration=args.duration))
+
+
+def _add_delay_map(sub):
+    p = sub.add_parser("delay-map", help="the delay margins of a network-delay sweep")
+    p.add_argument("results", type=Path, metavar="RESULTS_CSV", help="the sweep's results.csv")
+    p.add_argument("--out", type=Path, metavar="DIR",
+                   help="where network_delay.png and .md go (default: beside RESULTS_CSV)")
+    p.set_defaults(func=_main_of("delayed_arm_sim.sweep.delay_map"))
 
 
 def _add_urdf(sub):
@@ -159,12 +178,15 @@ def _add_urdf(sub):
                    help="ROS 2 parameter YAML (missing keys take the paper's values)")
     p.add_argument("--out", type=Path, metavar="FILE", default=None,
                    help="file to write (default: standard output)")
-    p.set_defaults(func=_urdf)
+    p.set_defaults(func=_main_of("delayed_arm_sim.viewer.urdf"))
 
 
-def _urdf(args) -> int:
-    from delayed_arm_sim.viewer.urdf import main_from_args
-    return main_from_args(args)
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("delayed_arm_sim")
+    except PackageNotFoundError:             # the source tree, not installed
+        return "(not installed)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -172,8 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="delayed-arm",
         description="Adaptive NN tracking control of a two-link arm with time-varying "
                     "delays, as a ROS 2 node graph.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in (_add_run, _add_report, _add_play, _add_sweep, _add_urdf):
+    for add in (_add_run, _add_report, _add_play, _add_sweep, _add_delay_map, _add_urdf):
         add(sub)
     return parser
 

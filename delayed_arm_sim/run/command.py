@@ -40,7 +40,14 @@ class RunOptions:
     progress: bool | None = None       # None: when stderr is a terminal
     report: bool = True
     foxglove_port: int | None = None   # --foxglove: serve live on this port
+    rate: float | None = None          # --foxglove's pace (None: 1, real time)
+    wait_for_subscribers: int = 0      # --foxglove: start once this many clients subscribed
+    serve_after: bool = True           # --foxglove: serve on after the end, until Ctrl-C
     viewer_topics: bool = False        # --viewer-topics: viewer.mcap beside the bag
+
+    @property
+    def pace(self) -> float:
+        return 1.0 if self.rate is None else self.rate
 
 
 #: ROS stamps hold int32 seconds: no run may reach past them.
@@ -107,11 +114,17 @@ def run(options: RunOptions) -> int:
                 raise ParameterError("--no-bag: only with --headless")
             if options.no_bag and options.viewer_topics:
                 raise ParameterError("--viewer-topics: needs the bag; not with --no-bag")
+            for flag, given in (("--rate", options.rate is not None),
+                                ("--wait-for-subscribers", options.wait_for_subscribers)):
+                if given and options.foxglove_port is None:
+                    raise ParameterError(f"{flag}: only with --foxglove")
             # a port in use ends the command before anything is written
             view = _open_view(options, tree)
         except (ParameterError, ViewerError) as exc:
             return _fail(str(exc), 2)
         with view or contextlib.nullcontext():
+            if view and not view.wait_for_clients(options.wait_for_subscribers, lambda: stop):
+                return _fail(INTERRUPTED_NO_BAG, 130)
             try:
                 plan = prepare_output(options.out, options.force)
             except OutputError as exc:
@@ -119,7 +132,10 @@ def run(options: RunOptions) -> int:
             if stop:
                 plan.abort()
                 return _fail(INTERRUPTED_NO_BAG, 130)
-            return _run(options, tree, plan, view, stop)
+            code = _run(options, tree, plan, view, stop)
+            if view and options.serve_after and not stop:
+                view.serve_until(lambda: stop)       # Ctrl-C: the run's own status
+            return code
 
 
 def _fail(error: str, code: int) -> int:
@@ -136,7 +152,12 @@ def _open_view(options: RunOptions, tree):
     except ImportError as exc:                   # a ROS workspace without the pip package
         raise ViewerError(f"--foxglove: needs foxglove-sdk ({exc}): "
                           f"pip install foxglove-sdk") from None
-    return open_run_view(options.foxglove_port, tree, options.processes)
+    if options.processes and options.pace:
+        print("delayed-arm run: note: --processes runs are not paced: each node is a process "
+              "of its own and runs as fast as it can", file=sys.stderr)
+    in_process = not (options.processes or options.headless)
+    return open_run_view(options.foxglove_port, tree, options.processes,
+                         rate=options.pace if in_process else 0.0)
 
 
 def _add_viewer_topics(bag_dir: Path) -> None:
@@ -242,7 +263,7 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
                                bag=not options.no_bag, report=options.report)
         if view is not None and not options.no_bag:     # --foxglove: the bag at real time
             from delayed_arm_sim.viewer.bags import serve_recorded
-            serve_recorded(view, bag_dir, stop)
+            serve_recorded(view, bag_dir, stop, options.pace)
         return outcome
     try:
         claim = claim_domain_id()
@@ -255,7 +276,8 @@ def _drive(options, tree, params_path, progress, bag_dir, stop, view=None) -> Lo
             return run_processes(tree, bag_dir, params_path, env, progress, stop,
                                  view=view, keep_fds=(claim.fileno(),))
         from delayed_arm_sim.run.in_process import run_in_process
-        return run_in_process(tree, bag_dir, params_path, env, progress, stop, view=view)
+        return run_in_process(tree, bag_dir, params_path, env, progress, stop, view=view,
+                              shown_as=str(options.out))
 
 
 #: The summary a run prints: (label, metrics.json key, unit).

@@ -1,4 +1,4 @@
 """``delayed-arm sweep``: many scenarios of the headless loop, on Dask workers
-(docs/SWEEPS.md).  Nothing here imports ROS: a worker needs only the package
-and its requirements.
+(docs/SWEEPS.md), and ``delayed-arm delay-map``.  Nothing here imports ROS: a
+worker needs only the package and its requirements.
 """

@@ -1,9 +1,11 @@
 """A recorded bag for the viewer: served live, or its viewing topics beside it.
 
 ``serve_bag`` (``play BAG --foxglove``; ``serve_recorded`` for ``run
---headless --foxglove``) needs no ROS: the bag's messages are fed to a
-``LiveView`` at the player node's timing; with ``loop`` the clients' buffers
-are cleared and the bag is served again.  ``add_viewer_topics`` (``run
+--headless --foxglove``) needs no ROS: once ``wait_for`` clients have
+subscribed, the bag's messages are fed to a ``LiveView`` at the player
+node's timing (rate 0: at once); with ``loop`` the clients' buffers are
+cleared and the bag is served again, without it the server stays open after
+the end until Ctrl-C.  ``add_viewer_topics`` (``run
 --viewer-topics``) samples the viewing topics as the live viewer does into
 ``viewer/viewer.mcap`` beside the bag, not into it: ROS readers accept only
 ros2msg/ros2idl schemas there (docs/LIVE_VIEW.md).
@@ -39,7 +41,8 @@ MAX_SLEEP = 0.05
 
 
 def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = DEFAULT_PORT,
-              topics=None, stop=lambda: False, announce=True, on_start=None) -> int:
+              topics=None, stop=lambda: False, announce=True, on_start=None,
+              wait_for: int = 0) -> int:
     """Serve ``path`` until done (or ``stop()``); returns the messages fed.
 
     Raises ``BagError``/``ValueError`` for a bad bag or topic, and
@@ -57,10 +60,18 @@ def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = DEFAULT_P
             view.announce()
         if on_start is not None:
             on_start(view)
+        if not view.wait_for_clients(wait_for, stop):
+            return 0
         while True:
             count = feed_paced(view, bag, selected, rate, stop)
             fed += abs(count)
-            if count <= 0 or not loop:         # stopped, an empty bag, or played once
+            if count <= 0:                     # stopped, or an empty bag
+                break
+            if not loop:
+                try:
+                    view.serve_until(stop)
+                except KeyboardInterrupt:      # Ctrl-C after the end: done
+                    pass
                 break
             view.clear()
     return fed
@@ -69,7 +80,7 @@ def serve_bag(path, rate: float = 1.0, loop: bool = False, port: int = DEFAULT_P
 def feed_paced(view, bag, topics, rate: float, stop) -> int:
     """One pass over ``bag``, each message fed at its stamp's wall time over
     ``rate``; the messages fed, negated if ``stop()`` cut the pass short."""
-    scale = 1.0 / (float(rate) * 1e9)
+    scale = 1.0 / (float(rate) * 1e9) if rate else 0.0
     first = start = None
     fed = 0
     for message in bag.messages(topics):
@@ -88,11 +99,11 @@ def feed_paced(view, bag, topics, rate: float, stop) -> int:
     return fed
 
 
-def serve_recorded(view: LiveView, bag_dir, stop) -> None:
-    """A ``run --headless --foxglove`` bag, served to ``view`` at real time
+def serve_recorded(view: LiveView, bag_dir, stop, rate: float = 1.0) -> None:
+    """A ``run --headless --foxglove`` bag, served to ``view`` at ``rate``
     (until ``stop``)."""
     if (bag_dir / "metadata.yaml").exists():
-        feed_paced(view, open_bag(bag_dir, recover=True), list(LOOP_TOPICS), 1.0,
+        feed_paced(view, open_bag(bag_dir, recover=True), list(LOOP_TOPICS), rate,
                    stop=lambda: bool(stop))
 
 
