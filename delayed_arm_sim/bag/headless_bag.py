@@ -148,9 +148,10 @@ def headless_columns(result, plant_cfg, ref_cfg):
 
 
 def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: str,
-                       wall_time: float) -> BagWriter:
+                       wall_time: float) -> tuple[BagWriter, float]:
     """Write the bag of a headless run (``result``: the arrays of ``SimulationResult``)
-    into the new directory ``out``; the closed writer, for its counts.
+    into the new directory ``out``; the closed writer (for its counts) and the
+    wall time it recorded.
 
     ``wall_time`` is the loop's; the bag records it plus the time spent writing,
     so a bag's real-time factor is that of the whole run.  Raises
@@ -172,7 +173,7 @@ def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: st
         writer.add_metadata(RUN_METADATA, {"wall_time": repr(wall), "mode": "headless"})
     finally:
         writer.close()
-    return writer
+    return writer, wall
 
 
 class _Synthetic:
@@ -210,7 +211,7 @@ def bench_write(duration: float = 20.0, tree=None, repeat: int = 1) -> dict:
         for i in range(max(1, repeat)):
             out = Path(tmp) / f"bag{i}"
             started = time.perf_counter()
-            writer = write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, "", 0.0)
+            writer, _ = write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, "", 0.0)
             seconds = time.perf_counter() - started
             size = writer.mcap_path.stat().st_size
             best = seconds if best is None else min(best, seconds)

@@ -65,8 +65,13 @@ def _surplus(got: np.ndarray, want: np.ndarray) -> np.ndarray:
     return np.repeat(stamps, keep)
 
 
-def gaps(bag_dir, tree: dict, steps: int, finished: bool = True) -> str | None:
+def gaps(bag_dir, tree: dict, steps: int, finished: bool = True,
+         recorded: dict | None = None) -> str | None:
     """One line naming what is missing (or extra) in the recording, or None.
+
+    ``recorded``: {topic: log times} of what was written, when the writer has
+    them (a headless bag is written from the run's arrays); otherwise they are
+    read back from the bag.
 
     ``finished``: the plant completed its duration, so the bag must hold
     exactly the loop's messages.  Otherwise (a signal, a failure) the loop may
@@ -76,7 +81,8 @@ def gaps(bag_dir, tree: dict, steps: int, finished: bool = True) -> str | None:
     expected = expected_stamps(tree, steps)
     if not finished:
         expected = {topic: stamps[:-1] for topic, stamps in expected.items()}
-    recorded = recorded_stamps(bag_dir, expected)
+    if recorded is None:
+        recorded = recorded_stamps(bag_dir, expected)
     problems = []
     for topic, want in expected.items():
         got = recorded[topic]

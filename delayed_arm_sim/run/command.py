@@ -214,7 +214,8 @@ def _check_complete(bag_dir: Path, tree: dict, outcome: LoopOutcome) -> str | No
             return None                          # how far the loop got is not known
         steps = planned
     try:
-        return gaps(bag_dir, tree, steps, finished=steps >= planned)
+        return gaps(bag_dir, tree, steps, finished=steps >= planned,
+                    recorded=outcome.recorded)
     except Exception as exc:                     # a bag that cannot be read back
         return f"cannot check the recording in {bag_dir}: {exc}"
 

@@ -5,11 +5,13 @@
 the nodes call, and hands back arrays.  From them this module writes
 
 - with a bag (``run --headless``): the same messages the nodes publish, into
-  the same kind of bag, so ``report`` treats both alike and the metrics agree
-  exactly;
-- without (``run --headless --no-bag``): ``metrics.json`` (and the figures)
-  straight from the arrays, computed by ``metrics.compute_metrics`` on a
-  ``series.Recording`` built from them, the very definitions ``report`` uses.
+  the same kind of bag, so ``report BAG`` treats both alike and the metrics
+  agree exactly; the bag is not read back: its completeness is checked from
+  the stamps it was written from, and the report of a finished run comes from
+  the arrays, as without a bag;
+- ``metrics.json`` (and the figures) straight from the arrays, computed by
+  ``metrics.compute_metrics`` on a ``series.Recording`` built from them, the
+  very definitions ``report`` uses (``--no-bag``: only these).
 
 ``evaluate(tree, duration)`` is the same run for a sweep: the metrics as a
 dict, plus ``status`` and ``error``.  Nothing here imports rclpy.  The wall
@@ -70,15 +72,18 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
         bar.close()
     error = INTERRUPTED if result.interrupted else result.error
     code = 130 if result.interrupted else 1 if result.error else 0
+    recorded = None
     if bag:
         from delayed_arm_sim.bag import BagWriteError
         from delayed_arm_sim.bag.headless_bag import write_headless_bag
         try:
-            write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg,
-                               Path(params_path).read_text(), wall)
+            _, wall = write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg,
+                                         Path(params_path).read_text(), wall)
         except BagWriteError as exc:
             raise RunError(str(exc)) from None
-        return LoopOutcome(code, error, result.steps)
+        recorded = written_stamps(result, plant_cfg)
+        if code != 0 or not report:     # `report` of the bag, as for the other modes
+            return LoopOutcome(code, error, result.steps, recorded=recorded)
     from delayed_arm_sim.report.metrics import compute_metrics, write_metrics
     from delayed_arm_sim.run.output import METRICS_FILE
     recording = recording_from_result(result, plant_cfg, ref_cfg, wall)
@@ -93,7 +98,7 @@ def run_headless(tree, out, params_path, progress, stop, *, bag: bool = True,
     except OSError as exc:
         raise RunError(f"cannot write into {exc.filename or out}: "
                        f"{exc.strerror or type(exc).__name__}") from None
-    return LoopOutcome(code, error, result.steps, metrics)
+    return LoopOutcome(code, error, result.steps, metrics, recorded)
 
 
 def evaluate(tree: dict, duration: float) -> dict:
@@ -140,6 +145,14 @@ def topic_counts(result: SimulationResult, plant_cfg, ref_cfg) -> dict:
     if result.command is not None:
         counts[COMMAND_DELAYED] = n
     return counts
+
+
+def written_stamps(result: SimulationResult, plant_cfg) -> dict:
+    """{topic: log times} of the lockstep topics in the bag written from ``result``
+    (what ``completeness.gaps`` checks, without reading the bag back)."""
+    t_ns = np.asarray(result.t_ns, dtype=np.int64)
+    return {JOINT_STATES: t_ns, EFFORT_COMMAND: t_ns, CLOCK: t_ns[::plant_cfg.clock_every],
+            DIAGNOSTICS: np.asarray(result.diagnostics_t_ns, dtype=np.int64)}
 
 
 def recording_from_result(result: SimulationResult, plant_cfg, ref_cfg,

@@ -23,7 +23,8 @@ class LoopOutcome:
     exit_code: int                     # 0 done, 1 failed (divergence, timeout), 130 interrupted
     error: str | None = None
     steps: int | None = None           # commands the plant took, when known
-    metrics: dict | None = None        # already computed (run --headless --no-bag)
+    metrics: dict | None = None        # already computed (run --headless)
+    recorded: dict | None = None       # {topic: log times} written (run --headless)
 
 
 class StopRequest:
