@@ -130,7 +130,8 @@ def test_metadata_statistics_and_independent_readers(tmp_path):
     tree = _tree(0.3, lookahead=0.0123, preview_points=7)
     configs = experiment_configs(tree)
     result = _random_result(1500, seed=4)
-    write_headless_bag(tmp_path / "new", result, *configs, "plant: {}\n", 1.5)
+    write_headless_bag(tmp_path / "new", result, *configs, "plant: {}\n", 1.5,
+                       chunk_size=64 * 1024)                  # several chunks
     _one_by_one(tmp_path / "old", result, *configs)
     (new_file,) = (tmp_path / "new").glob("*.mcap")
     old, _ = _messages(next((tmp_path / "old").glob("*.mcap")))

@@ -173,7 +173,8 @@ def test_recover_reports_a_bag_with_one_damaged_chunk(tmp_path, capsys):
 
     bag = tmp_path / "run"
     write_headless_bag(bag, _Synthetic(5000, 200_000, 5, 17),
-                       *experiment_configs(parameter_tree()), "", 1.0)
+                       *experiment_configs(parameter_tree()), "", 1.0,
+                       chunk_size=64 * 1024)                 # several chunks
     (path,) = bag.glob("*.mcap")
     with open(path, "rb") as stream:
         summary = make_reader(stream).get_summary()

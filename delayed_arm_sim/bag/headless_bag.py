@@ -18,7 +18,6 @@ No ROS import.
 
 from __future__ import annotations
 
-import math
 import tempfile
 import time
 from pathlib import Path
@@ -26,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from delayed_arm_sim.bag import CONFIG_METADATA, RUN_METADATA
-from delayed_arm_sim.bag.writer import BagWriter
+from delayed_arm_sim.bag.writer import COLUMNS_CHUNK_SIZE, BagWriter
 from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.interface.cdr import ClockEncoder, JointStateEncoder, JointTrajectoryEncoder
 from delayed_arm_sim.interface.topics import (
@@ -148,7 +147,8 @@ def headless_columns(result, plant_cfg, ref_cfg):
 
 
 def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: str,
-                       wall_time: float) -> tuple[BagWriter, float]:
+                       wall_time: float, chunk_size: int = COLUMNS_CHUNK_SIZE
+                       ) -> tuple[BagWriter, float]:
     """Write the bag of a headless run (``result``: the arrays of ``SimulationResult``)
     into the new directory ``out``; the closed writer (for its counts) and the
     wall time it recorded.
@@ -158,17 +158,13 @@ def write_headless_bag(out, result, plant_cfg, ref_cfg, ctl_cfg, params_text: st
     ``BagWriteError`` (one line) if the bag cannot be written.
     """
     started = time.monotonic()
-    writer = BagWriter(out)
-    # the schedule repeats every `period` steps (but for the /reference chunks):
-    # blocks of that many steps are assembled at once
-    period = math.lcm(plant_cfg.clock_every, ctl_cfg.diagnostics_every)
-    period = period if period <= 64 else 1
+    writer = BagWriter(out, chunk_size=chunk_size)
     try:
         columns = headless_columns(result, plant_cfg, ref_cfg)
         for topic in [*LOOP_TOPICS, *(c[0] for c in columns if c[0] in DELAYED_TOPICS)]:
             writer.add_topic(topic, {**LOOP_TOPICS, **DELAYED_TOPICS}[topic], qos=LOOP_QOS)
         writer.add_metadata(CONFIG_METADATA, {"path": "", "text": params_text})
-        writer.write_columns(columns, blocks=[c[3] // (_SLOTS * period) for c in columns])
+        writer.write_columns(columns)
         wall = wall_time + (time.monotonic() - started)
         writer.add_metadata(RUN_METADATA, {"wall_time": repr(wall), "mode": "headless"})
     finally:

@@ -51,6 +51,9 @@ SCHEMA_ENCODING = "ros2msg"
 MESSAGE_ENCODING = "cdr"
 #: ~0.08 s of the 5 kHz loop (about 650 bytes of records per step).
 CHUNK_SIZE = 256 * 1024
+#: The chunks of a bag written at once (a headless run's): the MCAP C++
+#: library's default; no recording is at risk while such a bag is written.
+COLUMNS_CHUNK_SIZE = 768 * 1024
 #: Threads compressing the chunks of ``write_columns`` in parallel.
 PACK_THREADS = 4
 #: What rmw reports for an unset (infinite) duration: RMW_DURATION_INFINITE.
@@ -135,9 +138,10 @@ _HEAD_SIZE = _HEAD.size                   # 31
 _INDEX_HEAD = struct.Struct("<BQHI")       # MessageIndex: opcode, length, channel, records length
 
 
-#: zstd level of the chunks: 1, what the MCAP C++ library (rosbag2's writer) calls
-#: its default level; about twice as fast as the Python library's 3, ~3 % larger.
-ZSTD_LEVEL = 1
+#: zstd level of the chunks: -3, one of zstd's fast levels: for this loop's
+#: messages 40 % less CPU than level 1 (what the MCAP C++ library, rosbag2's
+#: writer, calls its default), 7 % larger.
+ZSTD_LEVEL = -3
 
 
 def _compressor(kind: CompressionType):
@@ -175,10 +179,9 @@ class _ChunkWriter(Writer):
         return self._Writer__chunk_builder.end()
 
     def pack(self, records) -> tuple:
-        """(records, compressed, CRC) of one chunk; thread-safe (the codecs and
-        zlib release the GIL, so chunks can be packed in parallel)."""
-        data = bytes(records)
-        return data, self._make_compress()(data), zlib.crc32(data)
+        """(records, compressed, CRC) of one chunk (any buffer); thread-safe (the
+        codecs and zlib release the GIL, so chunks can be packed in parallel)."""
+        return records, self._make_compress()(records), zlib.crc32(records)
 
     def add_chunk(self, records, channels: np.ndarray, log_times: np.ndarray,
                   offsets: np.ndarray, packed: tuple | None = None) -> None:
@@ -192,8 +195,7 @@ class _ChunkWriter(Writer):
         flush = self._Writer__flush
         stream = self._Writer__stream
         if packed is None:
-            data = bytes(records)
-            packed = data, self._compress(data), zlib.crc32(data)
+            packed = records, self._compress(records), zlib.crc32(records)
         data, compressed, crc = packed
         start_time, end_time = int(log_times.min()), int(log_times.max())
         chunk = Chunk(compression=self._kind, data=compressed,
@@ -233,83 +235,6 @@ class _ChunkWriter(Writer):
         stats.message_end_time = max(stats.message_end_time, end_time)
         stats.message_count += len(channels)
         stats.chunk_count += 1
-
-
-def message_records(channel_id: int, log_times, payloads: np.ndarray,
-                    publish_times=None) -> np.ndarray:
-    """(N, 31 + L) uint8: an MCAP Message record per row of ``payloads`` (N, L) uint8."""
-    n, length = payloads.shape
-    out = np.empty((n, _HEAD_SIZE + length), dtype=np.uint8)
-    head = _HEAD.pack(Opcode.MESSAGE, 22 + length, channel_id, 0, 0, 0)
-    out[:, :_HEAD_SIZE] = np.frombuffer(head * n, dtype=np.uint8).reshape(n, _HEAD_SIZE)
-    log = np.ascontiguousarray(log_times, dtype="<u8").view(np.uint8).reshape(n, 8)
-    out[:, 15:23] = log
-    out[:, 23:31] = (log if publish_times is None else
-                     np.ascontiguousarray(publish_times, dtype="<u8").view(np.uint8).reshape(n, 8))
-    out[:, _HEAD_SIZE:] = payloads
-    return out
-
-
-def _pieces(records, column_of, row_of, block):
-    """The write-ordered records as byte pieces, and the index of each piece's
-    last message.
-
-    ``records[c]`` (n_c, L_c) uint8; message i is row ``row_of[i]`` of column
-    ``column_of[i]``.  Without ``block`` a piece per message; with it, one
-    piece per block, the blocks of one column sequence built together.
-    """
-    n = len(column_of)
-    if block is None:
-        blobs = [r.tobytes() for r in records]
-        sizes = [r.shape[1] for r in records]
-        pieces = [blobs[c][r * sizes[c]:(r + 1) * sizes[c]]
-                  for c, r in zip(column_of.tolist(), row_of.tolist())]
-        return pieces, np.arange(n, dtype=np.int64)
-    starts = np.flatnonzero(np.r_[True, block[1:] != block[:-1]])
-    counts = np.diff(np.r_[starts, n])
-    position = np.arange(n, dtype=np.int64) - np.repeat(starts, counts)
-    # a hash of each block's column sequence; groups are then checked exactly
-    weights = np.power(np.int64(1_000_003), np.arange(counts.max(), dtype=np.int64))
-    signature = np.add.reduceat((column_of + 1) * weights[position], starts)
-    pieces = [None] * len(starts)
-    for length in np.unique(counts):
-        of_length = np.flatnonzero(counts == length)
-        for sig in np.unique(signature[of_length]):
-            group = of_length[signature[of_length] == sig]
-            index = starts[group][:, None] + np.arange(length)      # (blocks, messages)
-            cols = column_of[index]
-            same = (cols == cols[0]).all(axis=1)
-            rest = group[~same]
-            group, index = group[same], index[same]
-            _assemble(records, cols[0], row_of[index], group, pieces)
-            for b in rest:                                        # a hash collision: alone
-                at = starts[b] + np.arange(length)
-                _assemble(records, column_of[at], row_of[at][None, :], np.array([b]), pieces)
-    return pieces, np.r_[starts[1:], n] - 1
-
-
-def _assemble(records, sequence, rows, group, pieces):
-    """Blocks ``group`` (all of column sequence ``sequence``; ``rows`` (blocks, messages))
-    as one array, then one bytes piece per block."""
-    widths = [records[c].shape[1] for c in sequence.tolist()]
-    table = np.empty((len(group), sum(widths)), dtype=np.uint8)
-    at = 0
-    for j, (c, width) in enumerate(zip(sequence.tolist(), widths)):
-        table[:, at:at + width] = _rows(records[c], rows[:, j])
-        at += width
-    blob = memoryview(table.tobytes())
-    width = table.shape[1]
-    for i, b in enumerate(group.tolist()):
-        pieces[b] = blob[i * width:(i + 1) * width]
-
-
-def _rows(array: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """array[index], as a strided view when the index is an arithmetic progression."""
-    if len(index) > 1:
-        step = int(index[1] - index[0])
-        if step > 0 and np.array_equal(index, index[0] + step * np.arange(len(index))):
-            return array[int(index[0])::step][:len(index)]
-    return array[index]
 
 
 class BagWriter:
@@ -434,77 +359,78 @@ class BagWriter:
         while self._packing:
             self._add_packed(self._packing.popleft())
 
-    def write_columns(self, columns, blocks=None) -> None:
+    def write_columns(self, columns) -> None:
         """Many messages at once, merged into one write order.
 
         ``columns``: (topic, log_times (N,) int64, payloads (N, L) uint8 or a
         structured array of N rows, keys (N,)): each column's messages, all of
         one length, and the key that orders them among all columns' messages
-        (ties: the column listed first, then row order).  ``blocks`` (one
-        array per column, or None), a non-decreasing function of the key:
-        messages of one block stay together, and blocks of the same sequence
-        of columns are assembled by numpy at once (e.g. a block per period of
-        a periodic schedule), the rest one message at a time.  The chunk in
-        progress is written first.
+        (ties: the column listed first, then row order).  Every record is
+        copied once, by the compiled ``gather``, into its chunk's buffer, in
+        that order; a chunk ends with the message that takes it past
+        ``chunk_size`` (the library's rule); chunks are compressed in threads.  The chunk in progress is written first.
         """
+        from delayed_arm_sim.bag.gather import gather
+
         self.flush_chunk()
         self._write_packed()
         prefix = bytes(self._chunk)               # schemas and channels not yet written
         self._chunk = bytearray()
-        parts, keys, block_ids = [], [], []
-        for c, (topic, log_times, payloads, order_keys) in enumerate(columns):
+        parts = []
+        for topic, log_times, payloads, keys in columns:
             log_times = np.asarray(log_times, dtype=np.int64)
-            if len(log_times) == 0:
-                continue
-            rows = np.ascontiguousarray(payloads).view(np.uint8).reshape(len(log_times), -1)
-            records = message_records(self._channels[topic], log_times, rows)
-            parts.append((topic, log_times, records))
-            keys.append(np.asarray(order_keys, dtype=np.int64))
-            block_ids.append(np.arange(len(log_times), dtype=np.int64) if blocks is None
-                             else np.asarray(blocks[c], dtype=np.int64))
+            if len(log_times):
+                rows = np.ascontiguousarray(payloads).view(np.uint8).reshape(len(log_times), -1)
+                parts.append((topic, log_times, rows, np.asarray(keys, dtype=np.int64)))
         if not parts:
             self._chunk = bytearray(prefix)
             return
-        column_of = np.concatenate([np.full(len(p[1]), c, dtype=np.int64)
-                                    for c, p in enumerate(parts)])
-        row_of = np.concatenate([np.arange(len(p[1]), dtype=np.int64) for p in parts])
-        order = np.argsort(np.concatenate(keys), kind="stable")
-        column_of, row_of = column_of[order], row_of[order]
-        block = np.concatenate(block_ids)[order] if blocks is not None else None
-        sizes = np.array([p[2].shape[1] for p in parts], dtype=np.int64)
-        lengths = sizes[column_of]
-        ends = np.cumsum(lengths)
+        column_of = np.concatenate([np.full(len(p[1]), c) for c, p in enumerate(parts)])
+        order = np.argsort(np.concatenate([p[3] for p in parts]), kind="stable")
+        column_of = column_of[order]
+        sizes = np.array([_HEAD_SIZE + p[2].shape[1] for p in parts], dtype=np.int64)[column_of]
+        ends = len(prefix) + np.cumsum(sizes)
+        starts = ends - sizes
+        at = np.empty_like(starts)
+        at[order] = starts                        # each message's place, in column order
+        places = np.split(at, np.cumsum([len(p[1]) for p in parts])[:-1])
         channels = np.array([self._channels[p[0]] for p in parts], dtype=np.int64)[column_of]
         times = np.concatenate([p[1] for p in parts])[order]
-        pieces, piece_last = _pieces([p[2] for p in parts], column_of, row_of, block)
-        piece_ends = ends[piece_last]
-        total, first_piece, begin, done = len(pieces), 0, 0, 0
+
+        def chunk(done: int, end: int) -> np.ndarray:
+            """The records of bytes done .. end of the write order (each column's
+            messages there are consecutive rows: its keys do not decrease)."""
+            out = np.empty(end - done, dtype=np.uint8)
+            if done == 0:
+                out[:len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
+            for (topic, log_times, rows, _), place in zip(parts, places):
+                lo, hi = np.searchsorted(place, (done, end))
+                if hi > lo:
+                    gather(out, place[lo:hi] - done, rows[lo:hi], self._channels[topic],
+                           log_times[lo:hi])
+            return out
+
+        total, begin, done = len(order), 0, 0
         workers = min(PACK_THREADS, os.cpu_count() or 1)
         pending: deque = deque()         # chunks being compressed, written in order
         with ThreadPoolExecutor(workers) as pool:
             try:
-                while first_piece < total:
-                    # the library's rule: a chunk ends with the piece that takes it
-                    # past chunk_size
-                    last = int(np.searchsorted(piece_ends, done + self.chunk_size,
-                                               side="right"))
-                    stop_piece = min(last + 1, total)
-                    stop = int(piece_last[stop_piece - 1]) + 1
-                    offsets = ends[begin:stop] - lengths[begin:stop] - done + len(prefix)
-                    records = prefix + b"".join(pieces[first_piece:stop_piece])
-                    prefix = b""
-                    pending.append((pool.submit(self._mcap.pack, records), channels[begin:stop],
-                                    times[begin:stop], offsets))
+                while begin < total:
+                    stop = min(int(np.searchsorted(ends, done + self.chunk_size,
+                                                   side="right")) + 1, total)
+                    end = int(ends[stop - 1])
+                    pending.append((pool.submit(self._mcap.pack, chunk(done, end)),
+                                    channels[begin:stop], times[begin:stop],
+                                    starts[begin:stop] - done))
                     if len(pending) > 2 * workers:
                         self._add_packed(pending.popleft())
-                    done = int(ends[stop - 1])
-                    begin, first_piece = stop, stop_piece
+                    begin, done = stop, end
                 while pending:
                     self._add_packed(pending.popleft())
             finally:
                 for future, *_ in pending:
                     future.cancel()
-        for topic, log_times, _ in parts:
+        for topic, log_times, _, _ in parts:
             self._counts[topic] += len(log_times)
             lo, hi = int(log_times.min()), int(log_times.max())
             self._start_ns = lo if self._start_ns is None else min(self._start_ns, lo)

@@ -188,8 +188,10 @@ class _Fixed:
 
 
 def tile(row: bytes, n: int) -> np.ndarray:
-    """(n, len(row)) uint8, writable: ``row`` n times (bytes repetition: memcpy speed)."""
-    return np.frombuffer(bytearray(row * n), dtype=np.uint8).reshape(n, len(row))
+    """(n, len(row)) uint8, writable: ``row`` n times (one pass over new memory)."""
+    out = np.empty((n, len(row)), dtype=np.uint8)
+    out[:] = np.frombuffer(row, dtype=np.uint8)
+    return out
 
 
 def stamps_ns(column: np.ndarray, prefix: str = "") -> np.ndarray:
