@@ -63,6 +63,9 @@ $(VENV)/.installed: $(VENV)/.deps $(SOURCES)
 	rm -rf build
 	$(PIP) install --quiet --no-deps --force-reinstall --no-build-isolation .
 	rm -rf build *.egg-info
+	# the cores compiled into the installed copy's numba cache, once per install,
+	# so that no first run or sweep waits for it (-P: the installed copy)
+	$(PY) -P -c "from delayed_arm_sim.run.headless import compile_cores; compile_cores(say=print)"
 	touch $@
 
 run: install

@@ -74,3 +74,56 @@ def sweep_bench(duration: float = 10.0, points_per_worker: int = 16,
         result["speedup"] = by_workers[most]["throughput"] / by_workers[one]["throughput"]
     result["overhead_of_10s_point"] = by_workers[one]["overhead_of_10s_point"]
     return result
+
+
+#: 20 points of 2 s: the paper's scenario over five gains k3 and four control periods.
+FIRST_SWEEP_SPEC = """\
+base: {base}
+duration: 2.0
+grid:
+  controller.k3: [[10.0, 10.0], [20.0, 20.0], [37.0, 37.0], [50.0, 50.0], [60.0, 60.0]]
+  /**.control_period: [0.0002, 0.00025, 0.0003, 0.0004]
+"""
+
+
+def first_sweep(repeat: int = 2) -> dict:
+    """Wall s of ``delayed-arm sweep`` (20 points of 2 s): into an empty numba
+    cache (``NUMBA_CACHE_DIR`` a fresh directory: the parent compiles the cores
+    while the workers start), after the install's compile step in such a
+    cache (``make install`` runs ``compile_cores``), and warm (medians of
+    ``repeat``); each over warm."""
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    base = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
+    figures = {"cold": [], "after_install": [], "warm": [], "install_compile": []}
+    with tempfile.TemporaryDirectory(prefix="bench-first-sweep-") as tmp:
+        spec = Path(tmp) / "first.yaml"
+        spec.write_text(FIRST_SWEEP_SPEC.format(base=base))
+
+        def timed(argv, env):
+            started = time.perf_counter()
+            subprocess.run(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL, check=True, timeout=900, cwd=tmp)
+            return time.perf_counter() - started
+
+        sweep = [sys.executable, "-P", "-m", "delayed_arm_sim.cli", "sweep", str(spec),
+                 "--out", str(Path(tmp) / "out"), "--force", "--no-progress"]
+        compile_step = [sys.executable, "-P", "-c", "from delayed_arm_sim.run.headless "
+                        "import compile_cores; compile_cores()"]
+        for i in range(repeat):
+            cold = {**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp(dir=tmp)}
+            figures["cold"].append(timed(sweep, cold))
+            figures["warm"].append(timed(sweep, cold))
+            installed = {**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp(dir=tmp)}
+            figures["install_compile"].append(timed(compile_step, installed))
+            figures["after_install"].append(timed(sweep, installed))
+    result = {key: statistics.median(values) for key, values in figures.items()}
+    result["cold_over_warm"] = result["cold"] / result["warm"]
+    result["after_install_over_warm"] = result["after_install"] / result["warm"]
+    result["target_after_install_over_warm"] = 1.5
+    result["runs"] = figures
+    return result

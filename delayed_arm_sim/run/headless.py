@@ -23,6 +23,7 @@ one-step run before the clock starts (``bench`` measures that start-up as
 from __future__ import annotations
 
 import copy
+import os
 import time
 from pathlib import Path
 
@@ -33,6 +34,7 @@ from delayed_arm_sim.run.closed_loop import SimulationResult, simulate
 from delayed_arm_sim.core.params import (
     ParameterError,
     experiment_configs,
+    parameter_tree,
     transport_delay_configs,
 )
 from delayed_arm_sim.core.timebase import ns_to_seconds
@@ -124,6 +126,24 @@ def evaluate(tree: dict, duration: float) -> dict:
     metrics["status"] = "diverged" if result.error else "ok"
     metrics["error"] = result.error
     return metrics
+
+
+#: Left in the numba cache once the closed loop has been compiled into it.
+COMPILED_MARK = "closed-loop-compiled"
+
+
+def compile_cores(tree: dict | None = None, say=None) -> None:
+    """Compile the closed loop of ``tree`` (default: the defaults) into the
+    shared numba cache, or load it from there, by a one-step run; ``say(text)``
+    is told when that cache was empty.  ``make install`` does it once per
+    install, and a sweep before its workers need it (else each compiles it)."""
+    mark = Path(os.environ.get("NUMBA_CACHE_DIR") or ".") / COMPILED_MARK
+    if say is not None and not mark.exists():
+        say("compiling the cores (once per install)")
+    tree = parameter_tree() if tree is None else tree
+    evaluate(tree, ns_to_seconds(experiment_configs(tree)[0].control_period_ns))
+    mark.parent.mkdir(parents=True, exist_ok=True)
+    mark.touch()
 
 
 # ---------------------------------------------------------------- the arrays as a recording

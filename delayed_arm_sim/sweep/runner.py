@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import shutil
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -164,6 +165,16 @@ def sweep(options: SweepOptions) -> int:
     return 0
 
 
+def _compile(tree) -> None:
+    """The cores compiled once, here, while the workers start (a failure is
+    the points' to report)."""
+    from delayed_arm_sim.run.headless import compile_cores
+    try:
+        compile_cores(tree, lambda text: print(f"{PROG}: {text}", file=sys.stderr, flush=True))
+    except Exception:
+        pass
+
+
 def _run(spec, out, todo, rows, keys, options, progress, stop) -> None:
     from delayed_arm_sim.sweep.execute import open_client, run_points
     by_index = {p.index: p for p in todo}
@@ -179,7 +190,13 @@ def _run(spec, out, todo, rows, keys, options, progress, stop) -> None:
                 rows[index] = row
                 bar.point(row["status"])
 
+            compiling = None
+            if options.scheduler is None and todo:     # local workers share this cache
+                compiling = threading.Thread(target=_compile, args=(todo[0].tree,), daemon=True)
+                compiling.start()
             with open_client(options.workers, options.scheduler) as client:
+                while compiling is not None and compiling.is_alive() and not stop:
+                    compiling.join(0.1)
                 bar = _Bar(progress, len(rows) + len(todo), len(rows))
                 run_points(client, jobs, on_result, bar, options.batch, stop)
     finally:
