@@ -30,6 +30,15 @@ invocation, so comparisons between them are fair:
   cross-process ping-pong with a third process that only takes both topics,
   over the bare one, and the three-process loop with no recorder at all, in
   µs per step and over a ping-pong taken just before it;
+- ``cross_process_floor``: interleaved rounds of the minimal ping-pong
+  (``floor.py``: plain rclpy, two processes), the package's ping-pong and the
+  three-process lockstep (no recorder): wall and CPU µs (/proc, summed over
+  the processes) per round trip or step, and per-round ratios (median,
+  range) against their targets, with the 1-minute load before and after;
+- ``headless_bag``: ``run --headless`` of 20 s with its bag over ``--no-bag``
+  (real-time factors, pairs one right after the other);
+- ``first_sweep``: a 20-point sweep of 2 s points into an empty numba cache,
+  after the install's compile step, and warm (``sweep.first_sweep``);
 - ``foxglove``: the in-process RTF served to one Foxglove client against
   without the server (``viewer/bench.py``);
 - ``peak_rss_mib``: peak resident memory of a whole in-process run, short and
@@ -43,6 +52,7 @@ import io
 import json
 import os
 import platform
+import signal
 import statistics
 import subprocess
 import sys
@@ -61,7 +71,7 @@ def _median(values):
 # ---------------------------------------------------------------- ping-pong
 
 
-def _pingpong_nodes(context, rounds):
+def _pingpong_nodes(context, rounds, cpu_pids=()):
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
@@ -79,6 +89,7 @@ def _pingpong_nodes(context, rounds):
             self.left = rounds + WARMUP_ROUNDS
             self.t0 = None
             self.elapsed = None
+            self.cpu = None
 
         def send(self):
             self.pub.publish(self.enc.encode(self.left, (1.0, 2.0), (3.0, 4.0), (5.0, 6.0)))
@@ -86,9 +97,10 @@ def _pingpong_nodes(context, rounds):
         def on_pong(self, data):
             self.left -= 1
             if self.left == rounds:
-                self.t0 = time.perf_counter()
+                self.t0, self.cpu = time.perf_counter(), _cpu(cpu_pids)
             if self.left == 0:
                 self.elapsed = time.perf_counter() - self.t0
+                self.cpu = _cpu(cpu_pids) - self.cpu
                 return
             self.send()
 
@@ -134,9 +146,22 @@ def _spawn(role: str, domain_id: int):
                             stdin=subprocess.DEVNULL)
 
 
+def _cpu(pids) -> float:
+    """CPU s (utime + stime, /proc) of this process and ``pids``."""
+    from benchmarks.floor import cpu_s
+    return cpu_s() + sum(cpu_s(pid) for pid in pids)
+
+
 def pingpong(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS,
              listener: bool = False) -> float:
     """µs per round trip; ``listener``: with a third process taking both topics."""
+    return pingpong_figures(cross_process, domain_id, rounds, listener)["us"]
+
+
+def pingpong_figures(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS,
+                     listener: bool = False) -> dict:
+    """The package's ping-pong: wall µs per round trip, and the CPU µs per round
+    of the processes taking part (/proc)."""
     import rclpy
     from rclpy.context import Context
 
@@ -152,7 +177,7 @@ def pingpong(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS,
             nodes.append(Echo(context).node)
         if listener:
             children.append(_spawn("--listen", domain_id))
-        pinger = _pingpong_nodes(context, rounds)
+        pinger = _pingpong_nodes(context, rounds, [child.pid for child in children])
         nodes.append(pinger)
         executor = make_executor(nodes, context=context)
         # wait for both directions (and the listener) to be matched
@@ -172,7 +197,7 @@ def pingpong(cross_process: bool, domain_id: int, rounds=PINGPONG_ROUNDS,
         executor.shutdown()
         if pinger.elapsed is None:
             raise RuntimeError("ping-pong did not complete within 120 s")
-        return pinger.elapsed / rounds * 1e6
+        return {"us": pinger.elapsed / rounds * 1e6, "cpu_us": pinger.cpu / rounds * 1e6}
     finally:
         for node in nodes:
             node.destroy_node()
@@ -232,9 +257,16 @@ def paired_runs(duration: float, mode: str, out: Path, domain_id: int, repeat: i
 
 
 def unrecorded_processes_step(duration: float, domain_id: int) -> float:
-    """µs per step of the three-process loop with no recorder at all: the
-    controller and the reference as their executables, the plant in this
-    process, timed from its first to its last step."""
+    """µs per step of the three-process loop with no recorder at all."""
+    return three_process_step(duration, domain_id)["us"]
+
+
+def three_process_step(duration: float, domain_id: int) -> dict:
+    """The three-process lockstep with no recorder: the controller and the
+    reference as their executables, the plant in this process.  Timed over
+    the middle of the run (from 10 % to 90 % of its steps, so start and end
+    drop out): wall µs per step, and CPU µs per step summed over the three
+    processes (/proc)."""
     import rclpy
     from rclpy.context import Context
 
@@ -257,23 +289,83 @@ def unrecorded_processes_step(duration: float, domain_id: int) -> float:
         ros_args = ["--ros-args", "--params-file", str(params_path)]
         children = [Child(name, [find_executable(name, env), *ros_args], env, Path(tmp))
                     for name in ("controller", "reference")]
+        pids = [child.proc.pid for child in children]
         context = Context()
         rclpy.init(args=ros_args, context=context, domain_id=domain_id)
         plant = None
         try:
             plant = PlantNode(context=context)
             executor = make_executor([plant], context=context)
+            window = []
+            for share in (0.1, 0.9):
+                at = int(plant.total_steps * share)
+                spin_until(executor, lambda: plant.done or plant.sim.k >= at, timeout_sec=300)
+                window.append((plant.sim.k, time.perf_counter(), _cpu(pids)))
             spin_until(executor, lambda: plant.done, timeout_sec=300)
             executor.shutdown()
             if plant.exit_code != 0 or plant.finished_at is None:
                 raise RuntimeError(f"unrecorded loop failed: {plant.error or 'timed out'}")
-            return (plant.finished_at - plant.started_at) / plant.sim.k * 1e6
+            (k0, t0, cpu0), (k1, t1, cpu1) = window
+            return {"us": (t1 - t0) / (k1 - k0) * 1e6, "cpu_us": (cpu1 - cpu0) / (k1 - k0) * 1e6}
         finally:
             if plant is not None:
                 plant.destroy_node()
             rclpy.try_shutdown(context=context)
             for child in children:
                 child.stop()
+
+
+def minimal_pingpong(domain_id: int, rounds: int = PINGPONG_ROUNDS) -> dict:
+    """``benchmarks/floor.py``: the plain rclpy ping-pong, both sides processes."""
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
+    echo = subprocess.Popen([sys.executable, "-m", "benchmarks.floor", "echo"], env=env,
+                            stdin=subprocess.DEVNULL)
+    try:
+        done = subprocess.run([sys.executable, "-m", "benchmarks.floor", "ping", str(rounds),
+                               str(echo.pid)], env=env, stdin=subprocess.DEVNULL,
+                              capture_output=True, text=True, timeout=180, check=True)
+        return json.loads(done.stdout.strip().splitlines()[-1])
+    finally:
+        echo.send_signal(signal.SIGINT)
+        try:
+            echo.wait(10)
+        except subprocess.TimeoutExpired:
+            echo.kill()
+            echo.wait()
+
+
+def _spread(values) -> dict:
+    return {"median": _median(values), "range": [min(values), max(values)]}
+
+
+def cross_process_floor(domain_id: int, rounds: int = 5, duration: float = 2.0) -> dict:
+    """Issue 21's three ratios, from ``rounds`` interleaved rounds of: the
+    minimal ping-pong, the package's ping-pong, the three-process lockstep
+    (the round trip is bimodal here, two processes on one core or on two,
+    so each ratio is per round, then median and range)."""
+    figures = {"minimal": [], "package": [], "step": []}
+    load = [os.getloadavg()[0]]
+    for _ in range(rounds):
+        figures["minimal"].append(minimal_pingpong(domain_id))
+        figures["package"].append(pingpong_figures(True, domain_id))
+        figures["step"].append(three_process_step(duration, domain_id))
+    load.append(os.getloadavg()[0])
+
+    def ratios(of, over, key):
+        return _spread([a[key] / b[key] for a, b in zip(figures[of], figures[over])])
+
+    return {
+        "rounds": rounds, "load_1min": load,
+        **{f"{name}_us": _spread([f["us"] for f in runs]) for name, runs in figures.items()},
+        **{f"{name}_cpu_us": _spread([f["cpu_us"] for f in runs])
+           for name, runs in figures.items()},
+        "step_over_minimal": ratios("step", "minimal", "us"),
+        "package_over_minimal": ratios("package", "minimal", "us"),
+        "package_over_minimal_cpu": ratios("package", "minimal", "cpu_us"),
+        "step_cpu_over_minimal_cpu": ratios("step", "minimal", "cpu_us"),
+        "targets": {"step_over_minimal": 2.0, "package_over_minimal": 1.1,
+                    "step_cpu_over_minimal_cpu": 3.0},
+    }
 
 
 def message_pattern_step(domain_id: int, rounds: int = PINGPONG_ROUNDS) -> float:
@@ -348,6 +440,17 @@ def message_pattern_step(domain_id: int, rounds: int = PINGPONG_ROUNDS) -> float
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def headless_bag_ratio(duration: float, repeat: int, tmp: Path) -> dict:
+    """``run --headless`` with its full bag over ``--no-bag`` (real-time factors,
+    each pair taken one right after the other, ``repeat`` pairs: median, range)."""
+    pairs = [(timed_run(duration, "headless", tmp / "ratio_bag")["real_time_factor"],
+              timed_run(duration, "headless_no_bag", tmp / "ratio_no_bag")["real_time_factor"])
+             for _ in range(repeat)]
+    return {"duration_s": duration, "bag_rtf": _spread([b for b, _ in pairs]),
+            "no_bag_rtf": _spread([n for _, n in pairs]),
+            "bag_over_no_bag": _spread([b / n for b, n in pairs]), "target": 0.3}
 
 
 def in_process_floor(domain_id: int, repeat: int) -> dict:
@@ -493,7 +596,25 @@ def peak_rss_mib(duration: float, out: Path) -> float:
     return peak / 1024.0
 
 
-def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)) -> dict:
+def targets(domain_id: int, repeat: int, duration: float, tmp: Path, quick: bool = False,
+            only=None) -> dict:
+    """The figures the three-process, headless-bag and first-sweep targets are
+    read from (``only``: one of them)."""
+    figures = {}
+    if only in (None, "floor"):
+        figures["cross_process_floor"] = cross_process_floor(
+            domain_id, max(repeat, 1 if quick else 5), duration)
+    if only in (None, "headless"):
+        figures["headless_bag"] = headless_bag_ratio(duration if quick else 20.0,
+                                                     max(repeat, 1 if quick else 3), tmp)
+    if only in (None, "sweep") and not quick:
+        from benchmarks.sweep import first_sweep
+        figures["first_sweep"] = first_sweep(max(1, repeat // 2))
+    return figures
+
+
+def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0),
+          quick: bool = False) -> dict:
     from delayed_arm_sim.ros.isolation import claim_domain_id
     result = {"machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                           "platform": platform.platform()},
@@ -538,6 +659,7 @@ def bench(repeat: int = 3, duration: float = 2.0, memory_durations=(20.0, 100.0)
         result["lockstep_over_pingpong"] = {**paired, "targets": dict(LOCKSTEP_TARGETS)}
         result["in_process_floor"] = in_process_floor(claim.domain_id, repeat)
         result["processes_floor"] = processes_floor(duration, claim.domain_id, repeat)
+        result.update(targets(claim.domain_id, repeat, duration, tmp, quick))
         from benchmarks.viewer import foxglove_cost
         result["foxglove"] = foxglove_cost(duration, repeat, tmp)
         if memory_durations:
@@ -567,7 +689,16 @@ def _stdout_for_figures_only():
 
 def main_from_args(args) -> int:
     with _stdout_for_figures_only() as stdout:
-        if getattr(args, "sweep", False):
+        if args.only:
+            from delayed_arm_sim.ros.isolation import claim_domain_id
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+            with claim_domain_id() as claim, tempfile.TemporaryDirectory(prefix="bench-") as tmp:
+                os.environ["ROS_DOMAIN_ID"] = str(claim.domain_id)
+                figures = {"machine": {"python": platform.python_version(),
+                                       "cpus": os.cpu_count()},
+                           **targets(claim.domain_id, args.repeat, args.duration, Path(tmp),
+                                     only=args.only)}
+        elif getattr(args, "sweep", False):
             from benchmarks.sweep import sweep_bench
             figures = {"machine": {"python": platform.python_version(),
                                    "cpus": os.cpu_count()},
@@ -577,7 +708,7 @@ def main_from_args(args) -> int:
                       else (4.0, 20.0) if args.quick else (20.0, 100.0))
             repeat = 1 if args.quick else args.repeat
             duration = min(args.duration, 1.0) if args.quick else args.duration
-            figures = bench(repeat, duration, memory)
+            figures = bench(repeat, duration, memory, args.quick)
         print(json.dumps(figures, indent=2), file=stdout)
     return 0
 
@@ -599,6 +730,10 @@ def main(argv=None) -> int:
     p.add_argument("--sweep", action="store_true",
                    help="only the sweep figures: throughput with 1 and 2 Dask workers, "
                         "overhead per point")
+    p.add_argument("--only", choices=("floor", "headless", "sweep"),
+                   help="only the figures of one target: the three-process loop against "
+                        "the minimal ping-pong (--repeat rounds, at least 5), the headless "
+                        "bag, the first sweep after an install")
     return main_from_args(p.parse_args(argv))
 
 

@@ -183,3 +183,35 @@ def test_bench_write_reports_messages_per_second():
     # /reference: chunks of 100 up to the last /clock (995 T_s) + lookahead 250 T_s
     assert figures["messages"] == 1000 + 1000 + 200 + 200 + 13
     assert figures["messages_per_s"] == figures["messages"] / figures["seconds"]
+
+
+def test_a_headless_run_checks_and_reports_its_bag_from_the_arrays(tmp_path, monkeypatch):
+    """run --headless reads its bag back neither for the completeness check nor
+    for the report, and its metrics.json is the one `report BAG` gives."""
+    import json
+
+    from delayed_arm_sim.report import completeness, report
+    from delayed_arm_sim.run.command import RunOptions, run
+
+    def no_read_back(*args, **kwargs):
+        raise AssertionError("the bag was read back")
+
+    out = tmp_path / "run"
+    with monkeypatch.context() as patched:
+        patched.setattr(completeness, "recorded_stamps", no_read_back)
+        patched.setattr(report, "load_recording", no_read_back)
+        assert run(RunOptions(duration=0.05, out=out, headless=True, progress=False)) == 0
+    written = json.loads((out / "metrics.json").read_text())
+    assert written["steps"] == 250
+    again = report.report(out, tmp_path / "again")
+    assert again == written
+
+
+def test_the_completeness_check_of_written_stamps_names_a_gap():
+    tree = _tree(0.002)                       # 10 steps of 0.2 ms
+    t = np.arange(10, dtype=np.int64) * 200_000
+    written = {"/joint_states": t, "/effort_command": np.delete(t, 3),
+               "/clock": t[::5], "/controller/diagnostics": t[::5]}
+    from delayed_arm_sim.report.completeness import gaps
+    text = gaps(None, tree, 10, recorded=written)
+    assert "/effort_command lacks 1 of 10 messages (stamps 0.0006 s)" in text

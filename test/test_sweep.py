@@ -312,3 +312,19 @@ def test_bags_true_records_each_point_and_force_replaces_the_sweep(tmp_path):
         params = yaml.safe_load((out / "bags" / bag / "params.yaml").read_text())
         assert params["controller"]["ros__parameters"]["beta"] == json.loads(
             row["controller.beta"])
+
+
+def test_the_first_sweep_into_an_empty_cache_compiles_once_and_says_so(tmp_path, monkeypatch,
+                                                                      four_points):
+    """Into an empty numba cache the sweep compiles the cores once, in its own
+    process, saying so; the next sweep on that cache says nothing; same rows."""
+    spec, out, _ = four_points
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))
+    message = "compiling the cores (once per install)"
+    first = run_cli("sweep", spec, "--out", tmp_path / "a", "--workers", 2, timeout=600)
+    assert first.returncode == 0, first.stderr
+    assert first.stderr.count(message) == 1, first.stderr
+    again = run_cli("sweep", spec, "--out", tmp_path / "b", "--workers", 2, timeout=300)
+    assert message not in again.stderr, again.stderr
+    assert without_wall_time(read_table(tmp_path / "a")) == \
+        without_wall_time(read_table(tmp_path / "b")) == without_wall_time(read_table(out))
