@@ -91,7 +91,8 @@ def first_sweep(repeat: int = 2) -> dict:
     cache (``NUMBA_CACHE_DIR`` a fresh directory: the parent compiles the cores
     while the workers start), after the install's compile step in such a
     cache (``make install`` runs ``compile_cores``), and warm (medians of
-    ``repeat``); each over warm."""
+    ``repeat``); each over warm, in wall and in CPU s of the sweep and its
+    workers (wall swings with a loaded machine's neighbours)."""
     import os
     import subprocess
     import sys
@@ -100,14 +101,16 @@ def first_sweep(repeat: int = 2) -> dict:
 
     base = Path(__file__).resolve().parents[1] / "config" / "paper.yaml"
     figures = {"cold": [], "after_install": [], "warm": [], "install_compile": []}
+    cpus = {name: [] for name in figures}
     with tempfile.TemporaryDirectory(prefix="bench-first-sweep-") as tmp:
         spec = Path(tmp) / "first.yaml"
         spec.write_text(FIRST_SWEEP_SPEC.format(base=base))
 
-        def timed(argv, env):
-            started = time.perf_counter()
+        def timed(argv, env, name):
+            started, cpu = time.perf_counter(), _children_cpu()
             subprocess.run(argv, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL, check=True, timeout=900, cwd=tmp)
+            cpus[name].append(_children_cpu() - cpu)
             return time.perf_counter() - started
 
         sweep = [sys.executable, "-P", "-m", "delayed_arm_sim.cli", "sweep", str(spec),
@@ -116,14 +119,24 @@ def first_sweep(repeat: int = 2) -> dict:
                         "import compile_cores; compile_cores()"]
         for i in range(repeat):
             cold = {**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp(dir=tmp)}
-            figures["cold"].append(timed(sweep, cold))
-            figures["warm"].append(timed(sweep, cold))
+            figures["cold"].append(timed(sweep, cold, "cold"))
+            figures["warm"].append(timed(sweep, cold, "warm"))
             installed = {**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp(dir=tmp)}
-            figures["install_compile"].append(timed(compile_step, installed))
-            figures["after_install"].append(timed(sweep, installed))
+            figures["install_compile"].append(timed(compile_step, installed, "install_compile"))
+            figures["after_install"].append(timed(sweep, installed, "after_install"))
     result = {key: statistics.median(values) for key, values in figures.items()}
     result["cold_over_warm"] = result["cold"] / result["warm"]
     result["after_install_over_warm"] = result["after_install"] / result["warm"]
     result["target_after_install_over_warm"] = 1.5
+    result["cpu_s"] = {name: statistics.median(values) for name, values in cpus.items()}
+    result["after_install_over_warm_cpu"] = (result["cpu_s"]["after_install"]
+                                             / result["cpu_s"]["warm"])
     result["runs"] = figures
     return result
+
+
+def _children_cpu() -> float:
+    """CPU s of every waited-for descendant so far (the sweep and its workers)."""
+    import resource
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime

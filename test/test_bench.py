@@ -60,5 +60,12 @@ def test_bench_quick_prints_every_figure():
     assert positive(floor["unrecorded_us_per_step"])
     assert positive(floor["unrecorded_step_over_pingpong"])
     assert positive(floor["pingpong_with_listener_over_pingpong"])
+    # the three targets against the minimal ping-pong, and the headless bag's
+    floor = result["cross_process_floor"]
+    for key in ("step_over_minimal", "package_over_minimal", "step_cpu_over_minimal_cpu"):
+        assert positive(floor[key]["median"]), key
+        assert floor[key]["range"][0] <= floor[key]["median"] <= floor[key]["range"][1]
+    assert positive(floor["minimal_cpu_us"]["median"]) and positive(floor["step_cpu_us"]["median"])
+    assert positive(result["headless_bag"]["bag_over_no_bag"]["median"])
     rss = result["peak_rss_mib"]
     assert positive(rss["0.4s"]) and positive(rss["2s"]) and positive(rss["ratio"])
