@@ -1,16 +1,18 @@
-"""Node ``controller``: the adaptive NN law between ``/joint_states`` and ``/effort_command``.
+"""Node ``controller``: the control law between ``/joint_states`` and ``/effort_command``.
 
 For each ``/joint_states`` sample t_k it takes the ``/reference`` sample of the
-same time, runs the law ``controller.law`` names (``law.AdaptiveNNController``,
-the paper's, or a baseline of ``baselines``) and publishes u_k on
+same time, runs the law ``controller.law`` names (``core.law_interface``: the
+paper's, a baseline or a plug-in) and publishes u_k on
 ``/effort_command`` stamped t_k, and the internal signals on
 ``/controller/diagnostics`` (on every ``diagnostics_every``-th sample): a
 ``sensor_msgs/JointState`` stamped t_k whose
-``name`` lists the signal labels (``law.DIAGNOSTIC_LABELS``) and whose
+``name`` lists the signal labels (the law's ``DIAGNOSTIC_LABELS``) and whose
 ``position`` holds their values.  A sample whose reference has not arrived yet
 waits for it.  Bad samples are dropped, counted, and warned about; so are,
 with a ``run_id``, messages that do not carry it (header.frame_id), and what
-the controller publishes carries it.
+the controller publishes carries it.  It makes its publishers once a plant and
+a reference publish, answers once its commands have a reader, and ends with
+the plant's end (``LoopNode.follow_run_end``).
 """
 
 from __future__ import annotations
@@ -25,8 +27,7 @@ from delayed_arm_sim.ros.loop_node import LoopNode
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from adaptive_nn_controller.baselines import make_law
-from adaptive_nn_controller.law import DIAGNOSTIC_LABELS, carries_diagnostics
+from delayed_arm_sim.core.law_interface import Controller, carries_diagnostics
 from delayed_arm_sim.core.params import MAX_REFERENCE_AHEAD
 from delayed_arm_sim.core.timebase import ns_to_seconds
 from delayed_arm_sim.ros import wire
@@ -39,7 +40,6 @@ from delayed_arm_sim.interface.topics import (
     REFERENCE,
     joint_order,
 )
-from delayed_arm_sim.ros.qos import loop_qos
 from delayed_arm_sim.ros.executor import steady_timer
 from delayed_arm_sim.ros.main import run_node
 
@@ -60,31 +60,48 @@ class ControllerNode(LoopNode):
     def __init__(self, **kwargs):
         super().__init__(self.NODE_NAME, on_live=self.apply_gains, **kwargs)
         c = self.config
-        self.law = make_law(c)              # controller.law (issue 11)
-        qos = loop_qos()
-        self._effort_pub = self.loop_publisher(JointState, EFFORT_COMMAND, qos)
-        self._diag_pub = self.loop_publisher(JointState, DIAGNOSTICS, qos)
-        self.create_subscription(JointState, JOINT_STATES, self._on_joint_state, qos, raw=True)
-        self.create_subscription(JointTrajectory, REFERENCE, self._on_reference, qos, raw=True)
-        self._gate = self.start_gate([(self._effort_pub, 1), (self._diag_pub, 0)])
+        self.law = Controller(c)            # controller.law
+        states = self.loop_subscription(JointState, JOINT_STATES, self._on_joint_state)
+        references = self.loop_subscription(JointTrajectory, REFERENCE, self._on_reference)
+        self.answering = False              # once the plant (and recorders) read the commands
+        self.follow_run_end()
+        # the commands' writer only once a plant and a reference are there, so
+        # that the plant's first step waits for the whole loop
+        self.wait_for([self.publisher_of(states), self.publisher_of(references)],
+                      self._make_publishers,
+                      f"answering {JOINT_STATES} on {EFFORT_COMMAND}",
+                      f"a reader of {EFFORT_COMMAND}")
         self.reference = {}                 # t_ns -> (y_r, ẏ_r, ÿ_r)
         self.pending = deque()              # samples waiting for their reference / the gate
         self.last_stamp = None
         self.steps = 0
+        self._finite_until = 0              # the first non-finite command is logged
+        self.nonfinite = None               # ... and kept, its one line
         self._diag_every = c.diagnostics_every
         run_id = c.run_id
         self._state_cdr = JointStateReader(JOINT_NAMES, effort=True, frame_id=run_id)
         self._reference_cdr = JointTrajectoryReader(frame_id=run_id)
         self._effort_cdr = JointStateEncoder(JOINT_NAMES, position=False, velocity=False,
                                              frame_id=run_id)
-        self._diag_cdr = JointStateEncoder(DIAGNOSTIC_LABELS, velocity=False, effort=False,
+        self._diag_cdr = JointStateEncoder(self.law.law.labels, velocity=False, effort=False,
                                            frame_id=run_id)
         self._retry = steady_timer(self, 0.01, self._drain)
         self._stalled_since = None
 
+    def _make_publishers(self):
+        self._effort_pub = self.loop_publisher(JointState, EFFORT_COMMAND)
+        self._diag_pub = self.loop_publisher(JointState, DIAGNOSTICS)
+        self.wait_for([(f"a reader of {EFFORT_COMMAND}",
+                        lambda: self._effort_pub.get_subscription_count() >= 1),
+                       *self.recorders_of(self._effort_pub, self._diag_pub)],
+                      self._answer)
+
+    def _answer(self):
+        self.answering = True
+        self._drain()
+
     def apply_gains(self, config):
-        """Live parameters (the gains the schema marks live: k1, k2, k3, eta,
-        rho, sigma, beta, gamma, singularity_tolerance) into the running law,
+        """Live parameters (those the table marks live) into the running law,
         its states kept; called after a successful ``set_parameters``."""
         self.config = config
         self.law.set_gains(config)
@@ -135,7 +152,7 @@ class ControllerNode(LoopNode):
             return self._drop("non-finite position or velocity")
         if self.last_stamp is not None and stamp <= self.last_stamp:
             return self._drop(f"stamp {stamp} ns not after {self.last_stamp} ns")
-        if not self.pending and self._gate.is_open:
+        if not self.pending and self.answering:
             ref = self.reference.pop(stamp, None)
             if ref is not None:               # the lockstep case: answer at once
                 return self._control(stamp, q, qdot, ref)
@@ -167,7 +184,7 @@ class ControllerNode(LoopNode):
         if not self.pending:
             self._stalled_since = None
             return
-        if not self._gate.check():
+        if not self.answering:
             return
         while self.pending:
             stamp, q, qdot = self.pending[0]
@@ -193,6 +210,12 @@ class ControllerNode(LoopNode):
         u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report,
                                        y_r_ddot)
         self.last_stamp = stamp
+        if not (math.isfinite(u[0]) and math.isfinite(u[1])) and self.steps == self._finite_until:
+            self.nonfinite = (f"the control law diverged at t = {ns_to_seconds(stamp):.4f} s: "
+                              f"non-finite command ({u[0]}, {u[1]}) of the law {self.law.law.name}")
+            self.get_logger().error(self.nonfinite)
+        else:
+            self._finite_until = self.steps + 1
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
         if report:
             self._diag_pub.publish(self._diag_cdr.encode(stamp, diagnostics))

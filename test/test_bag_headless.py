@@ -14,8 +14,9 @@ import pytest
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
-from delayed_arm_sim.bag import read_bag
-from delayed_arm_sim.bag.headless_bag import bench_write, reference_chunks, write_headless_bag
+from adaptive_nn_controller.law import DIAGNOSTIC_LABELS
+from delayed_arm_sim.bag import open_bag
+from delayed_arm_sim.bag.headless_bag import reference_chunks, write_headless_bag
 from delayed_arm_sim.core.params import experiment_configs, parameter_tree
 from reference_gen.reference import PreviewSchedule
 
@@ -45,6 +46,7 @@ class Result:
     error: str | None = None
     diverged_at: int | None = None
     control_period_ns: int = 200_000
+    diagnostic_labels: tuple = DIAGNOSTIC_LABELS
 
 
 def _messages(path):
@@ -160,7 +162,7 @@ def test_metadata_statistics_and_independent_readers(tmp_path):
                    for c, _, raw in rosbags_reader.messages()]
     assert len(decoded) == len(old)
     # and our reader merges by log time as the library does
-    ours = [(m.topic, m.log_time_ns, m.data) for m in read_bag(tmp_path / "new")]
+    ours = [(m.topic, m.log_time_ns, m.data) for m in open_bag(tmp_path / "new").messages()]
     assert [m[1] for m in ours] == [m[1] for m in in_time_order]
     assert sorted(ours) == sorted(in_time_order)
 
@@ -177,12 +179,6 @@ def test_reference_chunks_follow_the_preview_schedule(n, clock_every, points, lo
     assert firsts.tolist() == [f for f, _ in expected]
     assert keys.tolist() == [0 if k < 0 else k * 8 + 2 for _, k in expected]
 
-
-def test_bench_write_reports_messages_per_second():
-    figures = bench_write(duration=0.2)
-    # /reference: chunks of 100 up to the last /clock (995 T_s) + lookahead 250 T_s
-    assert figures["messages"] == 1000 + 1000 + 200 + 200 + 13
-    assert figures["messages_per_s"] == figures["messages"] / figures["seconds"]
 
 
 def test_a_headless_run_checks_and_reports_its_bag_from_the_arrays(tmp_path, monkeypatch):

@@ -74,7 +74,7 @@ controller:
   nn.enabled: {type: bool, default: true, text: "false drops Ŵ^T S(Z) (an ablation)"}
   singularity_tolerance: {type: float, default: 0.0, bounds: ">= 0", live: true, text: "ε_Y of the switch Y(z̃_2), eq. (26); the paper's is an exact zero"}
   diagnostics_every: {type: int, default: 5, bounds: ">= 1 and <= 1000000", text: "/controller/diagnostics on every N-th sample"}
-  law: {type: str, default: adaptive_nn, choices: [adaptive_nn, pd_gravity, computed_torque], text: "the control law"}
+  law: {type: str, default: adaptive_nn, pattern: ["[A-Za-z_][A-Za-z0-9_]*([.][A-Za-z_][A-Za-z0-9_]*)*", "an entry point of delayed_arm_sim.laws or a module path"], text: "the control law: adaptive_nn, pd_gravity, computed_torque or a plug-in (docs/LAWS.md)"}
   # the baselines, pd_gravity u = -K_p z_1 - K_d ż_1 + Ĝ(q) and computed_torque
   # u = M̂(q)(ÿ_r - K_d ż_1 - K_p z_1) + Ĉ q̇ + Ĝ(q), with the poles of the
   # paper's law linearised at q = 0 without the NN: K_i (s + k1),
@@ -109,7 +109,7 @@ recorder:
   topics: {type: strings, default: [], text: "what to record; empty: the five loop topics"}
   config_file: {type: str, default: "", text: "a parameter YAML stored in the bag (MCAP metadata delayed_arm_sim/config)"}
   config_text: {type: str, default: "", text: "the parameter YAML itself, instead of config_file"}
-  stop_after_steps: {type: int, default: 0, bounds: ">= 0", text: "stop once /joint_states and /effort_command hold this many messages, and the rest of the run is in (0: on Ctrl-C / SIGTERM)"}
+  stop_after_steps: {type: int, default: 0, bounds: ">= 0", text: "stop once /joint_states and /effort_command hold this many messages, and the rest of the run is in (0: at the run's end on /run_end)"}
 
 player:
   bag: {type: str, default: "", text: "bag directory or .mcap file; required"}
