@@ -132,8 +132,8 @@ COMPILED_MARK = "closed-loop-compiled"
 
 
 def compile_cores(tree: dict | None = None, say=None) -> None:
-    """Compile the closed loop of ``tree`` (default: the defaults) into the
-    shared numba cache, or load it from there, by a one-step run; ``say(text)``
+    """Compile the closed loop of ``tree`` (default: the defaults) and the bag's
+    gather into the shared numba cache, or load them from there; ``say(text)``
     is told when that cache was empty.  ``make install`` does it once per
     install, and a sweep before its workers need it (else each compiles it)."""
     mark = Path(os.environ.get("NUMBA_CACHE_DIR") or ".") / COMPILED_MARK
@@ -141,6 +141,9 @@ def compile_cores(tree: dict | None = None, say=None) -> None:
         say("compiling the cores (once per install)")
     tree = parameter_tree() if tree is None else tree
     evaluate(tree, ns_to_seconds(experiment_configs(tree)[0].control_period_ns))
+    from delayed_arm_sim.bag.gather import gather          # the headless bag's
+    gather(np.zeros(32, np.uint8), np.zeros(1, np.int64), np.zeros((1, 1), np.uint8), 0,
+           np.zeros(1, np.int64))
     mark.parent.mkdir(parents=True, exist_ok=True)
     mark.touch()
 
