@@ -132,7 +132,8 @@ def test_metadata_statistics_and_independent_readers(tmp_path):
     tree = _tree(0.3, lookahead=0.0123, preview_points=7)
     configs = experiment_configs(tree)
     result = _random_result(1500, seed=4)
-    write_headless_bag(tmp_path / "new", result, *configs, "plant: {}\n", 1.5)
+    write_headless_bag(tmp_path / "new", result, *configs, "plant: {}\n", 1.5,
+                       chunk_size=64 * 1024)                  # several chunks
     _one_by_one(tmp_path / "old", result, *configs)
     (new_file,) = (tmp_path / "new").glob("*.mcap")
     old, _ = _messages(next((tmp_path / "old").glob("*.mcap")))
@@ -177,3 +178,36 @@ def test_reference_chunks_follow_the_preview_schedule(n, clock_every, points, lo
     firsts, keys = reference_chunks(n, 200_000, clock_every, points, lookahead)
     assert firsts.tolist() == [f for f, _ in expected]
     assert keys.tolist() == [0 if k < 0 else k * 8 + 2 for _, k in expected]
+
+
+
+def test_a_headless_run_checks_and_reports_its_bag_from_the_arrays(tmp_path, monkeypatch):
+    """run --headless reads its bag back neither for the completeness check nor
+    for the report, and its metrics.json is the one `report BAG` gives."""
+    import json
+
+    from delayed_arm_sim.report import completeness, report
+    from delayed_arm_sim.run.command import RunOptions, run
+
+    def no_read_back(*args, **kwargs):
+        raise AssertionError("the bag was read back")
+
+    out = tmp_path / "run"
+    with monkeypatch.context() as patched:
+        patched.setattr(completeness, "recorded_stamps", no_read_back)
+        patched.setattr(report, "load_recording", no_read_back)
+        assert run(RunOptions(duration=0.05, out=out, headless=True, progress=False)) == 0
+    written = json.loads((out / "metrics.json").read_text())
+    assert written["steps"] == 250
+    again = report.report(out, tmp_path / "again")
+    assert again == written
+
+
+def test_the_completeness_check_of_written_stamps_names_a_gap():
+    tree = _tree(0.002)                       # 10 steps of 0.2 ms
+    t = np.arange(10, dtype=np.int64) * 200_000
+    written = {"/joint_states": t, "/effort_command": np.delete(t, 3),
+               "/clock": t[::5], "/controller/diagnostics": t[::5]}
+    from delayed_arm_sim.report.completeness import gaps
+    text = gaps(None, tree, 10, recorded=written)
+    assert "/effort_command lacks 1 of 10 messages (stamps 0.0006 s)" in text
