@@ -254,8 +254,9 @@ def test_mdot_minus_2c_skew_symmetric(arm, q1, q2, v1, v2):
     Mdot = (Mp - Mm) / (2 * eps)
     _, C, _, _ = matrix_form(arm, (q1, q2), (v1, v2))
     N = Mdot - 2 * C
-    # the central difference errs by O(ε² |q̇|³ m_b L_a L_cb) and rounds at ~1e-16 |M| / ε
-    tol = (1e-9 * np.abs(Mp).max()
+    # the central difference errs by O(ε² |q̇|³ m_b L_a L_cb) and rounds at ~1e-16 |M| / ε,
+    # plus the rounding of its arguments q ± ε q̇, ~1e-16 |q| / ε times |∂M/∂q| ≲ |M|
+    tol = (1e-9 * np.abs(Mp).max() * (1.0 + abs(q1) + abs(q2))
            + 1e-12 * arm.m_b * arm.L_a * arm.L_cb * (abs(v1) + abs(v2) + 1.0) ** 3)
     assert np.abs(N + N.T).max() <= tol
     # its diagonal vanishes (Ṁ11 = −2 h q̇2 = 2 C11, Ṁ22 = 0 = 2 C22), while the
