@@ -13,7 +13,7 @@ invocation, so comparisons between them are fair:
 - ``start_s``: the start-up cost of the compiled cores, cold (an empty
   numba cache, ``NUMBA_CACHE_DIR`` pointed at a fresh directory) and warm
   (the cache that cold run left; median of at least 3): a node process
-  (the plant executable, to its "plant ready" line, its core compiled or
+  (the plant executable, to its "[plant]: ready" line, its core compiled or
   loaded) and a whole ``run --headless --no-bag`` of 0.1 s;
 - ``step_split_us``: per step, the plant core, the controller core (with the
   reference sample) and the rest of an in-process step (messaging, recording);
@@ -570,7 +570,7 @@ def start_times(tmp: Path, repeat: int = 3) -> dict:
         if name == "node_plant":
             if not plant.exists():
                 continue
-            measure = lambda: _node_ready_s(plant, env, "plant ready")  # noqa: E731
+            measure = lambda: _node_ready_s(plant, env, "[plant]: ready")  # noqa: E731
         else:
             argv = [sys.executable, "-m", "delayed_arm_sim.cli", "run", "--headless",
                     "--no-bag", "--no-report", "--no-progress", "--duration", "0.1",
