@@ -72,11 +72,10 @@ class ControllerNode(LoopNode):
                       f"answering {JOINT_STATES} on {EFFORT_COMMAND}",
                       f"a reader of {EFFORT_COMMAND}")
         self.reference = {}                 # t_ns -> (y_r, ẏ_r, ÿ_r)
-        self.pending = deque()              # samples waiting for their reference / the gate
+        self.pending = deque()              # samples waiting for their reference or a reader
         self.last_stamp = None
         self.steps = 0
-        self._finite_until = 0              # the first non-finite command is logged
-        self.nonfinite = None               # ... and kept, its one line
+        self.nonfinite = None               # the first non-finite command's one line
         self._diag_every = c.diagnostics_every
         run_id = c.run_id
         self._state_cdr = JointStateReader(JOINT_NAMES, effort=True, frame_id=run_id)
@@ -210,12 +209,10 @@ class ControllerNode(LoopNode):
         u, diagnostics = self.law.step(ns_to_seconds(stamp), q, qdot, y_r, y_r_dot, report,
                                        y_r_ddot)
         self.last_stamp = stamp
-        if not (math.isfinite(u[0]) and math.isfinite(u[1])) and self.steps == self._finite_until:
+        if self.nonfinite is None and not (math.isfinite(u[0]) and math.isfinite(u[1])):
             self.nonfinite = (f"the control law diverged at t = {ns_to_seconds(stamp):.4f} s: "
                               f"non-finite command ({u[0]}, {u[1]}) of the law {self.law.law.name}")
             self.get_logger().error(self.nonfinite)
-        else:
-            self._finite_until = self.steps + 1
         self._effort_pub.publish(self._effort_cdr.encode(stamp, effort=u))
         if report:
             self._diag_pub.publish(self._diag_cdr.encode(stamp, diagnostics))
