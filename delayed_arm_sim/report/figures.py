@@ -249,7 +249,8 @@ def write_figures(rec, out_dir, gap: str | None = None) -> dict:
         fig = make(rec)
         if gap:
             span = f"t = {rec.t[0]:.4f}–{rec.t[-1]:.4f} s" if len(rec.t) else "no samples"
-            title = fig.get_suptitle()
+            title = (fig.get_suptitle() if hasattr(fig, "get_suptitle")  # matplotlib >= 3.8
+                     else fig._suptitle.get_text() if fig._suptitle else "")  # Ubuntu 24.04: 3.6
             fig.suptitle(f"{title}{chr(10) if title else ''}incomplete recording: {span} "
                          f"shown; {gap}", fontsize=10)
         with written_beside(paths[key]) as part:
