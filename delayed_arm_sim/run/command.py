@@ -22,7 +22,8 @@ from delayed_arm_sim.core.params import load_parameter_file, parameter_tree
 from delayed_arm_sim.core.params import transport_delay_configs
 from delayed_arm_sim.ros.isolation import claim_domain_id, ros_environment
 from delayed_arm_sim.run.loop import INTERRUPTED_NO_BAG, LoopOutcome, RunError, StopRequest
-from delayed_arm_sim.run.output import PARAMS_FILE, OutputError, has_bag, install_file
+from delayed_arm_sim.run.output import METRICS_FILE, PARAMS_FILE, OutputError, has_bag
+from delayed_arm_sim.run.output import install_file
 from delayed_arm_sim.run.output import parameter_file_text, prepare_output
 from delayed_arm_sim.viewer import ViewerError
 
@@ -231,10 +232,11 @@ def _run(options: RunOptions, tree, plan, view, stop) -> int:
 def _keep_old(options: RunOptions, plan) -> None:
     """A ``--force`` run that failed (an error, a divergence, a gap, a signal,
     a full disk) replaces nothing: the old run stays, and the new one, if it
-    recorded anything, stays beside it, named in one line."""
+    recorded anything (a bag, or --no-bag's metrics), stays beside it, named in
+    one line."""
     if not plan.replacing:
         return
-    if has_bag(plan.write_dir):
+    if has_bag(plan.write_dir) or (plan.write_dir / METRICS_FILE).exists():
         print(f"delayed-arm run: {options.out}: the old run is kept; this run is in "
               f"{plan.write_dir}", file=sys.stderr)
     else:

@@ -22,7 +22,8 @@ from delayed_arm_sim.report.metrics import METRICS_FILE, written_beside
 
 PARAMS_FILE = "params.yaml"
 #: What a run writes; only these are removed when a run replaces another.
-RUN_FILES = ("metadata.yaml", "*.mcap", PARAMS_FILE, METRICS_FILE, "fig*.png", ".*.part-*")
+RUN_FILES = ("metadata.yaml", "*.mcap", PARAMS_FILE, METRICS_FILE, "fig*.png", ".*.part-*",
+             "viewer")
 
 
 class OutputError(OSError):
