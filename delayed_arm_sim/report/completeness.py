@@ -136,7 +136,8 @@ def first_gap(rec) -> str | None:
         return f"no {REFERENCE} sample for t = {ns_to_seconds(int(t[no_ref[0]])):.4f} s"
     clock_every = _clock_every(rec.metadata, period)
     clocks = rec.topic_counts.get(CLOCK)
-    if clock_every and clocks is not None and clocks != -(-len(t) // clock_every):
+    # one /clock more than the samples make is whole: /clock k goes out before sample k
+    if clock_every and clocks is not None and clocks < -(-len(t) // clock_every):
         return (f"{CLOCK} holds {clocks} messages, the {len(t)} samples make "
                 f"{-(-len(t) // clock_every)}")
     for topic, n in announced(rec.metadata).items():
