@@ -25,8 +25,10 @@ def positive_float(text: str) -> float:
 
 
 def rate(text: str) -> float:
-    """argparse type: a pace, a finite number >= 0 (1: real time, 0: as fast as possible)."""
-    return _checked(text, float, lambda v: 0 <= v < math.inf, "a number >= 0")
+    """argparse type: a pace, 0 (as fast as possible) or the player's 0.001 to 1000
+    (1: real time)."""
+    return _checked(text, float, lambda v: v == 0 or 1e-3 <= v <= 1e3,
+                    "0 or a number from 0.001 to 1000")
 
 def play_rate(text: str) -> float:
     """argparse type: a playback rate, 0.001 to 1000 (the player's bounds)."""
