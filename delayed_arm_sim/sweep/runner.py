@@ -98,10 +98,15 @@ def prepare_dir(out: Path, spec, resume: bool, force: bool) -> tuple[dict[int, d
     return {}, OutputPlan(out, out)
 
 
-def _settle(plan: OutputPlan, rows) -> None:
+def _settle(plan: OutputPlan, rows) -> bool:
     """A replacing sweep takes the old one's place once it has a row; with none
-    (the cluster unreachable, an early Ctrl-C) the old sweep stays as it was."""
-    plan.commit() if any(r["status"] in STATUSES for r in rows.values()) else plan.abort()
+    (the cluster unreachable, an early Ctrl-C, every point lost) the old sweep
+    stays as it was (False)."""
+    if any(r["status"] in STATUSES for r in rows.values()):
+        plan.commit()
+        return True
+    plan.abort()
+    return False
 
 
 class _Bar:
@@ -178,7 +183,11 @@ def _sweep(spec, out: Path, plan: OutputPlan, kept: dict, options: SweepOptions)
         print(f"{PROG}: interrupted; {len(rows)} of {len(points)} points are in "
               f"{out / RESULTS_FILE} (--resume runs the rest)", file=sys.stderr)
         return 130
-    _settle(plan, rows)
+    replacing = plan.replacing
+    if not _settle(plan, rows) and replacing:
+        print(f"{PROG}: no point ran ({len(rows)} lost to the Dask cluster); "
+              f"{out} is as it was", file=sys.stderr)
+        return 1
     write_sorted(out / RESULTS_FILE, keys, rows)
     from delayed_arm_sim.sweep.figures import write_figures
     figures = write_figures(spec, points, rows, out)

@@ -236,7 +236,7 @@ def parse_spec(doc: dict, root: Path, path: Path | None = None,
             set_value(tree, key, value)
     if not spec.keys:
         raise SpecError("no points: give a grid, or random with a count and uniform keys")
-    n = math.prod(len(v) for v in grid.values()) * (spec.random_count if spec.uniform else 1)
+    n = math.prod(len(v) for v in spec.grid.values()) * (spec.random_count if spec.uniform else 1)
     if n == 0:
         raise SpecError("no points: random.count is 0 and there is no grid")
     if n > MAX_POINTS:
