@@ -139,7 +139,7 @@ def load_law(name: str) -> Law:
     if not (numba_config.DISABLE_JIT and callable(step)):  # type: ignore[attr-defined]
         _check_step(name, step)
     labels = found.DIAGNOSTIC_LABELS
-    if isinstance(labels, str) or not all(isinstance(x, str) for x in labels):
+    if not isinstance(labels, (list, tuple)) or not all(isinstance(x, str) for x in labels):
         raise LawError(f"the law {name}: DIAGNOSTIC_LABELS must be a list of strings")
     law = Law(name, _own_parameters(name, found.PARAMETERS), found.params, found.state,
               step, tuple(labels))
