@@ -89,8 +89,9 @@ STAMPED_TYPES = frozenset({
 STOP_POLL = 0.05
 STOP_GRACE = 0.25
 #: Wall seconds without a message or an announcement, after the plant's end,
-#: that mean that what is still missing will not come (a recorder started late).
-END_GRACE = 3.0
+#: that mean that what is still missing will not come (a recorder started late):
+#: over two of Fast DDS's ~3 s heartbeats, on which a lost sample is repaired.
+END_GRACE = 7.0
 
 #: Why a /clock is refused when the recorder has a run id.
 OFF_THE_CLOCK = "not the next tick of this run's /clock"
