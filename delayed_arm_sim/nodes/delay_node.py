@@ -45,7 +45,7 @@ class DelayNode(LoopNode):
         self._reader = JointStateReader(JOINT_NAMES, frame_id=c.run_id)
         self._present = None                # which of position/velocity/effort the topic has
         self._encoder = None
-        self._waiting = deque()             # output held until the gate opens
+        self._waiting = deque()             # output held until its publisher is made
         self.last_stamp = None
         self.relayed = 0
         self._open = False
@@ -95,7 +95,7 @@ class DelayNode(LoopNode):
             stamp, *((held[2 * f], held[2 * f + 1]) if has else None
                      for f, has in enumerate(self._present)))
         if self._waiting or not self._open:
-            self._waiting.append(out)       # the gate's own poll flushes it
+            self._waiting.append(out)       # flushed once its publisher is made
         else:
             self._pub.publish(out)
             self.relayed += 1

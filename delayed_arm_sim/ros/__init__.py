@@ -1,2 +1,2 @@
-"""What every node shares that needs rclpy: the QoS profile, the executor, the start
-gate, parameter declaration, and the body of every node's ``main``."""
+"""What every node shares that needs rclpy: the QoS profiles, the executor, the
+waits for partners, parameter declaration, and the body of every node's ``main``."""

@@ -8,7 +8,7 @@ Python; and a signal that shuts the context down does not end a spin.  So
 the stop condition is polled by a timer inside the executor, which completes
 a future when the condition holds or the context is shut down.
 
-Timers that must tick while ``/clock`` waits (the start gate, the plant's
+Timers that must tick while ``/clock`` waits (the start waits, the plant's
 watchdog and free-running step, the controller's retry, the recorder's stop
 check, this poll) run on a steady clock (``steady_timer``): with
 ``use_sim_time`` a node's ROS clock stands still until the plant publishes
