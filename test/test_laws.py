@@ -141,6 +141,14 @@ def test_a_step_of_another_signature(tmp_path, monkeypatch):
     refused(name, rf"^the law {name}: step is compiled for \(float64\), not law_interface\.STEP$")
 
 
+@pytest.mark.parametrize("labels", ["None", "3"])
+def test_diagnostic_labels_that_are_not_a_list(tmp_path, monkeypatch, labels):
+    source = LAW.format(parameters=GAIN, params="np.array([config.gain])", signature="STEP",
+                        body=BODY).replace('("z1.joint1", "z1.joint2")', labels)
+    name = a_law(tmp_path, monkeypatch, text=source)
+    refused(name, rf"^the law {name}: DIAGNOSTIC_LABELS must be a list of strings$")
+
+
 @pytest.mark.parametrize("parameters, pattern", [
     ('{"gain": {"type": "float", "default": -1.0, "bounds": "> 0"}}',
      r"PARAMETERS: controller\.gain: its default: must be > 0, got -1\.0"),

@@ -101,3 +101,5 @@ def test_the_last_sample_may_be_unanswered_and_the_clock_count_must_fit():
     rec = rh.recording(metadata=config, topic_counts={"/clock": 2})
     # one /clock per two samples of 0.5 s: six samples make three
     assert first_gap(rec) == "/clock holds 2 messages, the 6 samples make 3"
+    # /clock k goes out before sample k: a fourth (the run cut short after it) is whole
+    assert first_gap(rh.recording(metadata=config, topic_counts={"/clock": 4})) is None

@@ -291,6 +291,15 @@ def test_set_and_duration_narrow_a_shipped_spec():
     assert all(p.tree["controller"]["law"] == "pd_gravity" for p in points)
 
 
+def test_set_narrows_the_point_count_it_is_checked_by(tmp_path):
+    """1001 × 1001 points are over the bound; --set of one key leaves 1001."""
+    values = [10.0 + i / 1000 for i in range(1001)]
+    path = write_spec(tmp_path, {"grid": {"controller.beta": values, "controller.rho": list(values)}})
+    with pytest.raises(SpecError, match="1002001 points: at most 1000000"):
+        load_spec(path)
+    assert len(load_spec(path, sets={"controller.beta": "10.0"}).points()) == 1001
+
+
 @pytest.mark.parametrize("key, value, needle", [
     ("controller.k9", "1", "--set controller.k9: unknown parameter controller.k9"),
     ("controller.k3", "[1.0, -1.0]", "controller.k3"),
