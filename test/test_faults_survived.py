@@ -417,11 +417,11 @@ def test_flags_that_would_do_nothing_are_refused(tmp_path, args, needle):
 
 
 @pytest.mark.processes
-def test_a_chunk_declaring_a_huge_length_is_one_damaged_chunk(two_runs, tmp_path):
+def test_a_chunk_declaring_a_huge_length_is_one_damaged_chunk(tmp_path):
     import struct
-    a, _ = two_runs
-    bag = tmp_path / "A"
-    subprocess.run(["cp", "-r", str(a), str(bag)], check=True)
+    bag = tmp_path / "A"                            # 2 s: several chunks of /joint_states
+    made = eh.run_cli("run", "--headless", "--duration", "2", "--out", bag, "--no-progress")
+    assert made.returncode == 0, made.stderr
     mcap = bag / "A_0.mcap"
     data = bytearray(mcap.read_bytes())
     offset = 8                                      # after the magic: walk to the first chunk

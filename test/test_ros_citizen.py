@@ -185,11 +185,12 @@ def test_set_parameters_refuses_read_only_and_bad_values_with_a_reason(h):
     assert plant.get_parameter("duration").value == 0.0
 
     ctrl = h.make(ControllerNode)
+    gains = ctrl.law.params.copy()
     for bad in ({"k1": "banana"}, {"rho": 0.0}, {"k3": [1.0, 2.0, 3.0]}, {"nn.nodes": 5}):
         result = _set(h, "controller", **bad)[0]
         assert not result.successful, bad
         assert next(iter(bad)) in result.reason, (bad, result.reason)
-    assert ctrl.config.k3 == (37.0, 37.0) and ctrl.law.config.k3 == (37.0, 37.0)
+    assert ctrl.config.k3 == (37.0, 37.0) and (ctrl.law.params == gains).all()
 
 
 @pytest.mark.ros
