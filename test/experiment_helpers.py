@@ -189,17 +189,19 @@ def open_files(pid: int) -> list[Path]:
 
 
 def wait_for_recording(out: Path, proc: subprocess.Popen, timeout: float = 40.0) -> Path:
-    """Wait until the run in ``out`` has an .mcap that has grown since first seen."""
+    """Wait until the run in ``out`` has an .mcap that has grown twice since first
+    seen: the /reference history can come before the first step (a channel record
+    of its own), what grows after it comes from the loop."""
     deadline = time.monotonic() + timeout
-    first_size = None
+    sizes = []
     while time.monotonic() < deadline:
         assert proc.poll() is None, f"the run ended early: {proc.communicate()}"
         files = list(out.glob("*.mcap")) if out.is_dir() else []
         if files:
             size = files[0].stat().st_size
-            if first_size is None:
-                first_size = size
-            elif size > first_size:
+            if not sizes or size > sizes[-1]:
+                sizes.append(size)
+            if len(sizes) > 2:
                 return files[0]
         time.sleep(0.1)
     raise AssertionError(f"no growing .mcap in {out} after {timeout} s")

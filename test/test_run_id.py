@@ -374,10 +374,11 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
     from delayed_arm_sim.ros.qos import loop_qos
 
     duration = 2
-    # the plant's first sample waits for one /clock reader more: the intruder's,
-    # subscribed once its commands reach the plant and the recorder
+    # the plant's first sample waits for a third /clock reader (after the reference
+    # and the recorder): the intruder's, subscribed once its commands reach the
+    # plant and the recorder
     config = tmp_path / "c.yaml"
-    config.write_text("plant:\n  ros__parameters:\n    clock_readers: 2\n")
+    config.write_text("plant:\n  ros__parameters:\n    clock_readers: 3\n")
     lone = eh.run_cli("run", "--headless", "--duration", duration, "--config", config,
                       "--out", tmp_path / "lone", "--no-progress")
     assert lone.returncode == 0, lone.stderr
