@@ -286,3 +286,14 @@ def environ_of(pid: int) -> dict:
     raw = Path(f"/proc/{pid}/environ").read_bytes()
     return dict(item.split("=", 1) for item in raw.decode(errors="replace").split("\0")
                 if "=" in item)
+
+
+def domain_of(pid: int, timeout: float = 10.0) -> int:
+    """The ROS_DOMAIN_ID a node process runs on; read again while the process is
+    still exec'ing (the wheels' .pth re-executes the interpreter once), when its
+    /proc environ can read empty."""
+    deadline = time.monotonic() + timeout
+    while "ROS_DOMAIN_ID" not in (env := environ_of(pid)):
+        assert time.monotonic() < deadline, f"process {pid} has no ROS_DOMAIN_ID: {env}"
+        time.sleep(0.05)
+    return int(env["ROS_DOMAIN_ID"])

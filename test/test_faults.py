@@ -114,7 +114,7 @@ def test_children_die_with_a_killed_parent_and_hold_the_domain_id_until_then(tmp
     with eh.recording_run(tmp_path / "o", "--processes") as (proc, descendants):
         children = [c for c in descendants if eh.node_executable(c)]
         assert len(children) == 4, children
-        domain = eh.environ_of(children[0].pid)["ROS_DOMAIN_ID"]
+        domain = str(eh.domain_of(children[0].pid))
         proc.kill()                                     # kill -9: no cleanup runs
         proc.wait(timeout=10)
         deadline = time.monotonic() + 15

@@ -392,7 +392,7 @@ def test_a_foreign_node_answering_the_plant_is_refused_and_changes_nothing(tmp_p
             children[:] = [c for c in eh.descendants(proc.pid) if eh.node_executable(c)]
             return children
         eh.wait_for(nodes_started, "node processes of the run", proc)
-        domain = int(eh.environ_of(children[0].pid)["ROS_DOMAIN_ID"])
+        domain = eh.domain_of(children[0].pid)
         context = rclpy.Context()
         rclpy.init(context=context, domain_id=domain)
         node = rclpy.create_node("intruder", context=context)
